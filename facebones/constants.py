@@ -1,0 +1,21 @@
+"""Defaults and named tolerances, shared by the API and the CLI (one place for every number)."""
+
+# --- grouping (paper Sec. 3.1) ---
+DEPTH_GROUPS = 3  # face mask / middle / back
+MIDDLE_GROUPS = 2  # upper / lower
+
+# --- facial bones (paper Sec. 3.2) ---
+DENSITIES = {"sparse": 20, "dense": 40}
+DEFAULT_DENSITY = "sparse"
+DEFAULT_SEED = 0
+KMEANS_RUNS = 8  # several runs, lowest squared error kept
+KMEANS_MAX_ITER = 300
+
+# --- skinning ---
+MAX_INFLUENCES = 4  # engines take 4 influences
+
+# --- tolerances ---
+WEIGHT_SUM_TOL = 1e-6  # |sum_j w_ij - 1| after normalisation
+WEIGHT_CLIP = 1e-6  # weights below this are dropped before renormalising
+SIDE_TOL = 0.02  # |x| / head width below which a joint is on the mid-plane (_M)
+WELD_TOL = 1e-6  # relative to the head size: positions closer than this are one surface point
