@@ -1,0 +1,625 @@
+"""Skinned glTF 2.0 (GLB) writer.
+
+:func:`build_glb` turns a mesh, a joint hierarchy, per-vertex influences and optional
+animation clips into the bytes of one binary glTF file. It does no file I/O; the caller
+writes the bytes. The output is meant to pass the Khronos glTF-Validator with zero errors
+and zero warnings (see :mod:`facebones.validate`).
+
+Layout of the file
+------------------
+* **One mesh, one primitive per part.** Every primitive references the *same* ``POSITION``,
+  ``NORMAL``, ``JOINTS_0`` and ``WEIGHTS_0`` accessors, so the vertex array is written once,
+  unchanged and in input order (vertices used by no face are still there), and each part
+  only adds its own ``indices`` accessor and material. Sharing attribute accessors between
+  primitives is valid glTF and the validator reports nothing for it, so the alternative (one
+  mesh per part with a remapped vertex subset) was not needed. Parts with no faces are dropped.
+* **Nodes.** Nodes ``0 .. b-1`` are the joints, in the order given (the skin's joint ``i``
+  is node ``i``). Each joint has identity rest rotation and the translation
+  ``position - parent position``. Node ``b`` holds the skinned mesh; it is a scene root
+  with no transform (the validator warns about transforms or parents on skinned-mesh nodes).
+  If the skeleton has several roots, node ``b + 1`` is an extra, identity transform node
+  ``"<name>_root"`` parenting them, because the validator requires the joints of a skin
+  to share a common root; it is then ``skin.skeleton``, otherwise the single root joint is.
+* **Skin.** ``inverseBindMatrices`` is ``translation(-p_j)`` per joint (column-major
+  ``MAT4`` float32), the inverse of the rest global transform.
+* **Animations.** One per :class:`Clip`, one ``LINEAR`` sampler per animated joint and
+  path, all sharing the clip's time accessor.
+* **Materials.** One per part, named after the part, with a flat ``pbrMetallicRoughness``
+  colour picked by name hints (eye, teeth, tongue, lash/brow, else skin).
+* **Part names** are stored as ``primitive.extras["name"]`` (and as the material name),
+  so :func:`facebones.gltf_read.read_glb` can return them.
+* **extras** given to :func:`build_glb` are written to both ``asset.extras`` and the
+  scene's ``extras`` (three.js exposes the latter as ``scene.userData``).
+
+Every attribute, index, matrix and animation array has its own buffer view, aligned to
+4 bytes, without ``byteStride`` (so nothing is interleaved and the validator's stride
+rules never apply). Vertex and index views carry their ``target``.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pygltflib as gl
+
+from facebones import __version__
+from facebones.constants import MAX_INFLUENCES, WEIGHT_CLIP
+from facebones.errors import FacebonesError
+
+__all__ = ["Clip", "build_glb", "normalize_influences", "vertex_normals", "part_colour"]
+
+# glTF component types / targets (numeric constants from the spec).
+_FLOAT = 5126
+_UBYTE = 5121
+_USHORT = 5123
+_UINT = 5125
+_ARRAY_BUFFER = 34962
+_ELEMENT_ARRAY_BUFFER = 34963
+
+# Largest vertex index an UNSIGNED_SHORT index buffer may hold (65535 is primitive restart).
+_USHORT_MAX_INDEX = 65534
+
+# Flat base colours (linear RGBA) and roughness by part-name hint; first match wins.
+_SKIN = (0.80, 0.58, 0.47, 1.0)
+_COLOUR_HINTS: tuple[tuple[tuple[str, ...], tuple[float, float, float, float], float], ...] = (
+    (("lash", "brow", "hair", "beard"), (0.08, 0.05, 0.04, 1.0), 0.8),
+    (("teeth", "tooth"), (0.93, 0.90, 0.82, 1.0), 0.3),
+    (("tongue", "gum", "mouth"), (0.75, 0.30, 0.32, 1.0), 0.4),
+    (("iris", "pupil", "cornea", "eye"), (0.95, 0.95, 0.95, 1.0), 0.1),
+)
+_SKIN_ROUGHNESS = 0.6
+
+
+@dataclass(frozen=True, eq=False)
+class Clip:
+    """One animation clip on the joints of a skeleton.
+
+    Parameters
+    ----------
+    name : str
+        Animation name (unique within one file).
+    times : numpy.ndarray, shape (t,)
+        Key times in seconds, ``t >= 2``, non-negative and strictly increasing
+        (also after rounding to float32).
+    joints : numpy.ndarray, shape (j,)
+        Indices into the skeleton of the animated joints, without repeats.
+    rotations : numpy.ndarray or None, shape (t, j, 4)
+        LOCAL rotation of each joint relative to its parent as quaternions ``(x, y, z, w)``;
+        the rest pose is the identity. Normalised on export.
+    translations : numpy.ndarray or None, shape (t, j, 3)
+        LOCAL translation of each joint as glTF expects it, i.e. the absolute local
+        translation (rest offset from the parent plus any displacement).
+    scales : numpy.ndarray or None, shape (t, j, 3)
+        LOCAL scale of each joint.
+
+    Notes
+    -----
+    At least one of ``rotations``, ``translations`` and ``scales`` must be given. The arrays
+    are converted (``times``, ``rotations``, ``translations``, ``scales`` to float64,
+    ``joints`` to int64) and their shapes checked on construction; joint indices are
+    checked against the skeleton by :func:`build_glb`. Instances compare by identity.
+    """
+
+    name: str
+    times: np.ndarray
+    joints: np.ndarray
+    rotations: np.ndarray | None = None
+    translations: np.ndarray | None = None
+    scales: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        where = f"clip {self.name!r}"
+        if not isinstance(self.name, str):
+            raise FacebonesError(f"{where}: name must be a str, got {type(self.name).__name__}")
+        times = np.asarray(self.times, dtype=np.float64)
+        if times.ndim != 1 or times.shape[0] < 2:
+            raise FacebonesError(f"{where}: times must have shape (t,) with t >= 2, got {times.shape}")
+        joints = np.asarray(self.joints)
+        if joints.ndim != 1 or joints.shape[0] < 1 or not np.issubdtype(joints.dtype, np.integer):
+            raise FacebonesError(
+                f"{where}: joints must be a non-empty 1-D integer array, got {joints.dtype} {joints.shape}"
+            )
+        joints = joints.astype(np.int64)
+        t, j = times.shape[0], joints.shape[0]
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "joints", joints)
+        given = 0
+        for attr, width in (("rotations", 4), ("translations", 3), ("scales", 3)):
+            value = getattr(self, attr)
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.shape != (t, j, width):
+                raise FacebonesError(f"{where}: {attr} must have shape {(t, j, width)}, got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise FacebonesError(f"{where}: {attr} contain NaN or infinity")
+            object.__setattr__(self, attr, arr)
+            given += 1
+        if given == 0:
+            raise FacebonesError(f"{where}: give at least one of rotations, translations, scales")
+
+
+def part_colour(part_name: str) -> tuple[tuple[float, float, float, float], float]:
+    """Base colour and roughness for a part, chosen by hints in its name.
+
+    Parameters
+    ----------
+    part_name : str
+        Part name; matched case-insensitively against hints such as ``eye``, ``teeth``,
+        ``tongue`` and ``lash``.
+
+    Returns
+    -------
+    colour : tuple of 4 float
+        Linear RGBA base colour factor.
+    roughness : float
+        Roughness factor (metallic is always 0).
+    """
+    low = part_name.lower()
+    for hints, colour, roughness in _COLOUR_HINTS:
+        if any(h in low for h in hints):
+            return colour, roughness
+    return _SKIN, _SKIN_ROUGHNESS
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals.
+
+    Parameters
+    ----------
+    V : numpy.ndarray, shape (n, 3)
+        Vertex positions.
+    F : numpy.ndarray, shape (m, 3)
+        Triangles (indices into ``V``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 3), float32
+        Unit normals. Vertices without a non-degenerate incident face get ``(0, 1, 0)``.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    N = np.zeros_like(V)
+    if F.shape[0]:
+        # The cross product's length is twice the triangle area: area weighting for free.
+        fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        for k in range(3):
+            np.add.at(N, F[:, k], fn)
+    length = np.linalg.norm(N, axis=1)
+    scale = np.max(np.abs(V)) if V.size else 1.0
+    ok = length > 1e-12 * max(scale, 1e-30) ** 2
+    out = np.zeros_like(V)
+    out[:, 1] = 1.0
+    out[ok] = N[ok] / length[ok, None]
+    out32 = out.astype(np.float32)
+    # Renormalise in float32 so the validator's unit-length check sees |n| == 1 to float32 precision.
+    out32 /= np.linalg.norm(out32, axis=1, keepdims=True).astype(np.float32)
+    return out32
+
+
+def normalize_influences(
+    joints: np.ndarray, weights: np.ndarray, n_joints: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Make per-vertex influences glTF-valid.
+
+    Negative weights are clipped to 0 and weights below ``WEIGHT_CLIP`` dropped; slots that
+    name the same joint are merged; the slots are sorted by decreasing weight; unused slots
+    get joint 0 and weight 0; each row is renormalised so that its float32 sum is 1 to
+    within float32 rounding (the largest weight absorbs the rounding residual).
+
+    Parameters
+    ----------
+    joints : numpy.ndarray, shape (n, k)
+        Joint indices per vertex, ``k <= 4``; entries of zero-weight slots are ignored.
+    weights : numpy.ndarray, shape (n, k)
+        Weights per vertex.
+    n_joints : int
+        Number of joints ``b``; every joint with a nonzero weight must be in ``[0, b)``.
+
+    Returns
+    -------
+    joints : numpy.ndarray, shape (n, 4), int64
+    weights : numpy.ndarray, shape (n, 4), float32
+
+    Raises
+    ------
+    FacebonesError
+        On bad shapes, non-finite weights, out-of-range joints or a row whose weights sum to 0.
+    """
+    J = np.asarray(joints)
+    W = np.asarray(weights, dtype=np.float64)
+    if J.ndim != 2 or W.shape != J.shape or not 1 <= J.shape[1] <= MAX_INFLUENCES:
+        raise FacebonesError(
+            f"joints and weights must both have shape (n, k) with k <= {MAX_INFLUENCES}, "
+            f"got {J.shape} and {W.shape}"
+        )
+    if J.size and not np.issubdtype(J.dtype, np.integer):
+        raise FacebonesError(f"joints must be integers, got dtype {J.dtype}")
+    if not np.all(np.isfinite(W)):
+        bad = int(np.argwhere(~np.isfinite(W))[0, 0])
+        raise FacebonesError(f"weights of vertex {bad} contain NaN or infinity")
+    n, k = J.shape
+    J = J.astype(np.int64)
+    W = np.where(W < WEIGHT_CLIP, 0.0, W)
+    used = W > 0
+    oob = used & ((J < 0) | (J >= n_joints))
+    if np.any(oob):
+        v, s = np.argwhere(oob)[0]
+        raise FacebonesError(
+            f"vertex {v} slot {s} uses joint {J[v, s]}, outside the skeleton's {n_joints} joints"
+        )
+    J = np.where(used, J, 0)
+    # Merge slots naming the same joint: add weight into the first such slot.
+    for a in range(k):
+        for c in range(a + 1, k):
+            dup = used[:, a] & used[:, c] & (J[:, a] == J[:, c])
+            if np.any(dup):
+                W[dup, a] += W[dup, c]
+                W[dup, c] = 0.0
+                used[dup, c] = False
+                J[dup, c] = 0
+    total = W.sum(axis=1)
+    if np.any(total <= 0):
+        bad = np.flatnonzero(total <= 0)
+        raise FacebonesError(
+            f"{bad.size} vertices have no positive weight (first: vertex {bad[0]}); "
+            "every vertex needs at least one influence"
+        )
+    W /= total[:, None]
+    order = np.argsort(-W, axis=1, kind="stable")
+    W = np.take_along_axis(W, order, axis=1)
+    J = np.take_along_axis(J, order, axis=1)
+    if k < MAX_INFLUENCES:
+        W = np.hstack([W, np.zeros((n, MAX_INFLUENCES - k))])
+        J = np.hstack([J, np.zeros((n, MAX_INFLUENCES - k), dtype=np.int64)])
+    W32 = W.astype(np.float32)
+    # Slot 0 holds the largest weight; let it absorb the float32 rounding of the sum.
+    rest = W32[:, 1:].astype(np.float64).sum(axis=1)
+    W32[:, 0] = (1.0 - rest).astype(np.float32)
+    J = np.where(W32 > 0, J, 0)
+    return J, W32
+
+
+# ----------------------------------------------------------------------------- internals
+
+
+class _Blob:
+    """Accumulates the binary chunk and the buffer views / accessors that describe it."""
+
+    def __init__(self, gltf: gl.GLTF2) -> None:
+        self.gltf = gltf
+        self.parts: list[bytes] = []
+        self.offset = 0
+
+    def view(self, data: bytes, target: int | None = None) -> int:
+        self.gltf.bufferViews.append(
+            gl.BufferView(buffer=0, byteOffset=self.offset, byteLength=len(data), target=target)
+        )
+        pad = -len(data) % 4
+        self.parts.append(data + b"\0" * pad)
+        self.offset += len(data) + pad
+        return len(self.gltf.bufferViews) - 1
+
+    def accessor(
+        self,
+        arr: np.ndarray,
+        component: int,
+        kind: str,
+        *,
+        target: int | None = None,
+        bounds: bool = False,
+    ) -> int:
+        dtype = {_FLOAT: "<f4", _UBYTE: "u1", _USHORT: "<u2", _UINT: "<u4"}[component]
+        a = np.ascontiguousarray(arr, dtype=dtype)
+        count = a.shape[0]
+        acc = gl.Accessor(
+            bufferView=self.view(a.tobytes(), target),
+            byteOffset=0,
+            componentType=component,
+            count=int(count),
+            type=kind,
+        )
+        if bounds:
+            flat = a.reshape(count, -1)
+            acc.min = [float(x) for x in flat.min(axis=0)]
+            acc.max = [float(x) for x in flat.max(axis=0)]
+        else:
+            acc.min = None
+            acc.max = None
+        self.gltf.accessors.append(acc)
+        return len(self.gltf.accessors) - 1
+
+    def data(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def _json_extras(extras: Mapping | None) -> dict:
+    if extras is None:
+        return {}
+    if not isinstance(extras, Mapping):
+        raise FacebonesError(f"extras must be a dict, got {type(extras).__name__}")
+
+    def default(o):
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+    try:
+        return json.loads(json.dumps(dict(extras), default=default, allow_nan=False))
+    except (TypeError, ValueError) as exc:
+        raise FacebonesError(f"extras must be JSON-serialisable: {exc}") from None
+
+
+def _check_skeleton(
+    joint_names: Sequence[str], joint_parents: np.ndarray, joint_positions: np.ndarray
+) -> tuple[list[str], np.ndarray, np.ndarray]:
+    names = [str(s) for s in joint_names]
+    b = len(names)
+    if b == 0:
+        raise FacebonesError("the skeleton has no joints")
+    if len(set(names)) != b:
+        seen: set[str] = set()
+        dup = next(s for s in names if s in seen or seen.add(s))
+        raise FacebonesError(f"joint names must be unique; {dup!r} repeats")
+    parents = np.asarray(joint_parents)
+    if parents.shape != (b,) or not np.issubdtype(parents.dtype, np.integer):
+        raise FacebonesError(f"joint_parents must be {b} integers, got {parents.dtype} {parents.shape}")
+    parents = parents.astype(np.int64)
+    for i, p in enumerate(parents):
+        if p != -1 and not 0 <= p < i:
+            raise FacebonesError(
+                f"joint {i} ({names[i]!r}) has parent {p}; parents must be -1 or precede their children"
+            )
+    P = np.asarray(joint_positions, dtype=np.float64)
+    if P.shape != (b, 3) or not np.all(np.isfinite(P)):
+        raise FacebonesError(f"joint_positions must be finite with shape ({b}, 3), got {P.shape}")
+    return names, parents, P
+
+
+def _check_mesh(V: np.ndarray, parts) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]:
+    V = np.asarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
+        raise FacebonesError(f"V must have shape (n, 3) with n > 0, got {V.shape}")
+    V32 = V.astype(np.float32)
+    if not np.all(np.isfinite(V32)):
+        raise FacebonesError("V contains NaN or infinity (or values too large for float32)")
+    n = V.shape[0]
+    kept: list[tuple[str, np.ndarray]] = []
+    for item in parts:
+        try:
+            pname, F = item
+        except (TypeError, ValueError):
+            raise FacebonesError("parts must be a list of (name, faces) pairs") from None
+        F = np.asarray(F)
+        if F.size == 0:
+            continue
+        if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
+            raise FacebonesError(
+                f"part {pname!r}: faces must be an (m, 3) integer array, got {F.dtype} {F.shape}"
+            )
+        if F.min() < 0 or F.max() >= n:
+            raise FacebonesError(f"part {pname!r}: face indices must lie in [0, {n}), got {F.min()}..{F.max()}")
+        kept.append((str(pname), F.astype(np.int64)))
+    if not kept:
+        raise FacebonesError("no part has any faces; nothing to export")
+    return V32, kept
+
+
+def _mat4_translation_colmajor(t: np.ndarray) -> np.ndarray:
+    """(b, 3) translations -> (b, 16) column-major 4x4 translation matrices."""
+    b = t.shape[0]
+    M = np.tile(np.eye(4), (b, 1, 1))
+    M[:, :3, 3] = t
+    return M.transpose(0, 2, 1).reshape(b, 16)
+
+
+def _add_clip(gltf: gl.GLTF2, blob: _Blob, clip: Clip, b: int) -> None:
+    where = f"clip {clip.name!r}"
+    times32 = clip.times.astype(np.float32)
+    if not np.all(np.isfinite(times32)) or times32[0] < 0:
+        raise FacebonesError(f"{where}: times must be finite and >= 0")
+    if np.any(np.diff(times32) <= 0):
+        raise FacebonesError(f"{where}: times must be strictly increasing (in float32)")
+    J = clip.joints
+    if J.min() < 0 or J.max() >= b:
+        raise FacebonesError(f"{where}: joint indices must lie in [0, {b}), got {J.min()}..{J.max()}")
+    if np.unique(J).size != J.size:
+        raise FacebonesError(f"{where}: joints repeat; each joint may appear once per clip")
+    t_acc = blob.accessor(times32, _FLOAT, "SCALAR", bounds=True)
+    anim = gl.Animation(name=clip.name)
+    tracks: list[tuple[str, np.ndarray, str]] = []
+    if clip.rotations is not None:
+        q = clip.rotations
+        norm = np.linalg.norm(q, axis=2, keepdims=True)
+        if np.any(norm < 1e-12):
+            raise FacebonesError(f"{where}: a rotation quaternion has zero length")
+        q32 = (q / norm).astype(np.float32)
+        q32 /= np.linalg.norm(q32, axis=2, keepdims=True).astype(np.float32)
+        tracks.append(("rotation", q32, "VEC4"))
+    if clip.translations is not None:
+        tracks.append(("translation", clip.translations, "VEC3"))
+    if clip.scales is not None:
+        tracks.append(("scale", clip.scales, "VEC3"))
+    for path, values, kind in tracks:
+        for c, joint in enumerate(J):
+            out = blob.accessor(values[:, c, :], _FLOAT, kind)
+            anim.samplers.append(gl.AnimationSampler(input=t_acc, output=out, interpolation="LINEAR"))
+            anim.channels.append(
+                gl.AnimationChannel(
+                    sampler=len(anim.samplers) - 1,
+                    target=gl.AnimationChannelTarget(node=int(joint), path=path),
+                )
+            )
+    gltf.animations.append(anim)
+
+
+def build_glb(
+    V: np.ndarray,
+    parts: Sequence[tuple[str, np.ndarray]],
+    joint_names: Sequence[str],
+    joint_parents: np.ndarray,
+    joint_positions: np.ndarray,
+    joints: np.ndarray,
+    weights: np.ndarray,
+    clips: Sequence[Clip] = (),
+    *,
+    name: str = "facebones_rig",
+    extras: Mapping | None = None,
+) -> bytes:
+    """Write a skinned mesh, its skeleton and animation clips as one GLB file.
+
+    Parameters
+    ----------
+    V : numpy.ndarray, shape (n, 3)
+        Vertex positions, written unchanged as float32 in input order.
+    parts : sequence of (str, numpy.ndarray of shape (m_i, 3))
+        Named triangle sets indexing ``V``; one primitive each. Empty parts are dropped.
+    joint_names : sequence of str, length b
+        Unique joint names.
+    joint_parents : numpy.ndarray, shape (b,)
+        Parent index per joint, ``-1`` for a root; parents precede their children.
+    joint_positions : numpy.ndarray, shape (b, 3)
+        GLOBAL rest positions of the joints in the coordinates of ``V``.
+    joints : numpy.ndarray, shape (n, k), k <= 4
+        Joint indices per vertex.
+    weights : numpy.ndarray, shape (n, k)
+        Skinning weights per vertex; cleaned with :func:`normalize_influences`.
+    clips : sequence of Clip
+        Animation clips (unique names).
+    name : str
+        Name of the mesh, its node, the skin and the scene.
+    extras : dict, optional
+        JSON-serialisable metadata written to ``asset.extras`` and the scene's ``extras``.
+
+    Returns
+    -------
+    bytes
+        The GLB file.
+
+    Raises
+    ------
+    FacebonesError
+        On inconsistent shapes, bad indices, weight rows summing to 0, bad clips or
+        non-serialisable extras.
+    """
+    V32, kept = _check_mesh(V, parts)
+    n = V32.shape[0]
+    names, parents, P = _check_skeleton(joint_names, joint_parents, joint_positions)
+    b = len(names)
+    if np.asarray(joints).shape[:1] != (n,) or np.asarray(weights).shape[:1] != (n,):
+        raise FacebonesError(
+            f"joints and weights need one row per vertex ({n}), got "
+            f"{np.asarray(joints).shape} and {np.asarray(weights).shape}"
+        )
+    J, W = normalize_influences(joints, weights, b)
+    clips = list(clips)
+    clip_names = [c.name for c in clips]
+    if len(set(clip_names)) != len(clip_names):
+        raise FacebonesError(f"clip names must be unique, got {clip_names}")
+    extras_json = _json_extras(extras)
+
+    gltf = gl.GLTF2()
+    gltf.asset = gl.Asset(generator=f"facebones {__version__}", version="2.0")
+    blob = _Blob(gltf)
+
+    # --- vertex attributes (shared by every primitive)
+    pos_acc = blob.accessor(V32, _FLOAT, "VEC3", target=_ARRAY_BUFFER, bounds=True)
+    all_faces = np.concatenate([F for _, F in kept], axis=0)
+    nrm_acc = blob.accessor(vertex_normals(V32, all_faces), _FLOAT, "VEC3", target=_ARRAY_BUFFER)
+    jnt_type = _UBYTE if b <= 256 else _USHORT
+    jnt_acc = blob.accessor(J, jnt_type, "VEC4", target=_ARRAY_BUFFER)
+    wgt_acc = blob.accessor(W, _FLOAT, "VEC4", target=_ARRAY_BUFFER)
+
+    # --- one primitive + material per part
+    mesh = gl.Mesh(name=name)
+    for pname, F in kept:
+        colour, roughness = part_colour(pname)
+        gltf.materials.append(
+            gl.Material(
+                name=pname,
+                pbrMetallicRoughness=gl.PbrMetallicRoughness(
+                    baseColorFactor=list(colour), metallicFactor=0.0, roughnessFactor=roughness
+                ),
+            )
+        )
+        itype = _USHORT if int(F.max()) <= _USHORT_MAX_INDEX else _UINT
+        idx_acc = blob.accessor(F.reshape(-1), itype, "SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+        mesh.primitives.append(
+            gl.Primitive(
+                attributes=gl.Attributes(
+                    POSITION=pos_acc, NORMAL=nrm_acc, JOINTS_0=jnt_acc, WEIGHTS_0=wgt_acc
+                ),
+                indices=idx_acc,
+                material=len(gltf.materials) - 1,
+                mode=gl.TRIANGLES,
+                extras={"name": pname},
+            )
+        )
+    gltf.meshes.append(mesh)
+
+    # --- joint nodes, mesh node, optional common root
+    local_t = P.copy()
+    has_parent = parents >= 0
+    local_t[has_parent] = P[has_parent] - P[parents[has_parent]]
+    for i in range(b):
+        gltf.nodes.append(gl.Node(name=names[i], translation=[float(x) for x in local_t[i]]))
+    for i in range(b):
+        if parents[i] >= 0:
+            gltf.nodes[parents[i]].children.append(i)
+    roots = [int(i) for i in np.flatnonzero(~has_parent)]
+    mesh_node = b
+    gltf.nodes.append(gl.Node(name=name, mesh=0, skin=0))
+    if len(roots) == 1:
+        skeleton_root = roots[0]
+        scene_nodes = [roots[0], mesh_node]
+    else:
+        skeleton_root = b + 1
+        gltf.nodes.append(gl.Node(name=f"{name}_root", children=roots))
+        scene_nodes = [skeleton_root, mesh_node]
+
+    ibm = _mat4_translation_colmajor(-P)
+    ibm_acc = blob.accessor(ibm.reshape(b, 16), _FLOAT, "MAT4")
+    gltf.skins.append(
+        gl.Skin(name=name, inverseBindMatrices=ibm_acc, skeleton=skeleton_root, joints=list(range(b)))
+    )
+
+    for clip in clips:
+        _add_clip(gltf, blob, clip, b)
+
+    gltf.scenes.append(gl.Scene(name=name, nodes=scene_nodes))
+    gltf.scene = 0
+
+    data = blob.data()
+    gltf.buffers.append(gl.Buffer(byteLength=len(data)))
+    gltf.set_binary_blob(data)
+    return _to_glb(gltf, data, extras_json)
+
+
+def _to_glb(gltf: gl.GLTF2, data: bytes, extras: dict) -> bytes:
+    """Assemble the GLB container (header, JSON chunk padded with spaces, BIN chunk).
+
+    pygltflib drops empty and ``None`` values recursively, also inside ``extras``; the
+    user's extras are therefore inserted after its serialisation, verbatim.
+    """
+    doc = json.loads(gltf.gltf_to_json(separators=(",", ":"), indent=None))
+    if extras:
+        doc["asset"]["extras"] = extras
+        doc["scenes"][0]["extras"] = extras
+    js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    js += b" " * (-len(js) % 4)
+    total = 12 + 8 + len(js) + 8 + len(data)
+    return b"".join(
+        [
+            struct.pack("<4sII", b"glTF", 2, total),
+            struct.pack("<I4s", len(js), b"JSON"),
+            js,
+            struct.pack("<I4s", len(data), b"BIN\0"),
+            data,
+        ]
+    )
