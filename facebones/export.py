@@ -66,10 +66,13 @@ _USHORT_MAX_INDEX = 65534
 # Flat base colours (linear RGBA) and roughness by part-name hint; first match wins.
 _SKIN = (0.80, 0.58, 0.47, 1.0)
 _COLOUR_HINTS: tuple[tuple[tuple[str, ...], tuple[float, float, float, float], float], ...] = (
+    (("lid", "socket", "lip"), _SKIN, 0.6),  # before "eye": eyelids are skin
     (("lash", "brow", "hair", "beard"), (0.08, 0.05, 0.04, 1.0), 0.8),
     (("teeth", "tooth"), (0.93, 0.90, 0.82, 1.0), 0.3),
     (("tongue", "gum", "mouth"), (0.75, 0.30, 0.32, 1.0), 0.4),
-    (("iris", "pupil", "cornea", "eye"), (0.95, 0.95, 0.95, 1.0), 0.1),
+    (("pupil",), (0.02, 0.02, 0.02, 1.0), 0.1),
+    (("iris",), (0.25, 0.15, 0.08, 1.0), 0.2),
+    (("eye", "sclera", "cornea"), (0.95, 0.95, 0.95, 1.0), 0.1),
 )
 _SKIN_ROUGHNESS = 0.6
 
@@ -149,8 +152,10 @@ def part_colour(part_name: str) -> tuple[tuple[float, float, float, float], floa
     Parameters
     ----------
     part_name : str
-        Part name; matched case-insensitively against hints such as ``eye``, ``teeth``,
-        ``tongue`` and ``lash``.
+        Part name; matched case-insensitively against hints (first match wins): ``lid``,
+        ``socket``, ``lip`` (skin); ``lash``, ``brow``, ``hair``, ``beard``; ``teeth``,
+        ``tooth``; ``tongue``, ``gum``, ``mouth``; ``pupil``; ``iris``; ``eye``, ``sclera``,
+        ``cornea``. Anything else gets the skin colour.
 
     Returns
     -------
@@ -187,8 +192,9 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     if F.shape[0]:
         # The cross product's length is twice the triangle area: area weighting for free.
         fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-        for k in range(3):
-            np.add.at(N, F[:, k], fn)
+        idx = F.reshape(-1)
+        for c in range(3):
+            N[:, c] = np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=V.shape[0])
     length = np.linalg.norm(N, axis=1)
     scale = np.max(np.abs(V)) if V.size else 1.0
     ok = length > 1e-12 * max(scale, 1e-30) ** 2
@@ -404,7 +410,9 @@ def _check_mesh(V: np.ndarray, parts) -> tuple[np.ndarray, list[tuple[str, np.nd
                 f"part {pname!r}: faces must be an (m, 3) integer array, got {F.dtype} {F.shape}"
             )
         if F.min() < 0 or F.max() >= n:
-            raise FacebonesError(f"part {pname!r}: face indices must lie in [0, {n}), got {F.min()}..{F.max()}")
+            raise FacebonesError(
+                f"part {pname!r}: face indices must lie in [0, {n}), got {F.min()}..{F.max()}"
+            )
         kept.append((str(pname), F.astype(np.int64)))
     if not kept:
         raise FacebonesError("no part has any faces; nothing to export")

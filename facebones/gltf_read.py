@@ -1,0 +1,378 @@
+"""Read facebones GLB files back into arrays, and pose / skin a rig with numpy.
+
+:func:`read_glb` understands the layout written by :func:`facebones.export.build_glb`
+(one skinned mesh, one skin); it reads accessors generically (byte stride, normalised
+integers), so it also copes with files re-saved by other tools as long as they keep one
+skin. :func:`pose_globals` and :func:`skin_vertices` are the forward kinematics and linear
+blend skinning used by tests and later stages. Quaternions are ``(x, y, z, w)`` as in glTF.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pygltflib as gl
+
+from facebones.errors import FacebonesError
+
+__all__ = [
+    "read_glb",
+    "pose_globals",
+    "skin_vertices",
+    "quat_to_matrix",
+    "trs_matrix",
+]
+
+_DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])
+_NORM_DIV = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices from quaternions.
+
+    Parameters
+    ----------
+    q : numpy.ndarray, shape (..., 4)
+        Quaternions ``(x, y, z, w)``; normalised first.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3, 3)
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - z * w)
+    R[..., 0, 2] = 2 * (x * z + y * w)
+    R[..., 1, 0] = 2 * (x * y + z * w)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - x * w)
+    R[..., 2, 0] = 2 * (x * z - y * w)
+    R[..., 2, 1] = 2 * (y * z + x * w)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def trs_matrix(
+    translation: np.ndarray | None = None,
+    rotation: np.ndarray | None = None,
+    scale: np.ndarray | None = None,
+) -> np.ndarray:
+    """4x4 matrices ``T @ R @ S`` (glTF's node transform order).
+
+    Parameters
+    ----------
+    translation : numpy.ndarray, shape (..., 3), optional
+    rotation : numpy.ndarray, shape (..., 4), optional
+        Quaternions ``(x, y, z, w)``.
+    scale : numpy.ndarray, shape (..., 3), optional
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 4, 4)
+        Batch shape broadcast from the given arguments (``()`` if none given).
+    """
+    shapes = [np.shape(a)[:-1] for a in (translation, rotation, scale) if a is not None]
+    batch = np.broadcast_shapes(*shapes) if shapes else ()
+    M = np.zeros(batch + (4, 4))
+    M[..., 3, 3] = 1.0
+    R = np.broadcast_to(np.eye(3), batch + (3, 3)) if rotation is None else quat_to_matrix(rotation)
+    if scale is not None:
+        R = R * np.asarray(scale, dtype=np.float64)[..., None, :]
+    M[..., :3, :3] = R
+    if translation is not None:
+        M[..., :3, 3] = translation
+    return M
+
+
+def pose_globals(
+    joint_parents: np.ndarray,
+    joint_positions: np.ndarray,
+    local_rotations: np.ndarray,
+    local_translations: np.ndarray | None = None,
+) -> np.ndarray:
+    """Forward kinematics: global joint matrices of a posed skeleton.
+
+    Parameters
+    ----------
+    joint_parents : numpy.ndarray, shape (b,)
+        Parent index per joint, ``-1`` for roots; parents precede children.
+    joint_positions : numpy.ndarray, shape (b, 3)
+        GLOBAL rest positions (rest rotations are the identity).
+    local_rotations : numpy.ndarray, shape (b, 4)
+        LOCAL rotation of each joint relative to its parent, quaternions ``(x, y, z, w)``.
+    local_translations : numpy.ndarray, shape (b, 3), optional
+        LOCAL translation of each joint (absolute, as a glTF node stores it). ``None``
+        uses the rest offsets ``position - parent position``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (b, 4, 4)
+        Global transform of each joint; at rest this is ``translation(position)``.
+    """
+    parents = np.asarray(joint_parents, dtype=np.int64)
+    P = np.asarray(joint_positions, dtype=np.float64)
+    b = parents.shape[0]
+    if P.shape != (b, 3):
+        raise FacebonesError(f"joint_positions must have shape ({b}, 3), got {P.shape}")
+    q = np.asarray(local_rotations, dtype=np.float64)
+    if q.shape != (b, 4):
+        raise FacebonesError(f"local_rotations must have shape ({b}, 4), got {q.shape}")
+    if local_translations is None:
+        t = P.copy()
+        has = parents >= 0
+        t[has] = P[has] - P[parents[has]]
+    else:
+        t = np.asarray(local_translations, dtype=np.float64)
+        if t.shape != (b, 3):
+            raise FacebonesError(f"local_translations must have shape ({b}, 3), got {t.shape}")
+    L = trs_matrix(t, q)
+    G = np.empty_like(L)
+    for i in range(b):
+        p = parents[i]
+        if p < 0:
+            G[i] = L[i]
+        elif p < i:
+            G[i] = G[p] @ L[i]
+        else:
+            raise FacebonesError(f"joint {i} has parent {p}; parents must precede their children")
+    return G
+
+
+def skin_vertices(
+    rest_V: np.ndarray,
+    joints: np.ndarray,
+    weights: np.ndarray,
+    global_joint_matrices: np.ndarray,
+    inverse_bind: np.ndarray,
+) -> np.ndarray:
+    """Linear blend skinning.
+
+    ``v' = sum_k w_k  G[j_k] @ IBM[j_k] @ v`` (the glTF skinning equation).
+
+    Parameters
+    ----------
+    rest_V : numpy.ndarray, shape (n, 3)
+        Rest (bind) vertex positions.
+    joints : numpy.ndarray, shape (n, k)
+        Joint indices per vertex.
+    weights : numpy.ndarray, shape (n, k)
+        Weights per vertex (used as given, not renormalised).
+    global_joint_matrices : numpy.ndarray, shape (b, 4, 4)
+        Posed global joint transforms.
+    inverse_bind : numpy.ndarray, shape (b, 4, 4)
+        Inverse bind matrices.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 3), float64
+        Skinned positions.
+    """
+    V = np.asarray(rest_V, dtype=np.float64)
+    J = np.asarray(joints, dtype=np.int64)
+    W = np.asarray(weights, dtype=np.float64)
+    S = np.asarray(global_joint_matrices, dtype=np.float64) @ np.asarray(inverse_bind, dtype=np.float64)
+    out = np.zeros_like(V)
+    for k in range(J.shape[1]):
+        Sk = S[J[:, k]]  # (n, 4, 4)
+        out += W[:, k, None] * (np.einsum("nij,nj->ni", Sk[:, :3, :3], V) + Sk[:, :3, 3])
+    return out
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def _accessor(gltf: gl.GLTF2, blob: bytes, index: int) -> np.ndarray:
+    acc = gltf.accessors[index]
+    width = _WIDTH[acc.type]
+    dtype = np.dtype(_DTYPES[acc.componentType])
+    if acc.sparse is not None:
+        raise FacebonesError(f"accessor {index}: sparse accessors are not supported")
+    if acc.bufferView is None:
+        out = np.zeros((acc.count, width), dtype=dtype)
+    else:
+        bv = gltf.bufferViews[acc.bufferView]
+        start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
+        elem = dtype.itemsize * width
+        stride = bv.byteStride or elem
+        if acc.type in ("MAT2", "MAT3") and dtype.itemsize < 4:
+            raise FacebonesError(f"accessor {index}: padded small-int matrices are not supported")
+        raw = np.frombuffer(blob, dtype=np.uint8, count=stride * (acc.count - 1) + elem, offset=start)
+        rows = np.lib.stride_tricks.as_strided(raw, shape=(acc.count, elem), strides=(stride, 1))
+        out = np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width)
+    if acc.normalized:
+        out = np.maximum(out.astype(np.float64) / _NORM_DIV[acc.componentType], -1.0)
+    return out[:, 0] if width == 1 else out
+
+
+def _node_local(node: gl.Node) -> np.ndarray:
+    if node.matrix is not None:
+        return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T
+    return trs_matrix(
+        None if node.translation is None else np.asarray(node.translation, dtype=np.float64),
+        None if node.rotation is None else np.asarray(node.rotation, dtype=np.float64),
+        None if node.scale is None else np.asarray(node.scale, dtype=np.float64),
+    )
+
+
+def _load(data: bytes) -> tuple[gl.GLTF2, bytes, dict]:
+    if len(data) < 20 or data[:4] != b"glTF":
+        raise FacebonesError("not a GLB file (missing 'glTF' magic)")
+    gltf = gl.GLTF2.load_from_bytes(bytes(data))
+    blob = gltf.binary_blob() or b""
+    # The raw JSON too: pygltflib drops empty values inside extras.
+    (json_len,) = np.frombuffer(data, dtype="<u4", count=1, offset=12)
+    raw = json.loads(bytes(data[20 : 20 + int(json_len)]).decode("utf-8"))
+    return gltf, blob, raw
+
+
+def read_glb(data: bytes) -> dict:
+    """Parse a skinned GLB (as written by :func:`facebones.export.build_glb`) into arrays.
+
+    Parameters
+    ----------
+    data : bytes
+        The GLB file contents.
+
+    Returns
+    -------
+    dict
+        ``V`` (n, 3) float32 positions; ``normals`` (n, 3) float32 or None;
+        ``parts`` list of ``(name, F (m, 3) int64)`` in primitive order;
+        ``joint_names`` list of b str (skin order); ``joint_parents`` (b,) int64 (index
+        into the skin's joints, ``-1`` for a root); ``joint_positions`` (b, 3) float64
+        GLOBAL rest positions from the node transforms; ``rest_local_translations``
+        (b, 3) float64; ``joints`` (n, 4) int64; ``weights`` (n, 4) float32;
+        ``inverse_bind_matrices`` (b, 4, 4) float64; ``clips`` mapping each animation name
+        to ``{"times" (t,), "joints" (j,), "rotations" (t, j, 4) | None,
+        "translations" (t, j, 3) | None, "scales" (t, j, 3) | None}`` (``joints`` lists
+        every joint with any channel; paths a joint lacks are filled with its rest value);
+        ``extras`` the scene's (or else the asset's) extras dict; ``generator`` str.
+
+    Raises
+    ------
+    FacebonesError
+        If the file is not GLB or lacks exactly one skinned mesh.
+    """
+    gltf, blob, raw = _load(data)
+    mesh_nodes = [i for i, nd in enumerate(gltf.nodes) if nd.mesh is not None and nd.skin is not None]
+    if len(mesh_nodes) != 1 or len(gltf.skins) != 1:
+        raise FacebonesError(
+            f"expected one skinned mesh node and one skin, found {len(mesh_nodes)} and {len(gltf.skins)}"
+        )
+    mesh = gltf.meshes[gltf.nodes[mesh_nodes[0]].mesh]
+    skin = gltf.skins[gltf.nodes[mesh_nodes[0]].skin]
+
+    # --- mesh: all primitives must share the vertex attributes
+    first = mesh.primitives[0].attributes
+    key = (first.POSITION, first.NORMAL, first.JOINTS_0, first.WEIGHTS_0)
+    parts = []
+    for k, prim in enumerate(mesh.primitives):
+        a = prim.attributes
+        if (a.POSITION, a.NORMAL, a.JOINTS_0, a.WEIGHTS_0) != key:
+            raise FacebonesError("primitives do not share their vertex attributes; not a facebones file")
+        if prim.mode not in (None, gl.TRIANGLES):
+            raise FacebonesError(f"primitive {k} is not a triangle list")
+        F = _accessor(gltf, blob, prim.indices).astype(np.int64).reshape(-1, 3)
+        pname = (prim.extras or {}).get("name")
+        if pname is None and prim.material is not None:
+            pname = gltf.materials[prim.material].name
+        parts.append((pname if pname is not None else f"part{k}", F))
+    V = _accessor(gltf, blob, first.POSITION).astype(np.float32)
+    normals = None if first.NORMAL is None else _accessor(gltf, blob, first.NORMAL).astype(np.float32)
+    joints = _accessor(gltf, blob, first.JOINTS_0).astype(np.int64)
+    weights = _accessor(gltf, blob, first.WEIGHTS_0).astype(np.float32)
+
+    # --- skeleton
+    joint_nodes = list(skin.joints)
+    b = len(joint_nodes)
+    node_to_joint = {nd: j for j, nd in enumerate(joint_nodes)}
+    node_parent = {c: p for p, nd in enumerate(gltf.nodes) for c in (nd.children or [])}
+    local = np.stack([_node_local(gltf.nodes[nd]) for nd in joint_nodes])
+    glob = {}
+
+    def global_of(nd: int) -> np.ndarray:
+        if nd not in glob:
+            p = node_parent.get(nd)
+            L = _node_local(gltf.nodes[nd])
+            glob[nd] = L if p is None else global_of(p) @ L
+        return glob[nd]
+
+    G = np.stack([global_of(nd) for nd in joint_nodes])
+    parents = np.full(b, -1, dtype=np.int64)
+    for j, nd in enumerate(joint_nodes):
+        p = node_parent.get(nd)
+        while p is not None and p not in node_to_joint:  # skip non-joint ancestors
+            p = node_parent.get(p)
+        if p is not None:
+            parents[j] = node_to_joint[p]
+    if skin.inverseBindMatrices is not None:
+        ibm = _accessor(gltf, blob, skin.inverseBindMatrices).astype(np.float64).reshape(b, 4, 4)
+        ibm = ibm.transpose(0, 2, 1)  # column-major storage
+    else:
+        ibm = np.tile(np.eye(4), (b, 1, 1))
+
+    # --- animations
+    clips: dict[str, dict] = {}
+    for a, anim in enumerate(gltf.animations):
+        cname = anim.name if anim.name is not None else f"animation{a}"
+        times = None
+        tracks: dict[str, dict[int, np.ndarray]] = {"rotation": {}, "translation": {}, "scale": {}}
+        for ch in anim.channels:
+            smp = anim.samplers[ch.sampler]
+            t = _accessor(gltf, blob, smp.input).astype(np.float64)
+            if times is None:
+                times = t
+            elif t.shape != times.shape or not np.array_equal(t, times):
+                raise FacebonesError(f"animation {cname!r}: channels use different key times")
+            if ch.target.node not in node_to_joint or ch.target.path not in tracks:
+                continue
+            tracks[ch.target.path][node_to_joint[ch.target.node]] = _accessor(gltf, blob, smp.output).astype(
+                np.float64
+            )
+        animated = sorted(set().union(*(d.keys() for d in tracks.values())))
+        if times is None or not animated:
+            continue
+        clip = {"times": times, "joints": np.asarray(animated, dtype=np.int64)}
+        for path, out_key in (
+            ("rotation", "rotations"),
+            ("translation", "translations"),
+            ("scale", "scales"),
+        ):
+            if not tracks[path]:
+                clip[out_key] = None
+                continue
+            cols = []
+            for j in animated:
+                if j in tracks[path]:
+                    cols.append(tracks[path][j])
+                else:  # joint animated on another path: hold this one at rest
+                    rest = {"rotation": _IDENTITY_Q, "translation": local[j, :3, 3], "scale": np.ones(3)}[
+                        path
+                    ]
+                    cols.append(np.broadcast_to(rest, (len(times), rest.shape[0])))
+            clip[out_key] = np.stack(cols, axis=1)
+        clips[cname] = clip
+
+    scene = raw.get("scenes", [{}])[raw.get("scene", 0)] if raw.get("scenes") else {}
+    extras = scene.get("extras") or raw.get("asset", {}).get("extras") or {}
+    return {
+        "V": V,
+        "normals": normals,
+        "parts": parts,
+        "joint_names": [gltf.nodes[nd].name for nd in joint_nodes],
+        "joint_parents": parents,
+        "joint_positions": G[:, :3, 3].copy(),
+        "rest_local_translations": local[:, :3, 3].copy(),
+        "joints": joints,
+        "weights": weights,
+        "inverse_bind_matrices": ibm,
+        "clips": clips,
+        "extras": extras,
+        "generator": gltf.asset.generator,
+    }

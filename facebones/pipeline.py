@@ -1,0 +1,424 @@
+"""The whole method, stage by stage: ``rig(V, parts) -> Rig``. No file I/O here.
+
+Stages (one module each): frame → topology (parts) → grouping → placement → skeleton →
+weights. Every stage is timed; ``progress`` (optional) is called with the stage name.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import topology as tp
+from .constants import (
+    DEFAULT_DENSITY,
+    DEFAULT_SEED,
+    DENSITIES,
+    DEPTH_GROUPS,
+    KMEANS_RUNS,
+    MAX_INFLUENCES,
+    MIDDLE_GROUPS,
+    WELD_TOL,
+)
+from .errors import FacebonesError
+from .frame import Frame, detect_frame
+from .grouping import DepthGrouping
+from .placement import FaceKMeans
+from .skeleton import Skeleton, build_skeleton
+from .weights import diffusion_weights, fill_unreached, top_influences
+
+DIFFUSION_SPREAD = 0.6  # falloff length of a facial bone's weights, share of the bone spacing
+MOUTH_FROM_NOSE = 0.4  # without mouth parts, the mouth line sits this share from nose tip to chin
+STAGES = ("frame", "parts", "grouping", "placement", "skeleton", "weights")
+
+
+@dataclass
+class Rig:
+    """A face rig as plain arrays (input coordinates unless said otherwise).
+
+    Attributes
+    ----------
+    V : (n, 3) float
+        The input vertices, unchanged.
+    parts : list of (str, (m_i, 3) int)
+        The input's parts, unchanged.
+    frame : Frame
+    skeleton : Skeleton
+        Joints in the head frame.
+    joint_positions : (b, 3) float
+        Global rest positions of the joints in input coordinates.
+    joints, weights : (n, 4) int, (n, 4) float
+        Skinning influences per input vertex.
+    depth_group : (n,) int
+        0 back, 1 middle, 2 face mask, −1 not grouped (inner parts, body).
+    middle_group : (n,) int
+        0 lower (neck), 1 upper, −1 elsewhere.
+    facial_group : (n,) int
+        k-means group of face-mask vertices, −1 elsewhere.
+    kmeans : FaceKMeans
+    grouping : DepthGrouping
+        The depth grouping with its full merge history.
+    landmarks : dict
+        Head-frame points and heights the rig was built from.
+    timings : dict
+        Seconds per stage.
+    """
+
+    V: np.ndarray
+    parts: list
+    frame: Frame
+    skeleton: Skeleton
+    joint_positions: np.ndarray
+    joints: np.ndarray
+    weights: np.ndarray
+    depth_group: np.ndarray
+    middle_group: np.ndarray
+    facial_group: np.ndarray
+    kmeans: FaceKMeans
+    grouping: DepthGrouping
+    landmarks: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def joint_names(self) -> list:
+        return list(self.skeleton.names)
+
+    @property
+    def joint_parents(self) -> np.ndarray:
+        return self.skeleton.parents
+
+    def report(self) -> dict:
+        """A JSON-serialisable summary."""
+        sk = self.skeleton
+        return {
+            "vertices": int(len(self.V)),
+            "faces": int(sum(len(f) for _, f in self.parts)),
+            "parts": [name for name, _ in self.parts],
+            "kind": self.frame.kind,
+            "frame": {
+                "x_width": np.round(self.frame.R[0], 5).tolist(),
+                "y_up": np.round(self.frame.R[1], 5).tolist(),
+                "z_forward": np.round(self.frame.R[2], 5).tolist(),
+                "size": round(float(self.frame.size), 6),
+                **{k: v for k, v in self.frame.info.items() if k not in ("up", "forward")},
+            },
+            "groups": {
+                "depth_sizes": {
+                    name: int((self.depth_group == g).sum()) for g, name in enumerate(("back", "middle", "face"))
+                },
+                "middle_sizes": {"lower": int((self.middle_group == 0).sum()),
+                                 "upper": int((self.middle_group == 1).sum())},
+                "depth_merge_heights_last": [round(float(h), 6) for h in self.grouping.heights_[-10:]],
+            },
+            "bones": {
+                "total": len(sk.names),
+                "facial": int(sk.facial.sum()),
+                "names": list(sk.names),
+                "parents": [sk.names[p] if p >= 0 else None for p in sk.parents],
+                "positions": np.round(self.joint_positions, 6).tolist(),
+            },
+            "kmeans": {
+                "squared_error": float(self.kmeans.inertia_),
+                "run_squared_errors": [float(e) for e in self.kmeans.run_inertias_],
+                "iterations": int(self.kmeans.n_iter_),
+            },
+            "weights": {
+                "max_influences": int(self.joints.shape[1]),
+                "mean_influences": float((self.weights > 0).sum(1).mean()),
+            },
+            "landmarks": {k: (np.round(v, 6).tolist() if isinstance(v, np.ndarray) else v)
+                          for k, v in self.landmarks.items()},
+            "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
+        }
+
+
+def resolve_bones(n_bones: int | None, density: str | None) -> int:
+    """Number of facial bones from ``--bones`` or ``--density``."""
+    if n_bones is not None:
+        if isinstance(n_bones, bool) or not isinstance(n_bones, (int, np.integer)) or n_bones < 1:
+            raise FacebonesError(f"bones must be a positive integer, got {n_bones!r}")
+        return int(n_bones)
+    d = DEFAULT_DENSITY if density is None else density
+    if d not in DENSITIES:
+        raise FacebonesError(f"density must be one of {', '.join(DENSITIES)}, got {density!r}")
+    return DENSITIES[d]
+
+
+def validate_mesh(V: np.ndarray, parts: list, where: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Check the input once at the boundary; returns (V float64, all faces)."""
+    V = np.asarray(V)
+    if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
+        raise FacebonesError(f"{where}: no vertices found (expected an (n, 3) array of positions, got "
+                             f"shape {V.shape}); check the file")
+    V = V.astype(np.float64)
+    bad = ~np.isfinite(V).all(1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise FacebonesError(f"{where}: vertex {i} has a NaN or infinite coordinate ({bad.sum()} such "
+                             "vertices); fix or remove them")
+    F = np.concatenate([np.asarray(f, np.int64).reshape(-1, 3) for _, f in parts]) if parts else \
+        np.zeros((0, 3), np.int64)
+    if len(F) == 0:
+        raise FacebonesError(f"{where}: the mesh has no faces (a point cloud cannot be skinned); "
+                             "export it with its faces")
+    if F.min() < 0 or F.max() >= len(V):
+        raise FacebonesError(f"{where}: a face refers to vertex {int(F.max())}, but there are {len(V)} vertices")
+    C = V - V.mean(0)
+    sv = np.linalg.svd(C[:: max(1, len(C) // 20000)], compute_uv=False)
+    if sv[0] <= 0 or sv[1] <= 1e-9 * sv[0]:
+        raise FacebonesError(f"{where}: all vertices lie on a line or a point; this is not a head")
+    return V, F
+
+
+def _split_height(y: np.ndarray, labels: np.ndarray) -> float:
+    """Height between the lower (label 0) and upper (label 1) groups."""
+    return 0.5 * (float(y[labels == 0].max()) + float(y[labels == 1].min()))
+
+
+def _bust_cut(P: np.ndarray) -> float | None:
+    """Height of the neck's narrowest level between the shoulders and the head."""
+    y = P[:, 1]
+    edges = np.linspace(y.min(), y.max(), 25)
+    w = np.array([np.ptp(P[(y >= a) & (y < b), 0]) if ((y >= a) & (y < b)).sum() > 3 else 0.0
+                  for a, b in zip(edges[:-1], edges[1:], strict=True)])
+    lo = int(np.argmax(w[:10]))
+    hi = 12 + int(np.argmax(w[12:]))
+    if hi <= lo + 1:
+        return None
+    k = lo + 1 + int(np.argmin(w[lo + 1:hi]))
+    return float(edges[k])
+
+
+def _seed_patch(labels_face: np.ndarray, face_idx: np.ndarray, centre: np.ndarray, U: np.ndarray,
+                Fw: np.ndarray, j: int) -> np.ndarray:
+    """Vertices of k-means group j that are surface-connected to the one nearest its centroid."""
+    members = face_idx[labels_face == j]
+    if len(members) <= 1:
+        return members
+    inside = np.zeros(len(U), bool)
+    inside[members] = True
+    sub = Fw[inside[Fw].all(1)]
+    if len(sub) == 0:
+        return members[[int(np.argmin(((U[members] - centre) ** 2).sum(1)))]]
+    comp = tp.components(len(U), sub)
+    nearest = members[int(np.argmin(((U[members] - centre) ** 2).sum(1)))]
+    return members[comp[members] == comp[nearest]]
+
+
+def rig(
+    V: np.ndarray,
+    parts: list,
+    *,
+    n_bones: int | None = None,
+    density: str | None = DEFAULT_DENSITY,
+    seed: int = DEFAULT_SEED,
+    up: str | None = None,
+    forward: str | None = None,
+    n_init: int = KMEANS_RUNS,
+    progress=None,
+    where: str = "mesh",
+) -> Rig:
+    """Rig a head: Lin & Cheng's bone placement with surface-diffusion skinning.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (any units and orientation).
+    parts : list of (str, (m_i, 3) int)
+        Named triangle sets indexing V.
+    n_bones : int, optional
+        Number of facial bones; overrides ``density``.
+    density : {"sparse", "dense"}
+    seed : int
+        k-means seed (deterministic for a given seed).
+    up, forward : str, optional
+        Axis overrides such as ``"y"``, ``"-z"``.
+    n_init : int
+        k-means runs.
+    progress : callable(str), optional
+        Called before each stage.
+    where : str
+        Name of the input, for messages.
+
+    Returns
+    -------
+    Rig
+    """
+    k = resolve_bones(n_bones, density)
+    V, F = validate_mesh(V, parts, where)
+    timings: dict = {}
+    clock = [time.perf_counter()]
+
+    def stage(name):
+        now = time.perf_counter()
+        if timings or name != STAGES[0]:
+            timings[stage.current] = now - clock[0]
+        clock[0] = now
+        stage.current = name
+        if progress is not None:
+            progress(name)
+
+    stage.current = STAGES[0]
+    stage("frame")
+    frame = detect_frame(V, F, up=up, forward=forward, seed=seed)
+    P = frame.to_frame(V)
+
+    stage("parts")
+    pa = tp.classify_parts(P, F, frame.size, WELD_TOL * frame.size)
+    U, Fw, role = pa.U, pa.Fw, pa.role
+    skin = np.flatnonzero(role == tp.SKIN)
+    if len(skin) == 0:
+        raise FacebonesError(f"{where}: no surface large enough to be a face was found")
+    S = U[skin]
+    width = float(np.ptp(S[:, 0]))
+
+    stage("grouping")
+    body = np.zeros(len(U), bool)
+    if frame.kind == "bust":
+        cut = _bust_cut(S)
+        if cut is not None:
+            body[skin[S[:, 1] < cut]] = True
+    head_idx = skin[~body[skin]]
+    H = U[head_idx]
+    n_depth = min(DEPTH_GROUPS, len(np.unique(H[:, 2])))
+    grouping = DepthGrouping(n_clusters=n_depth).fit(H[:, 2])
+    dl = grouping.labels_  # 0 back … 2 face (ordered by mean depth)
+    depth_w = np.full(len(U), -1, np.int64)
+    depth_w[head_idx] = dl + (DEPTH_GROUPS - n_depth)
+    mid_w = np.full(len(U), -1, np.int64)
+    y_top, y_bot = float(H[:, 1].max()), float(H[:, 1].min())
+    if frame.kind == "mask":
+        face_idx = head_idx
+        depth_w[head_idx] = 2
+        zc = float(H[:, 2].min()) - 0.25 * float(np.ptp(H[:, 2]))
+        head_p = np.array([0.0, float(H[:, 1].mean()), zc])
+        neck_p = head_p - np.array([0.0, 0.35 * (y_top - y_bot), 0.0])
+        y_split = y_bot
+    else:
+        mid = head_idx[depth_w[head_idx] == 1]
+        if len(np.unique(U[mid, 1])) < MIDDLE_GROUPS:
+            mid = head_idx
+        mg = DepthGrouping(n_clusters=MIDDLE_GROUPS).fit(U[mid, 1]).labels_
+        mid_w[mid] = mg
+        y_split = _split_height(U[mid, 1], mg)
+        up_mean = U[mid[mg == 1]].mean(0)
+        lo_mean = U[mid[mg == 0]].mean(0)
+        head_p = np.array([0.0, y_split, up_mean[2]])
+        neck_p = lo_mean + (lo_mean - head_p)
+        neck_p[0] = 0.0
+        front = head_idx[depth_w[head_idx] == 2]
+        face_idx = front[U[front, 1] >= y_split]  # neck vertices excluded from the face mask
+        if len(face_idx) < k:
+            face_idx = front
+    if len(np.unique(U[face_idx], axis=0)) < k:
+        raise FacebonesError(
+            f"{where}: the face mask has {len(np.unique(U[face_idx], axis=0))} distinct vertices, fewer than "
+            f"the {k} facial bones asked for; use --bones with a smaller number"
+        )
+
+    stage("placement")
+    Xf = U[face_idx]
+    km = FaceKMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(Xf)
+    C = km.cluster_centers_
+
+    stage("skeleton")
+    mid_strip = face_idx[np.abs(U[face_idx, 0]) < 0.06 * width]
+    if len(mid_strip) == 0:
+        mid_strip = face_idx
+    nose = U[mid_strip[int(np.argmax(U[mid_strip, 2]))]]
+    y_chin = float(U[face_idx, 1].min())
+    mouth_parts = np.flatnonzero(role == tp.MOUTH)
+    mouth_upper = np.zeros(len(U), bool)
+    if len(mouth_parts) >= 2 and len(np.unique(U[mouth_parts, 1])) >= 2:
+        ml = DepthGrouping(n_clusters=2).fit(U[mouth_parts, 1]).labels_
+        y_mouth = _split_height(U[mouth_parts, 1], ml)
+        mouth_upper[mouth_parts[ml == 1]] = True
+    else:
+        y_mouth = float(nose[1] - MOUTH_FROM_NOSE * (nose[1] - y_chin))
+    eyes = dict(pa.eye_centres)
+    y_eye = float(np.mean([e[1] for e in eyes.values()])) if eyes else float(nose[1] + 0.15 * (y_top - y_chin))
+    if frame.kind == "mask":
+        jaw_z = float(head_p[2])
+    else:
+        jaw_z = float(U[mid_w >= 0, 2].mean())
+    jaw_p = np.array([0.0, float(nose[1] + 0.1 * (y_eye - nose[1])), jaw_z])
+    under_jaw = (C[:, 1] < y_mouth) & (C[:, 2] > jaw_z)
+    root_p = None
+    if body.any():
+        root_p = U[body].mean(0)
+        root_p[0] = 0.0
+    sk, fidx = build_skeleton(neck_p, head_p, jaw_p, eyes, C, under_jaw, width, root=root_p)
+
+    stage("weights")
+    b = len(sk.names)
+    seeds = [np.zeros(0, np.int64) for _ in range(b)]
+    if root_p is not None:
+        seeds[sk.index("root")] = np.flatnonzero(body)
+    neck_seed = np.flatnonzero(mid_w == 0)
+    if frame.kind != "mask":
+        front = head_idx[depth_w[head_idx] == 2]
+        neck_seed = np.union1d(neck_seed, front[U[front, 1] < y_split])
+    seeds[sk.index("neck")] = neck_seed
+    seeds[sk.index("head")] = np.union1d(np.flatnonzero(depth_w == 0), np.flatnonzero(mid_w == 1))
+    for j in range(k):
+        seeds[fidx[j]] = _seed_patch(km.labels_, face_idx, C[j], U, Fw, j)
+    spacing = _bone_spacing(C)
+    skin_mask = role == tp.SKIN
+    Fs = Fw[skin_mask[Fw].all(1)]
+    W = diffusion_weights(U, Fs, seeds, (DIFFUSION_SPREAD * spacing) ** 2)
+    reached = skin_mask & (W.sum(1) > 0)
+    other = ~(skin_mask | (role == tp.EYE_L) | (role == tp.EYE_R) | (role == tp.MOUTH))
+    W = fill_unreached(U, W, reached | ~(other | skin_mask))
+    for rl, side in ((tp.EYE_L, "L"), (tp.EYE_R, "R")):
+        m = role == rl
+        if m.any():
+            W[m] = 0.0
+            W[m, sk.index(f"eye_{side}")] = 1.0
+    if len(mouth_parts):
+        W[mouth_parts] = 0.0
+        W[mouth_parts, sk.index("head")] = mouth_upper[mouth_parts]
+        W[mouth_parts, sk.index("jaw")] = ~mouth_upper[mouth_parts]
+    empty = W.sum(1) <= 0
+    if empty.any():
+        W[empty, sk.index("head")] = 1.0
+    jw, ww = top_influences(W, MAX_INFLUENCES)
+    joints, weights = jw[pa.rep], ww[pa.rep]
+
+    face_group = np.full(len(U), -1, np.int64)
+    face_group[face_idx] = km.labels_
+    timings[stage.current] = time.perf_counter() - clock[0]
+    landmarks = {
+        "nose_tip": frame.from_frame(nose[None])[0],
+        "mouth_height": y_mouth,
+        "split_height": y_split,
+        "jaw_hinge": frame.from_frame(jaw_p[None])[0],
+        "eyes_found": sorted(eyes),
+        "mouth_parts_vertices": int(np.isin(pa.rep, mouth_parts).sum()),
+    }
+    return Rig(
+        V=V,
+        parts=parts,
+        frame=frame,
+        skeleton=sk,
+        joint_positions=frame.from_frame(sk.positions),
+        joints=joints,
+        weights=weights,
+        depth_group=depth_w[pa.rep],
+        middle_group=mid_w[pa.rep],
+        facial_group=face_group[pa.rep],
+        kmeans=km,
+        grouping=grouping,
+        landmarks=landmarks,
+        timings=timings,
+    )
+
+
+def _bone_spacing(C: np.ndarray) -> float:
+    """Median distance from each facial bone to its nearest neighbour."""
+    if len(C) < 2:
+        return float(np.ptp(C, axis=0).max()) or 1.0
+    D = np.linalg.norm(C[:, None] - C[None], axis=2)
+    np.fill_diagonal(D, np.inf)
+    return float(np.median(D.min(1)))

@@ -1,0 +1,172 @@
+"""Stage 3: multi-density facial bones by k-means on the face mask (Lin & Cheng, Sec. 3.2).
+
+Each face-mask vertex v joins the group with the nearest centroid; centroids move to the
+group means; this repeats until no vertex changes group. The objective is the squared
+error
+
+    E = Σ_i Σ_{v ∈ C_i} ‖v − μ_i‖²,
+
+whose minimiser for a fixed partition is the mean (∂E/∂μ_p = −2 Σ_{v∈C_p} (v − μ_p) = 0).
+"The initial centroids are chosen from dense regions so that they are well separated":
+each run seeds with a density-weighted farthest-point draw (a vertex's density is
+1 / r₈³, r₈ the distance to its 8th nearest neighbour; the next seed is drawn ∝ density × squared distance to
+the seeds so far, k-means++ with a density prior). Several runs; the lowest E is kept.
+
+Notes (ICT face mask, 11k vertices, k = 20, 8 runs): scikit-learn's
+``KMeans(init=array, n_init=1, algorithm="lloyd", tol=0)`` took 6.7 s for the 8 runs here
+(per-fit thread-pool overhead dominates); NumPy Lloyd iterations with a BLAS distance
+product 4.2 s (a skinny (n,3)@(3,k) product is slow here), with explicit differences 1.3 s;
+scipy's C nearest-centroid ``vq`` for the assignment step is used now. All give the same
+centroids and labels as scikit-learn from the same seeds (a test checks it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.cluster.vq import vq
+from scipy.spatial import cKDTree
+
+from .constants import DEFAULT_SEED, KMEANS_MAX_ITER, KMEANS_RUNS
+from .errors import FacebonesError
+
+DENSITY_NEIGHBOURS = 8  # density ∝ 1 / r_8^d, r_8 = distance to the 8th nearest neighbour
+
+
+def lloyd(X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER) -> tuple[np.ndarray, np.ndarray, int]:
+    """Lloyd's iterations from ``init`` until no vertex changes group.
+
+    Parameters
+    ----------
+    X : (n, d) float
+    init : (k, d) float
+    max_iter : int
+
+    Returns
+    -------
+    centres : (k, d) float
+    labels : (n,) int
+    n_iter : int
+    """
+    C = np.array(init, dtype=float)
+    k = len(C)
+    labels = None
+    it = 0
+    for it in range(1, max_iter + 1):
+        new, dist = vq(X, C, check_finite=False)
+        if labels is not None and np.array_equal(new, labels):
+            break
+        labels = new
+        counts = np.bincount(labels, minlength=k)
+        sums = np.stack([np.bincount(labels, weights=X[:, j], minlength=k) for j in range(X.shape[1])], 1)
+        empty = counts == 0
+        C[~empty] = sums[~empty] / counts[~empty, None]
+        if empty.any():  # re-seed an empty group at the vertex farthest from its centroid
+            far = np.argsort(-dist)[: int(empty.sum())]
+            C[empty] = X[far]
+    return C, labels, it
+
+
+def dense_seeds(X: np.ndarray, k: int, rng: np.random.Generator, density: np.ndarray) -> np.ndarray:
+    """Initial centroids from dense, well-separated regions.
+
+    Parameters
+    ----------
+    X : (n, d) float
+    k : int
+    rng : numpy Generator
+    density : (n,) float
+        Non-negative density of each point.
+
+    Returns
+    -------
+    (k, d) float
+    """
+    p = density / density.sum()
+    first = rng.choice(len(X), p=p)
+    idx = [first]
+    d2 = ((X - X[first]) ** 2).sum(1)
+    for _ in range(1, k):
+        score = density * d2
+        s = score.sum()
+        nxt = rng.choice(len(X), p=score / s) if s > 0 else rng.integers(len(X))
+        idx.append(nxt)
+        d2 = np.minimum(d2, ((X - X[nxt]) ** 2).sum(1))
+    return X[np.asarray(idx)].copy()
+
+
+class FaceKMeans:
+    """k-means with dense, well-separated seeds, best of several runs (scikit-learn conventions).
+
+    Parameters
+    ----------
+    n_clusters : int
+        Number of facial bones.
+    n_init : int
+        Number of runs; the one with the lowest squared error E is kept.
+    max_iter : int
+    random_state : int
+        Seed; the result is deterministic for a given seed.
+
+    Attributes
+    ----------
+    cluster_centers_ : (k, 3) float
+    labels_ : (n,) int
+    inertia_ : float
+        E of the kept run.
+    run_inertias_ : (n_init,) float
+        E of every run.
+    n_iter_ : int
+    init_ : (k, 3) float
+        Initial centroids of the kept run (``lloyd(X, init_)`` reproduces it; so does scikit-learn's
+        ``KMeans(init=init_, n_init=1, algorithm="lloyd", tol=0)``).
+    """
+
+    def __init__(self, n_clusters: int = 20, n_init: int = KMEANS_RUNS, max_iter: int = KMEANS_MAX_ITER,
+                 random_state: int = DEFAULT_SEED):
+        self.n_clusters = n_clusters
+        self.n_init = n_init
+        self.max_iter = max_iter
+        self.random_state = random_state
+
+    def fit(self, X: np.ndarray) -> FaceKMeans:
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or not np.isfinite(X).all():
+            raise FacebonesError(f"X must be a finite (n, d) array, got shape {X.shape}")
+        k = self.n_clusters
+        if not isinstance(k, (int, np.integer)) or k < 1:
+            raise FacebonesError(f"n_clusters must be a positive int, got {k!r}")
+        n_distinct = len(np.unique(X, axis=0))
+        if k > n_distinct:
+            raise FacebonesError(
+                f"n_clusters must be at most the number of distinct face vertices ({n_distinct}), got {k}; "
+                "ask for fewer bones"
+            )
+        if not isinstance(self.n_init, (int, np.integer)) or self.n_init < 1:
+            raise FacebonesError(f"n_init must be a positive int, got {self.n_init!r}")
+        rng = np.random.default_rng(self.random_state)
+        ext = float(np.ptp(X, axis=0).max()) or 1.0
+        dist, _ = cKDTree(X).query(X, k=min(DENSITY_NEIGHBOURS + 1, len(X)))
+        density = 1.0 / (dist[:, -1] + 1e-12 * ext) ** X.shape[1]
+        best = None
+        inertias = []
+        for _ in range(self.n_init):
+            init = dense_seeds(X, k, rng, density)
+            C, labels, n_iter = lloyd(X, init, self.max_iter)
+            E = float(((X - C[labels]) ** 2).sum())
+            inertias.append(E)
+            if best is None or E < best[0]:
+                best = (E, C, labels, n_iter, init)
+        E, C, labels, n_iter, init = best
+        self.cluster_centers_ = C
+        self.labels_ = labels.astype(np.int64)
+        self.inertia_ = E
+        self.run_inertias_ = np.asarray(inertias)
+        self.n_iter_ = int(n_iter)
+        self.init_ = init
+        return self
+
+
+def place_facial_bones(X: np.ndarray, n_bones: int, seed: int = DEFAULT_SEED,
+                       n_init: int = KMEANS_RUNS) -> FaceKMeans:
+    """One-shot wrapper: fit :class:`FaceKMeans` on face-mask positions X (n, 3)."""
+    return FaceKMeans(n_clusters=n_bones, n_init=n_init, random_state=seed).fit(X)

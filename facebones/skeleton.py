@@ -1,0 +1,109 @@
+"""Stage 4: joints, names and hierarchy.
+
+Hierarchy (paper Sec. 3.1/3.2: "We connect the facial bones to the head bone for children"):
+
+    [root] → neck → head → { jaw → lower facial bones, eye_L, eye_R, upper facial bones }
+
+``root`` exists for busts (the shoulders). Facial bones below the mouth line hang under the
+jaw so that opening the jaw carries the chin and lower lip; all facial bones are descendants
+of the head bone, so they all follow it. Names carry a side: ``_L`` (x > 0, the head's
+left), ``_R`` (x < 0) or ``_M`` (on the mid-plane), as engines' mirroring tools expect.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constants import SIDE_TOL
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """Joints in the head frame.
+
+    Attributes
+    ----------
+    names : list of str (b,)
+    parents : (b,) int, −1 for the root; parents precede children
+    positions : (b, 3) float, global rest positions (head frame)
+    facial : (b,) bool, True for the k-means facial bones
+    """
+
+    names: list
+    parents: np.ndarray
+    positions: np.ndarray
+    facial: np.ndarray
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+
+def side_of(x: float, width: float) -> str:
+    """``L``, ``R`` or ``M`` from the signed x coordinate in the head frame."""
+    if abs(x) <= SIDE_TOL * width:
+        return "M"
+    return "L" if x > 0 else "R"
+
+
+def build_skeleton(
+    neck: np.ndarray,
+    head: np.ndarray,
+    jaw: np.ndarray,
+    eyes: dict,
+    facial: np.ndarray,
+    under_jaw: np.ndarray,
+    width: float,
+    root: np.ndarray | None = None,
+) -> tuple[Skeleton, np.ndarray]:
+    """Assemble the skeleton.
+
+    Parameters
+    ----------
+    neck, head, jaw : (3,) float
+        Joint positions (head frame).
+    eyes : dict
+        ``{"L": (3,), "R": (3,)}`` eye centres (either may be missing).
+    facial : (k, 3) float
+        Facial bone positions (k-means centroids).
+    under_jaw : (k,) bool
+        Which facial bones hang under the jaw.
+    width : float
+        Head width, for the mid-plane tolerance.
+    root : (3,) float, optional
+        Root joint (busts).
+
+    Returns
+    -------
+    skeleton : Skeleton
+    facial_order : (k,) int
+        Skeleton index of each facial bone, in the order of ``facial``.
+    """
+    names, parents, pos, is_facial = [], [], [], []
+
+    def add(name, parent, p, fac=False):
+        names.append(name)
+        parents.append(parent)
+        pos.append(np.asarray(p, float))
+        is_facial.append(fac)
+        return len(names) - 1
+
+    r = add("root", -1, root) if root is not None else -1
+    i_neck = add("neck", r, neck)
+    i_head = add("head", i_neck, head)
+    i_jaw = add("jaw", i_head, jaw)
+    for side in ("L", "R"):
+        if side in eyes:
+            add(f"eye_{side}", i_head, eyes[side])
+    # stable names: top to bottom, then right to left
+    order = np.lexsort((facial[:, 0], -facial[:, 1]))
+    facial_index = np.zeros(len(facial), np.int64)
+    counts: dict = {}
+    for rank, i in enumerate(order):
+        s = side_of(facial[i, 0], width)
+        counts[s] = counts.get(s, 0) + 1
+        facial_index[i] = add(f"face_{rank:02d}_{s}", i_jaw if under_jaw[i] else i_head, facial[i], True)
+    sk = Skeleton(names=names, parents=np.asarray(parents, np.int64), positions=np.asarray(pos),
+                  facial=np.asarray(is_facial, bool))
+    return sk, facial_index

@@ -1,0 +1,204 @@
+"""Surface bookkeeping shared by the stages: welding for computation, components, part roles.
+
+The input's vertices are never reordered or merged in the output. For computations that
+must see one surface (diffusion of weights across a UV seam, connected parts) coincident
+positions are welded here, and the mapping ``rep`` (input vertex → welded vertex) is
+returned so every result can be carried back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+EYE_RADIUS = (0.012, 0.12)  # eyeball radius as a share of the head size (bbox diagonal)
+EYE_FIT_RMS = 0.06  # sphere-fit RMS residual over radius below which a part is a ball
+SKIN_AREA_SHARE = 0.08  # a component with at least this share of the largest one's area is skin
+
+
+def weld(V: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge positions closer than ``tol`` (grid rounding) for computation only.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    tol : float
+
+    Returns
+    -------
+    rep : (n,) int
+        Welded index of every input vertex.
+    U : (u, 3) float
+        One position per welded vertex (the first input vertex's).
+    """
+    key = np.round(np.asarray(V) / max(tol, 1e-300)).astype(np.int64)
+    _, first, rep = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    rep = rep.ravel()
+    return rep, np.asarray(V)[first]
+
+
+def welded_faces(F: np.ndarray, rep: np.ndarray) -> np.ndarray:
+    """Faces on welded vertices, without faces that collapsed to an edge or a point."""
+    Fw = rep[F]
+    ok = (Fw[:, 0] != Fw[:, 1]) & (Fw[:, 1] != Fw[:, 2]) & (Fw[:, 2] != Fw[:, 0])
+    return Fw[ok]
+
+
+def components(n: int, F: np.ndarray) -> np.ndarray:
+    """Connected-component label (n,) of each vertex through the faces (isolated vertices alone)."""
+    if len(F) == 0:
+        return np.arange(n)
+    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
+    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+    A = sp.coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(n, n))
+    return connected_components(A, directed=False)[1]
+
+
+def vertex_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Barycentric vertex areas (n,)."""
+    tri = V[F]
+    A = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    out = np.zeros(len(V))
+    for k in range(3):
+        np.add.at(out, F[:, k], A / 3.0)
+    return out
+
+
+def fit_sphere(P: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Least-squares sphere |p − c|² = r² (algebraic fit).
+
+    Returns
+    -------
+    c : (3,) centre, r : radius, rms : RMS of |p − c| − r.
+    """
+    A = np.c_[2 * P, np.ones(len(P))]
+    b = (P**2).sum(1)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    c = sol[:3]
+    r2 = sol[3] + c @ c
+    r = float(np.sqrt(max(r2, 0.0)))
+    rms = float(np.sqrt(np.mean((np.linalg.norm(P - c, axis=1) - r) ** 2)))
+    return c, r, rms
+
+
+@dataclass(frozen=True)
+class Parts:
+    """Roles of the welded components of a head.
+
+    Attributes
+    ----------
+    rep : (n,) int
+        Input vertex → welded vertex.
+    U : (u, 3) float
+        Welded positions in the head frame.
+    Fw : (m, 3) int
+        Welded faces.
+    comp : (u,) int
+        Component of each welded vertex.
+    role : (u,) int
+        ``SKIN``, ``EYE_L``, ``EYE_R``, ``MOUTH`` (teeth, gums, tongue) or ``OTHER`` (follows the skin).
+    eye_centres : dict
+        ``{"L": (3,), "R": (3,)}`` sphere centres (frame coordinates) of the eyeballs found.
+    """
+
+    rep: np.ndarray
+    U: np.ndarray
+    Fw: np.ndarray
+    comp: np.ndarray
+    role: np.ndarray
+    eye_centres: dict
+
+
+SKIN, EYE_L, EYE_R, MOUTH, OTHER = 0, 1, 2, 3, 4
+
+
+def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Parts:
+    """Weld, split into components and give each a role.
+
+    Parameters
+    ----------
+    P : (n, 3) float
+        Positions in the head frame (x left, y up, z forward).
+    F : (m, 3) int
+    size : float
+        Head size (bbox diagonal).
+    tol : float
+        Weld tolerance (absolute).
+    """
+    rep, U = weld(P, tol)
+    Fw = welded_faces(F, rep)
+    comp = components(len(U), Fw)
+    ncomp = int(comp.max()) + 1 if len(comp) else 0
+    area = vertex_areas(U, Fw)
+    comp_area = np.bincount(comp, weights=area, minlength=ncomp)
+    comp_n = np.bincount(comp, minlength=ncomp)
+    role = np.full(len(U), OTHER, np.int64)
+    big = int(np.argmax(comp_area)) if ncomp else 0
+    skin = comp_area >= SKIN_AREA_SHARE * comp_area[big]
+    centre = 0.5 * (U.min(0) + U.max(0))
+    # eyeballs: near-spheres of eye size in the upper front half, on either side
+    balls = []
+    for c in range(ncomp):
+        if c == big or comp_n[c] < 12:
+            continue
+        pts = U[comp == c]
+        cc, r, rms = fit_sphere(pts)
+        if (
+            EYE_RADIUS[0] * size <= r <= EYE_RADIUS[1] * size
+            and rms <= EYE_FIT_RMS * r
+            and abs(cc[0] - centre[0]) > 0.5 * r
+            and cc[2] > centre[2]
+            and np.linalg.norm(pts.mean(0) - cc) < 1.2 * r
+        ):
+            balls.append((c, cc, r))
+    eyes: dict = {}
+    for side, sgn, rl in (("L", 1.0, EYE_L), ("R", -1.0, EYE_R)):
+        mine = [(c, cc, r) for c, cc, r in balls if sgn * (cc[0] - centre[0]) > 0]
+        if not mine:
+            continue
+        # the largest ball on this side is the eye; balls centred within its radius belong to it
+        c0, cc0, r0 = max(mine, key=lambda t: t[2])
+        eyes[side] = cc0
+        for c, cc, _ in mine:
+            if np.linalg.norm(cc - cc0) < 0.6 * r0:
+                role[comp == c] = rl
+                skin[c] = False
+    if len(eyes) == 1:  # one eye only (cyclops or a failed fit): treat as a generic part
+        role[(role == EYE_L) | (role == EYE_R)] = OTHER
+        eyes = {}
+    # mouth parts: inner components below the eyes, near the mid-plane, in front of the centre
+    eye_y = min((e[1] for e in eyes.values()), default=centre[1] + 0.1 * size)
+    outer = U[comp == big]
+    for c in range(ncomp):
+        if c == big or (role[comp == c] != OTHER).any():
+            continue
+        m = U[comp == c].mean(0)
+        if (
+            m[1] < eye_y - 0.02 * size
+            and abs(m[0] - centre[0]) < 0.12 * size
+            and m[2] > centre[2]
+            and _inside_skin(m, outer)
+        ):
+            role[comp == c] = MOUTH
+            skin[c] = False
+    for c in np.flatnonzero(skin):
+        role[comp == c] = SKIN
+    return Parts(rep=rep, U=U, Fw=Fw, comp=comp, role=role, eye_centres=eyes)
+
+
+def _inside_skin(p: np.ndarray, S: np.ndarray) -> bool:
+    """Is ``p`` enclosed by the skin? Skin points exist above, below, left, right and in front of it."""
+    if len(S) == 0:
+        return False
+    d = S - p
+    r = np.linalg.norm(d, axis=1) + 1e-30
+    u = d / r[:, None]
+    near = r < 0.5 * np.ptp(S, axis=0).max()
+    u = u[near]
+    if len(u) == 0:
+        return False
+    need = [np.array(v, float) for v in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1))]
+    return all((u @ v > 0.7).any() for v in need)
