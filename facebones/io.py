@@ -232,6 +232,9 @@ class atomic_path:
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is None:
+            mask = os.umask(0)
+            os.umask(mask)
+            os.chmod(self.tmp, 0o666 & ~mask)  # mkstemp makes 0600 files; outputs get the usual mode
             os.replace(self.tmp, self.path)
         else:
             try:

@@ -31,6 +31,10 @@ from .weights import diffusion_weights, fill_unreached, top_influences
 
 DIFFUSION_SPREAD = 0.6  # falloff length of a facial bone's weights, share of the bone spacing
 MOUTH_FROM_NOSE = 0.4  # without mouth parts, the mouth line sits this share from nose tip to chin
+OUTER_RES = 64  # front depth-map resolution for telling outer skin from mouth and eye sockets
+OUTER_TOL = 0.04  # share of the face depth behind the front surface still counted as outer
+PROFILE_BINS = 60  # height bins of the mid-plane profile
+CHIN_DROP = 0.3  # the neck starts where the profile is this share of the head depth behind the nose
 STAGES = ("frame", "parts", "grouping", "placement", "skeleton", "weights")
 
 
@@ -295,7 +299,7 @@ def rig(
         zc = float(H[:, 2].min()) - 0.25 * float(np.ptp(H[:, 2]))
         head_p = np.array([0.0, float(H[:, 1].mean()), zc])
         neck_p = head_p - np.array([0.0, 0.35 * (y_top - y_bot), 0.0])
-        y_split = y_bot
+        y_split = y_neck = y_bot
     else:
         mid = head_idx[depth_w[head_idx] == 1]
         if len(np.unique(U[mid, 1])) < MIDDLE_GROUPS:
@@ -309,7 +313,8 @@ def rig(
         neck_p = lo_mean + (lo_mean - head_p)
         neck_p[0] = 0.0
         front = head_idx[depth_w[head_idx] == 2]
-        face_idx = front[U[front, 1] >= y_split]  # neck vertices excluded from the face mask
+        y_neck = _chin_height(H, float(np.ptp(S[:, 0])))
+        face_idx = front[U[front, 1] >= y_neck]  # neck vertices excluded from the face mask
         if len(face_idx) < k:
             face_idx = front
     if len(np.unique(U[face_idx], axis=0)) < k:
@@ -319,7 +324,9 @@ def rig(
         )
 
     stage("placement")
-    Xf = U[face_idx]
+    outer = _outer(U[face_idx])
+    fit_idx = face_idx[outer] if outer.sum() >= max(k, 0.3 * len(face_idx)) else face_idx
+    Xf = U[fit_idx]
     km = FaceKMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(Xf)
     C = km.cluster_centers_
 
@@ -359,11 +366,12 @@ def rig(
     neck_seed = np.flatnonzero(mid_w == 0)
     if frame.kind != "mask":
         front = head_idx[depth_w[head_idx] == 2]
-        neck_seed = np.union1d(neck_seed, front[U[front, 1] < y_split])
+        neck_seed = np.union1d(neck_seed, front[U[front, 1] < y_neck])
     seeds[sk.index("neck")] = neck_seed
     seeds[sk.index("head")] = np.union1d(np.flatnonzero(depth_w == 0), np.flatnonzero(mid_w == 1))
+    labels_face = _nearest_centre(U[face_idx], C)
     for j in range(k):
-        seeds[fidx[j]] = _seed_patch(km.labels_, face_idx, C[j], U, Fw, j)
+        seeds[fidx[j]] = _seed_patch(labels_face, face_idx, C[j], U, Fw, j)
     spacing = _bone_spacing(C)
     skin_mask = role == tp.SKIN
     Fs = Fw[skin_mask[Fw].all(1)]
@@ -387,12 +395,13 @@ def rig(
     joints, weights = jw[pa.rep], ww[pa.rep]
 
     face_group = np.full(len(U), -1, np.int64)
-    face_group[face_idx] = km.labels_
+    face_group[face_idx] = labels_face
     timings[stage.current] = time.perf_counter() - clock[0]
     landmarks = {
         "nose_tip": frame.from_frame(nose[None])[0],
         "mouth_height": y_mouth,
         "split_height": y_split,
+        "chin_height": y_neck,
         "jaw_hinge": frame.from_frame(jaw_p[None])[0],
         "eyes_found": sorted(eyes),
         "mouth_parts_vertices": int(np.isin(pa.rep, mouth_parts).sum()),
@@ -413,6 +422,57 @@ def rig(
         landmarks=landmarks,
         timings=timings,
     )
+
+
+def _nearest_centre(X: np.ndarray, C: np.ndarray) -> np.ndarray:
+    from scipy.cluster.vq import vq
+
+    return vq(X, C, check_finite=False)[0].astype(np.int64)
+
+
+def _outer(X: np.ndarray, res: int = OUTER_RES) -> np.ndarray:
+    """Vertices on the visible front surface (not inside the mouth or eye sockets).
+
+    An orthographic depth map seen from the front (+z) holds the largest z per cell; a vertex
+    is outer when it is within ``OUTER_TOL`` of its cell's front (or of a neighbour cell's).
+    """
+    x, y, z = X.T
+    ext = max(np.ptp(x), np.ptp(y), 1e-30)
+    i = np.clip(((x - x.min()) / ext * res).astype(int), 0, res - 1)
+    j = np.clip(((y - y.min()) / ext * res).astype(int), 0, res - 1)
+    D = np.full((res + 2, res + 2), -np.inf)
+    np.maximum.at(D, (i + 1, j + 1), z)
+    Dm = D.copy()
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            Dm[1:-1, 1:-1] = np.minimum(Dm[1:-1, 1:-1], np.where(np.isfinite(D[1 + di:res + 1 + di, 1 + dj:res + 1 + dj]),
+                                                               D[1 + di:res + 1 + di, 1 + dj:res + 1 + dj], np.inf))
+    front = np.where(np.isfinite(Dm), Dm, D)[i + 1, j + 1]
+    return z >= front - OUTER_TOL * np.ptp(z)
+
+
+def _chin_height(H: np.ndarray, width: float) -> float:
+    """Height below which the front of the head is neck: the profile recedes past the chin.
+
+    The front profile z_f(y) (largest z near the mid-plane per height bin) peaks at the nose
+    tip; the chin is the lowest bin still within ``CHIN_DROP`` of the head's depth behind the
+    nose, and everything below it (receded all the way down) is neck. A snout or muzzle that
+    comes forward again below a recess stays face; a head with no neck gives its bottom.
+    """
+    y, z = H[:, 1], H[:, 2]
+    strip = np.abs(H[:, 0]) < 0.1 * width
+    if strip.sum() < 10:
+        return float(y.min())
+    ys, zs = y[strip], z[strip]
+    edges = np.linspace(ys.min(), ys.max(), PROFILE_BINS + 1)
+    b = np.clip(np.searchsorted(edges, ys, side="right") - 1, 0, PROFILE_BINS - 1)
+    zf = np.full(PROFILE_BINS, -np.inf)
+    np.maximum.at(zf, b, zs)
+    top = int(0.85 * PROFILE_BINS)
+    nose = int(np.argmax(np.where(np.isfinite(zf[:top]), zf[:top], -np.inf)))
+    drop = zf[nose] - CHIN_DROP * float(np.ptp(z))
+    forward = np.flatnonzero(np.isfinite(zf[: nose + 1]) & (zf[: nose + 1] >= drop))
+    return float(edges[forward[0]]) if len(forward) else float(y.min())
 
 
 def _bone_spacing(C: np.ndarray) -> float:

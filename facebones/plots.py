@@ -15,6 +15,7 @@ from scipy.cluster.hierarchy import dendrogram
 
 from facebones.constants import DEPTH_GROUPS
 from facebones.errors import FacebonesError
+from facebones.grouping import _check_n_clusters
 
 __all__ = ["cut_height", "dendrogram_figure", "save_png"]
 
@@ -39,9 +40,7 @@ def cut_height(Z, n_clusters: int) -> float:
     if Z.ndim != 2 or Z.shape[1] != 4:
         raise FacebonesError(f"Z must be a linkage matrix of shape (n_samples - 1, 4), got {Z.shape}")
     n = Z.shape[0] + 1
-    if isinstance(n_clusters, bool) or not isinstance(n_clusters, int | np.integer) or not 1 <= n_clusters <= n:
-        raise FacebonesError(f"n_clusters must be an int in [1, n_samples={n}], got {n_clusters!r}")
-    k = int(n_clusters)
+    k = _check_n_clusters(n_clusters, n)
     h = Z[:, 2]
     if k == n:
         return 0.0
@@ -82,7 +81,9 @@ def dendrogram_figure(
     """
     Z = np.asarray(Z, dtype=np.float64)
     if Z.ndim != 2 or Z.shape[1] != 4 or Z.shape[0] < 1:
-        raise FacebonesError(f"Z must be a linkage matrix of shape (n_samples - 1, 4), n_samples >= 2, got {Z.shape}")
+        raise FacebonesError(
+            f"Z must be a linkage matrix of shape (n_samples - 1, 4), n_samples >= 2, got {Z.shape}"
+        )
     h = cut_height(Z, n_clusters)
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
@@ -94,7 +95,6 @@ def dendrogram_figure(
         p=int(p),
         color_threshold=h,
         above_threshold_color="0.5",
-        show_contracted=True,
         leaf_rotation=90.0,
         leaf_font_size=7.0,
     )
@@ -122,6 +122,7 @@ def save_png(fig: Figure, path, dpi: int = 120) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fig.savefig(fh, format="png", dpi=dpi)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; give the usual file mode
         os.replace(tmp, path)
     except BaseException:
         try:

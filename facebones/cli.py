@@ -1,0 +1,205 @@
+"""Command line: ``facebones rig | demo | groups``. Defaults come from :mod:`facebones.constants`.
+
+Bad input prints one line ``facebones: error: …`` and exits with status 2; outputs are
+written to a temporary file and renamed, so a failed run leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, DEPTH_GROUPS, KMEANS_RUNS
+from .errors import FacebonesError
+
+log = logging.getLogger("facebones")
+
+DEMO_MESH = Path(__file__).parent / "data" / "ict_neutral.npz"
+
+
+def _add_rig_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--bones", type=int, default=None, metavar="N", help="number of facial bones")
+    g.add_argument("--density", choices=sorted(DENSITIES), default=None,
+                   help=f"bone density ({', '.join(f'{k}={v}' for k, v in DENSITIES.items())}; "
+                        f"default {DEFAULT_DENSITY})")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"k-means seed (default {DEFAULT_SEED})")
+    p.add_argument("--runs", type=int, default=KMEANS_RUNS, help=f"k-means runs (default {KMEANS_RUNS})")
+    p.add_argument("--up", default=None, help="override the detected up axis: x, y, z, -x, -y, -z")
+    p.add_argument("--forward", default=None, help="override the direction the face looks: x, y, z, -x, ...")
+    p.add_argument("--report", default=None, metavar="OUT.json", help="write the rig report as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="facebones", description="Automatic face rigs from a static head mesh.")
+    ap.add_argument("--version", action="version", version=f"facebones {__version__}")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("rig", help="rig a head mesh into a skinned GLB")
+    p.add_argument("input", help="head mesh: OBJ, PLY, STL, OFF, GLB/glTF")
+    p.add_argument("-o", "--output", required=True, help="output .glb")
+    _add_rig_options(p)
+    d = sub.add_parser("demo", help="rig the built-in demo head (ICT-FaceKit neutral, MIT)")
+    d.add_argument("-o", "--output-dir", default="demo_out", help="output folder (default demo_out)")
+    _add_rig_options(d)
+    gp = sub.add_parser("groups", help="depth grouping: merge heights and group sizes")
+    gp.add_argument("input")
+    gp.add_argument("-k", "--groups", type=int, default=DEPTH_GROUPS, help="number of groups to show")
+    gp.add_argument("--last", type=int, default=20, help="how many of the last merges to print")
+    gp.add_argument("--plot", default=None, metavar="OUT.png", help="draw the dendrogram")
+    gp.add_argument("--up", default=None)
+    gp.add_argument("--forward", default=None)
+    return ap
+
+
+class _Progress:
+    def __init__(self, quiet: bool, stages):
+        self.bar = None
+        if not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=len(stages), desc="rig", unit="stage", file=sys.stderr, leave=False)
+        self.n = 0
+
+    def __call__(self, name: str) -> None:
+        if self.bar is not None:
+            if self.n:
+                self.bar.update(1)
+            self.bar.set_description(name)
+        self.n += 1
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.update(self.bar.total - self.bar.n)
+            self.bar.close()
+
+
+def _summary(rep: dict, out: str, load_s: float, write_s: float) -> str:
+    b = rep["bones"]
+    lines = [
+        f"facebones {__version__}: {rep['vertices']} vertices, {rep['faces']} faces, {len(rep['parts'])} parts "
+        f"({rep['kind']}, units ≈ {rep['frame'].get('units_guess')})",
+        f"  bones: {b['total']} ({b['facial']} facial; " + ", ".join(n for n in b["names"] if not
+                                                                     n.startswith("face_")) + ")",
+        "  depth groups: " + ", ".join(f"{k} {v}" for k, v in rep["groups"]["depth_sizes"].items())
+        + "; middle: " + ", ".join(f"{k} {v}" for k, v in rep["groups"]["middle_sizes"].items()),
+        f"  k-means squared error E = {rep['kmeans']['squared_error']:.6g} (best of "
+        f"{len(rep['kmeans']['run_squared_errors'])} runs)",
+        "  time: " + ", ".join(f"{k} {v:.3f}s" for k, v in {"load": load_s, **rep["timings_s"],
+                                                            "write": write_s}.items()),
+        f"  wrote {out}",
+    ]
+    return "\n".join(lines)
+
+
+def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
+    from .export import build_glb
+    from .io import write_bytes, write_text
+    from .pipeline import STAGES, rig
+
+    if out_path.suffix.lower() != ".glb":
+        raise FacebonesError(f"{out_path}: the output must end in .glb")
+    t0 = time.perf_counter()
+    prog = _Progress(args.quiet, STAGES)
+    try:
+        r = rig(mesh.V, mesh.parts, n_bones=args.bones, density=args.density, seed=args.seed,
+                up=args.up, forward=args.forward, n_init=args.runs, progress=prog, where=mesh.source)
+    finally:
+        prog.close()
+    rep = r.report()
+    t1 = time.perf_counter()
+    data = build_glb(r.V, r.parts, r.joint_names, r.joint_parents, r.joint_positions, r.joints, r.weights,
+                     extras={"facebones": {"version": __version__, "kind": rep["kind"],
+                                           "bones": rep["bones"]["total"]}})
+    write_bytes(out_path, data)
+    if report_path:
+        write_text(report_path, json.dumps(rep, indent=2))
+    t2 = time.perf_counter()
+    if not args.quiet:
+        print(_summary(rep, str(out_path), getattr(args, "_load_s", 0.0), t2 - t1), file=sys.stderr)
+    log.debug("rig %.3fs", t1 - t0)
+    return 0
+
+
+def _cmd_groups(args) -> int:
+    import numpy as np
+
+    from .frame import detect_frame
+    from .grouping import DepthGrouping
+    from .io import load_mesh
+    from .pipeline import validate_mesh
+
+    mesh = load_mesh(args.input)
+    V, F = validate_mesh(mesh.V, mesh.parts, mesh.source)
+    fr = detect_frame(V, F, up=args.up, forward=args.forward)
+    z = fr.to_frame(V)[:, 2]
+    k = args.groups
+    if k < 1 or k > len(z):
+        raise FacebonesError(f"--groups must be between 1 and {len(z)}, got {k}")
+    g = DepthGrouping(n_clusters=k).fit(z)
+    h = g.heights_[-args.last:]
+    print(f"{len(z)} vertices; depth axis {np.round(fr.R[2], 3).tolist()}; last {len(h)} merge heights "
+          "(largest last; a big jump means a natural group count):")
+    for i, hh in enumerate(h):
+        print(f"  {len(h) - i + 1:>4} -> {len(h) - i:<4} groups at {hh:.6g}")
+    sizes = np.bincount(g.labels_, minlength=k)
+    print(f"{k} groups (back → front): sizes {sizes.tolist()}, mean depth "
+          f"{np.round(g.means_, 4).tolist()}")
+    if args.plot:
+        from .plots import dendrogram_figure, save_png
+
+        fig = dendrogram_figure(g.linkage_, n_clusters=k, title=f"{Path(args.input).name}: depth grouping")
+        save_png(fig, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="facebones: %(message)s")
+    try:
+        if args.command == "rig":
+            from .io import load_mesh
+
+            t = time.perf_counter()
+            mesh = load_mesh(args.input)
+            args._load_s = time.perf_counter() - t
+            return _run_rig(args, mesh, Path(args.output), args.report)
+        if args.command == "demo":
+            from .io import load_mesh
+
+            out = Path(args.output_dir)
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise FacebonesError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+            t = time.perf_counter()
+            mesh = load_mesh(DEMO_MESH)
+            args._load_s = time.perf_counter() - t
+            return _run_rig(args, mesh, out / "demo_head.glb", args.report or str(out / "demo_head.json"))
+        if args.command == "groups":
+            return _cmd_groups(args)
+    except FacebonesError as exc:
+        print(f"facebones: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("facebones: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # never a traceback for users; --debug shows it
+        if args.debug:
+            raise
+        print(f"facebones: error: internal error ({type(exc).__name__}: {exc}); rerun with --debug and "
+              "report it", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

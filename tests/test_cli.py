@@ -1,0 +1,146 @@
+"""The command line as a user meets it: real files in, real files out, one-line errors."""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import corpus_file
+
+from facebones.gltf_read import read_glb
+from facebones.validate import validate_glb
+
+CLI = [sys.executable, "-m", "facebones.cli"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def one_error_line(res, *words):
+    assert res.returncode == 2, (res.returncode, res.stderr)
+    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("facebones: error: ")
+    assert "Traceback" not in res.stderr
+    for w in words:
+        assert w.lower() in lines[0].lower(), lines[0]
+
+
+def test_rig_writes_valid_glb_and_report(tmp_path):
+    src = corpus_file("suzanne/suzanneHi.obj")
+    digest = hashlib.sha256(src.read_bytes()).hexdigest()
+    out, rep = tmp_path / "s.glb", tmp_path / "s.json"
+    res = run("rig", src, "-o", out, "--bones", "14", "--report", rep, "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert hashlib.sha256(src.read_bytes()).hexdigest() == digest  # input untouched
+    report = json.loads(rep.read_text())
+    assert report["bones"]["facial"] == 14
+    assert report["kmeans"]["squared_error"] == min(report["kmeans"]["run_squared_errors"])
+    g = read_glb(out.read_bytes())
+    from facebones.io import load_mesh
+
+    V = load_mesh(src).V
+    np.testing.assert_array_equal(g["V"], V.astype(np.float32))
+    assert g["joint_names"][:2] == ["neck", "head"]
+    v = validate_glb(out)
+    assert v["issues"]["numErrors"] == 0, v["issues"]["messages"]
+    assert os.stat(out).st_mode & 0o044  # readable by others like any normal output
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_summary_and_progress_on_stderr(tmp_path):
+    res = run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "a.glb", "--density", "sparse")
+    assert res.returncode == 0
+    assert "squared error" in res.stderr and "bones:" in res.stderr and "weights" in res.stderr
+
+
+def test_axis_overrides(tmp_path):
+    rep = tmp_path / "r.json"
+    res = run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "a.glb", "--up", "y", "--forward", "z",
+              "--report", rep, "--quiet")
+    assert res.returncode == 0, res.stderr
+    fr = json.loads(rep.read_text())["frame"]
+    assert fr["y_up"] == [0, 1, 0] and fr["z_forward"] == [0, 0, 1]
+
+
+def test_groups_command(tmp_path):
+    png = tmp_path / "d.png"
+    res = run("groups", corpus_file("suzanne/suzanneHi.obj"), "-k", "3", "--plot", png)
+    assert res.returncode == 0, res.stderr
+    assert "merge heights" in res.stdout and "3 groups" in res.stdout
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _bad(tmp_path: Path, name: str, content: bytes | str) -> Path:
+    p = tmp_path / name
+    p.write_bytes(content if isinstance(content, bytes) else content.encode())
+    return p
+
+
+@pytest.mark.parametrize(
+    "name,content,words",
+    [
+        ("empty.obj", b"", ["empty"]),
+        ("junk.obj", bytes(range(256)) * 8, ["binary"]),
+        ("junk.ply", bytes(range(256)) * 8, ["could not be read"]),
+        ("head.xyz", "1 2 3\n", ["unknown mesh format"]),
+        ("nan.obj", "v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n", ["NaN"]),
+        ("inf.obj", "v 0 0 0\nv 1 0 0\nv inf 1 0\nf 1 2 3\n", ["infinite"]),
+        ("nofaces.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n", ["no faces"]),
+        ("line.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nv 3 0 0\nf 1 2 3\nf 2 3 4\n", ["line"]),
+        ("badidx.obj", "v 0 0 0\nv 1 0 0\nf 1 2 9\n", ["does not exist"]),
+    ],
+)
+def test_bad_input_one_line_exit_2_no_output(tmp_path, name, content, words):
+    src = _bad(tmp_path, name, content)
+    out = tmp_path / "out.glb"
+    res = run("rig", src, "-o", out, "--quiet")
+    one_error_line(res, *words)
+    assert not out.exists()
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_missing_file(tmp_path):
+    one_error_line(run("rig", tmp_path / "nope.obj", "-o", tmp_path / "o.glb"), "no such file")
+
+
+def test_fewer_face_vertices_than_bones(tmp_path):
+    out = tmp_path / "o.glb"
+    res = run("rig", corpus_file("suzanne/suzanne.obj"), "-o", out, "--bones", "5000", "--quiet")
+    one_error_line(res, "fewer", "bones")
+    assert not out.exists()
+
+
+def test_unwritable_output(tmp_path):
+    res = run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "no" / "such" / "dir.glb", "--quiet")
+    one_error_line(res, "does not exist")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        if os.access(ro, os.W_OK):  # root ignores permissions; the folder check above still ran
+            pytest.skip("running as root: a read-only folder is still writable")
+        one_error_line(run("rig", corpus_file("suzanne/suzanne.obj"), "-o", ro / "x.glb", "--quiet"),
+                       "not writable")
+    finally:
+        ro.chmod(0o755)
+
+
+def test_output_must_be_glb(tmp_path):
+    one_error_line(run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "x.fbx", "--quiet"), ".glb")
+
+
+def test_demo(tmp_path):
+    res = run("demo", "-o", tmp_path / "demo", "--quiet")
+    assert res.returncode == 0, res.stderr
+    glb = tmp_path / "demo" / "demo_head.glb"
+    rep = json.loads((tmp_path / "demo" / "demo_head.json").read_text())
+    assert rep["vertices"] == 26719 and rep["kind"] == "head"
+    assert {"neck", "head", "jaw", "eye_L", "eye_R"} <= set(rep["bones"]["names"])
+    v = validate_glb(glb)
+    assert v["issues"]["numErrors"] == 0 and v["issues"]["numWarnings"] == 0, v["issues"]["messages"]
