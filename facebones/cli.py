@@ -25,9 +25,13 @@ DEMO_MESH = Path(__file__).parent / "data" / "ict_neutral.npz"
 def _add_rig_options(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--bones", type=int, default=None, metavar="N", help="number of facial bones")
-    g.add_argument("--density", choices=sorted(DENSITIES), default=None,
-                   help=f"bone density ({', '.join(f'{k}={v}' for k, v in DENSITIES.items())}; "
-                        f"default {DEFAULT_DENSITY})")
+    g.add_argument(
+        "--density",
+        choices=sorted(DENSITIES),
+        default=None,
+        help=f"bone density ({', '.join(f'{k}={v}' for k, v in DENSITIES.items())}; "
+        f"default {DEFAULT_DENSITY})",
+    )
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"k-means seed (default {DEFAULT_SEED})")
     p.add_argument("--runs", type=int, default=KMEANS_RUNS, help=f"k-means runs (default {KMEANS_RUNS})")
     p.add_argument("--up", default=None, help="override the detected up axis: x, y, z, -x, -y, -z")
@@ -83,16 +87,22 @@ class _Progress:
 def _summary(rep: dict, out: str, load_s: float, write_s: float) -> str:
     b = rep["bones"]
     lines = [
-        f"facebones {__version__}: {rep['vertices']} vertices, {rep['faces']} faces, {len(rep['parts'])} parts "
+        f"facebones {__version__}: {rep['vertices']} vertices, {rep['faces']} faces, "
+        f"{len(rep['parts'])} parts "
         f"({rep['kind']}, units ≈ {rep['frame'].get('units_guess')})",
-        f"  bones: {b['total']} ({b['facial']} facial; " + ", ".join(n for n in b["names"] if not
-                                                                     n.startswith("face_")) + ")",
-        "  depth groups: " + ", ".join(f"{k} {v}" for k, v in rep["groups"]["depth_sizes"].items())
-        + "; middle: " + ", ".join(f"{k} {v}" for k, v in rep["groups"]["middle_sizes"].items()),
+        f"  bones: {b['total']} ({b['facial']} facial; "
+        + ", ".join(n for n in b["names"] if not n.startswith("face_"))
+        + ")",
+        "  depth groups: "
+        + ", ".join(f"{k} {v}" for k, v in rep["groups"]["depth_sizes"].items())
+        + "; middle: "
+        + ", ".join(f"{k} {v}" for k, v in rep["groups"]["middle_sizes"].items()),
         f"  k-means squared error E = {rep['kmeans']['squared_error']:.6g} (best of "
         f"{len(rep['kmeans']['run_squared_errors'])} runs)",
-        "  time: " + ", ".join(f"{k} {v:.3f}s" for k, v in {"load": load_s, **rep["timings_s"],
-                                                            "write": write_s}.items()),
+        "  time: "
+        + ", ".join(
+            f"{k} {v:.3f}s" for k, v in {"load": load_s, **rep["timings_s"], "write": write_s}.items()
+        ),
         f"  wrote {out}",
     ]
     return "\n".join(lines)
@@ -108,15 +118,32 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
     t0 = time.perf_counter()
     prog = _Progress(args.quiet, STAGES)
     try:
-        r = rig(mesh.V, mesh.parts, n_bones=args.bones, density=args.density, seed=args.seed,
-                up=args.up, forward=args.forward, n_init=args.runs, progress=prog, where=mesh.source)
+        r = rig(
+            mesh.V,
+            mesh.parts,
+            n_bones=args.bones,
+            density=args.density,
+            seed=args.seed,
+            up=args.up,
+            forward=args.forward,
+            n_init=args.runs,
+            progress=prog,
+            where=mesh.source,
+        )
     finally:
         prog.close()
     rep = r.report()
     t1 = time.perf_counter()
-    data = build_glb(r.V, r.parts, r.joint_names, r.joint_parents, r.joint_positions, r.joints, r.weights,
-                     extras={"facebones": {"version": __version__, "kind": rep["kind"],
-                                           "bones": rep["bones"]["total"]}})
+    data = build_glb(
+        r.V,
+        r.parts,
+        r.joint_names,
+        r.joint_parents,
+        r.joint_positions,
+        r.joints,
+        r.weights,
+        extras={"facebones": {"version": __version__, "kind": rep["kind"], "bones": rep["bones"]["total"]}},
+    )
     write_bytes(out_path, data)
     if report_path:
         write_text(report_path, json.dumps(rep, indent=2))
@@ -143,14 +170,15 @@ def _cmd_groups(args) -> int:
     if k < 1 or k > len(z):
         raise FacebonesError(f"--groups must be between 1 and {len(z)}, got {k}")
     g = DepthGrouping(n_clusters=k).fit(z)
-    h = g.heights_[-args.last:]
-    print(f"{len(z)} vertices; depth axis {np.round(fr.R[2], 3).tolist()}; last {len(h)} merge heights "
-          "(largest last; a big jump means a natural group count):")
+    h = g.heights_[-args.last :]
+    print(
+        f"{len(z)} vertices; depth axis {np.round(fr.R[2], 3).tolist()}; last {len(h)} merge heights "
+        "(largest last; a big jump means a natural group count):"
+    )
     for i, hh in enumerate(h):
         print(f"  {len(h) - i + 1:>4} -> {len(h) - i:<4} groups at {hh:.6g}")
     sizes = np.bincount(g.labels_, minlength=k)
-    print(f"{k} groups (back → front): sizes {sizes.tolist()}, mean depth "
-          f"{np.round(g.means_, 4).tolist()}")
+    print(f"{k} groups (back → front): sizes {sizes.tolist()}, mean depth {np.round(g.means_, 4).tolist()}")
     if args.plot:
         from .plots import dendrogram_figure, save_png
 
@@ -195,8 +223,11 @@ def main(argv=None) -> int:
     except Exception as exc:  # never a traceback for users; --debug shows it
         if args.debug:
             raise
-        print(f"facebones: error: internal error ({type(exc).__name__}: {exc}); rerun with --debug and "
-              "report it", file=sys.stderr)
+        print(
+            f"facebones: error: internal error ({type(exc).__name__}: {exc}); rerun with --debug and "
+            "report it",
+            file=sys.stderr,
+        )
         return 1
     return 0
 

@@ -264,16 +264,14 @@ def detect_frame(
         mean_n = _mean_normal(V, F)
         along = [float(mean_n @ d) for _, d in options]
         if max(along) > OPEN_SHELL:
-            fw_axis, fw_v = options[int(np.argmax(along))]
+            fw_v = options[int(np.argmax(along))][1]
             info["forward_from"] = "normals of an open shell"
         else:
             Ps, _ = sample_surface(V, F, N_ROUGH_SAMPLES, seed + 1)
             rough = [_roughness(Ps, d, x) for _, d in options]
-            fw_axis, fw_v = options[int(np.argmax(rough))]
+            fw_v = options[int(np.argmax(rough))][1]
             info["roughness"] = [round(r, 5) for r in rough]
             info["forward_from"] = "surface detail (depth-map roughness)"
-    else:
-        fw_axis = int(np.argmax(np.abs(fw_v)))
     fw_v = fw_v - (fw_v @ x) * x
     fw_v /= np.linalg.norm(fw_v)
     if up_v is None:
@@ -334,7 +332,7 @@ def _kind(Pf: np.ndarray) -> str:
     if spread < 0.35:
         return "mask"
     widths = np.asarray(widths)
-    upper = widths[len(widths) // 2:].max()
+    upper = widths[len(widths) // 2 :].max()
     lower = widths[: len(widths) // 4].max()
     if lower > BUST_RATIO * upper and H > 0:
         return "bust"

@@ -128,17 +128,18 @@ def _merge_rounds(m, c, key, n, cnt, merges, min_fraction, min_groups):
     Returns
     -------
     m, c, key : ndarray, shape (G',)
-        Remaining groups.
+        Remaining groups (the input arrays are used as work space and overwritten).
     cnt : int
         Updated merge count.
     """
+    even_all = (np.arange(max(m.size - 2, 0)) & 1) == 0
     while m.size > 1 and m.size >= min_groups:
         G = m.size
         g = m[1:] - m[:-1]  # (G-1,) gaps between adjacent groups, >= 0
         # Total order on gaps: (gap, parity of position). Neighbouring gaps never have
         # equal keys, so the strict local minima are disjoint pairs, and plateaus of
         # equal gaps (duplicates) still merge every other pair.
-        even = (np.arange(G - 2) & 1) == 0
+        even = even_all[: G - 2]
         lt_next = (g[:-1] < g[1:]) | ((g[:-1] == g[1:]) & even)  # key[i] < key[i+1]
         sel = np.ones(G - 1, dtype=bool)
         sel[:-1] &= lt_next
@@ -153,10 +154,7 @@ def _merge_rounds(m, c, key, n, cnt, merges, min_fraction, min_groups):
         cn = ca + cb
         mn = np.clip(ma + h * (cb / cn), ma, mb)  # weighted mean, kept inside [ma, mb]
         merges.append((key[idx], key[idx + 1], h, cn))
-        m = m.copy()
-        c = c.copy()
-        key = key.copy()
-        m[idx] = mn
+        m[idx] = mn  # in place: the working arrays belong to the caller's private state
         c[idx] = cn
         key[idx] = n + cnt + np.arange(p)
         cnt += p
@@ -232,12 +230,32 @@ def _merge_sequential(m, c, key, n, cnt, merges):
     return cnt
 
 
+def _argsort_stable(v: np.ndarray) -> np.ndarray:
+    """Stable argsort of a 1-D array (ties keep index order), faster than ``kind="stable"``.
+
+    Sorts with the default (unstable, ~5x faster) algorithm, then, only if there are
+    ties, reorders each run of equal values by index with one integer sort.
+    """
+    n = v.shape[0]
+    order = np.argsort(v)
+    if n < 2:
+        return order
+    sv = v[order]
+    new_run = np.empty(n, dtype=bool)
+    new_run[0] = True
+    np.not_equal(sv[1:], sv[:-1], out=new_run[1:])
+    if new_run.all():
+        return order
+    run = np.cumsum(new_run) - 1  # run id of each sorted position, non-decreasing
+    return order[np.argsort(run * n + order)]
+
+
 def _linkage(x, min_fraction=_MIN_ROUND_FRACTION, min_groups=_MIN_VECTOR_GROUPS) -> np.ndarray:
     """Average linkage of validated float64 values ``x`` (n,); see :func:`average_linkage_1d`."""
     n = x.shape[0]
     if n == 1:
         return np.zeros((0, 4), dtype=np.float64)
-    order = np.argsort(x, kind="stable")
+    order = _argsort_stable(x)
     m = x[order]
     c = np.ones(n, dtype=np.int64)
     key = order.astype(np.int64)
@@ -251,7 +269,7 @@ def _linkage(x, min_fraction=_MIN_ROUND_FRACTION, min_groups=_MIN_VECTOR_GROUPS)
     # Index in these arrays = creation order, children always before parents. Parents
     # are never lower than their children (monotonicity, also in floating point), so a
     # stable sort by height keeps every child before its parent.
-    perm = np.argsort(h, kind="stable")
+    perm = _argsort_stable(h)
     rank = np.empty(n - 1, dtype=np.int64)
     rank[perm] = np.arange(n - 1)
     a, b, h, s = a[perm], b[perm], h[perm], s[perm]

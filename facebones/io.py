@@ -220,13 +220,17 @@ class atomic_path:
         if not folder.is_dir():
             raise FacebonesError(f"{self.path}: the output folder {folder} does not exist; create it first")
         if not os.access(folder, os.W_OK):
-            raise FacebonesError(f"{self.path}: the output folder {folder} is not writable; choose another -o")
+            raise FacebonesError(
+                f"{self.path}: the output folder {folder} is not writable; choose another -o"
+            )
         if self.path.is_dir():
             raise FacebonesError(f"{self.path}: is a folder; give an output file name")
         try:
             fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=folder)
         except OSError as exc:
-            raise FacebonesError(f"{self.path}: cannot write here ({exc.strerror}); choose another -o") from None
+            raise FacebonesError(
+                f"{self.path}: cannot write here ({exc.strerror}); choose another -o"
+            ) from None
         os.close(fd)
         return self.tmp
 

@@ -110,10 +110,13 @@ class Rig:
             },
             "groups": {
                 "depth_sizes": {
-                    name: int((self.depth_group == g).sum()) for g, name in enumerate(("back", "middle", "face"))
+                    name: int((self.depth_group == g).sum())
+                    for g, name in enumerate(("back", "middle", "face"))
                 },
-                "middle_sizes": {"lower": int((self.middle_group == 0).sum()),
-                                 "upper": int((self.middle_group == 1).sum())},
+                "middle_sizes": {
+                    "lower": int((self.middle_group == 0).sum()),
+                    "upper": int((self.middle_group == 1).sum()),
+                },
                 "depth_merge_heights_last": [round(float(h), 6) for h in self.grouping.heights_[-10:]],
             },
             "bones": {
@@ -132,8 +135,10 @@ class Rig:
                 "max_influences": int(self.joints.shape[1]),
                 "mean_influences": float((self.weights > 0).sum(1).mean()),
             },
-            "landmarks": {k: (np.round(v, 6).tolist() if isinstance(v, np.ndarray) else v)
-                          for k, v in self.landmarks.items()},
+            "landmarks": {
+                k: (np.round(v, 6).tolist() if isinstance(v, np.ndarray) else v)
+                for k, v in self.landmarks.items()
+            },
             "timings_s": {k: round(v, 4) for k, v in self.timings.items()},
         }
 
@@ -154,21 +159,31 @@ def validate_mesh(V: np.ndarray, parts: list, where: str = "mesh") -> tuple[np.n
     """Check the input once at the boundary; returns (V float64, all faces)."""
     V = np.asarray(V)
     if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
-        raise FacebonesError(f"{where}: no vertices found (expected an (n, 3) array of positions, got "
-                             f"shape {V.shape}); check the file")
+        raise FacebonesError(
+            f"{where}: no vertices found (expected an (n, 3) array of positions, got "
+            f"shape {V.shape}); check the file"
+        )
     V = V.astype(np.float64)
     bad = ~np.isfinite(V).all(1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise FacebonesError(f"{where}: vertex {i} has a NaN or infinite coordinate ({bad.sum()} such "
-                             "vertices); fix or remove them")
-    F = np.concatenate([np.asarray(f, np.int64).reshape(-1, 3) for _, f in parts]) if parts else \
-        np.zeros((0, 3), np.int64)
+        raise FacebonesError(
+            f"{where}: vertex {i} has a NaN or infinite coordinate ({bad.sum()} such "
+            "vertices); fix or remove them"
+        )
+    F = (
+        np.concatenate([np.asarray(f, np.int64).reshape(-1, 3) for _, f in parts])
+        if parts
+        else np.zeros((0, 3), np.int64)
+    )
     if len(F) == 0:
-        raise FacebonesError(f"{where}: the mesh has no faces (a point cloud cannot be skinned); "
-                             "export it with its faces")
+        raise FacebonesError(
+            f"{where}: the mesh has no faces (a point cloud cannot be skinned); export it with its faces"
+        )
     if F.min() < 0 or F.max() >= len(V):
-        raise FacebonesError(f"{where}: a face refers to vertex {int(F.max())}, but there are {len(V)} vertices")
+        raise FacebonesError(
+            f"{where}: a face refers to vertex {int(F.max())}, but there are {len(V)} vertices"
+        )
     C = V - V.mean(0)
     sv = np.linalg.svd(C[:: max(1, len(C) // 20000)], compute_uv=False)
     if sv[0] <= 0 or sv[1] <= 1e-9 * sv[0]:
@@ -185,18 +200,23 @@ def _bust_cut(P: np.ndarray) -> float | None:
     """Height of the neck's narrowest level between the shoulders and the head."""
     y = P[:, 1]
     edges = np.linspace(y.min(), y.max(), 25)
-    w = np.array([np.ptp(P[(y >= a) & (y < b), 0]) if ((y >= a) & (y < b)).sum() > 3 else 0.0
-                  for a, b in zip(edges[:-1], edges[1:], strict=True)])
+    w = np.array(
+        [
+            np.ptp(P[(y >= a) & (y < b), 0]) if ((y >= a) & (y < b)).sum() > 3 else 0.0
+            for a, b in zip(edges[:-1], edges[1:], strict=True)
+        ]
+    )
     lo = int(np.argmax(w[:10]))
     hi = 12 + int(np.argmax(w[12:]))
     if hi <= lo + 1:
         return None
-    k = lo + 1 + int(np.argmin(w[lo + 1:hi]))
+    k = lo + 1 + int(np.argmin(w[lo + 1 : hi]))
     return float(edges[k])
 
 
-def _seed_patch(labels_face: np.ndarray, face_idx: np.ndarray, centre: np.ndarray, U: np.ndarray,
-                Fw: np.ndarray, j: int) -> np.ndarray:
+def _seed_patch(
+    labels_face: np.ndarray, face_idx: np.ndarray, centre: np.ndarray, U: np.ndarray, Fw: np.ndarray, j: int
+) -> np.ndarray:
     """Vertices of k-means group j that are surface-connected to the one nearest its centroid."""
     members = face_idx[labels_face == j]
     if len(members) <= 1:
@@ -345,7 +365,9 @@ def rig(
     else:
         y_mouth = float(nose[1] - MOUTH_FROM_NOSE * (nose[1] - y_chin))
     eyes = dict(pa.eye_centres)
-    y_eye = float(np.mean([e[1] for e in eyes.values()])) if eyes else float(nose[1] + 0.15 * (y_top - y_chin))
+    y_eye = (
+        float(np.mean([e[1] for e in eyes.values()])) if eyes else float(nose[1] + 0.15 * (y_top - y_chin))
+    )
     if frame.kind == "mask":
         jaw_z = float(head_p[2])
     else:
@@ -445,8 +467,14 @@ def _outer(X: np.ndarray, res: int = OUTER_RES) -> np.ndarray:
     Dm = D.copy()
     for di in (-1, 0, 1):
         for dj in (-1, 0, 1):
-            Dm[1:-1, 1:-1] = np.minimum(Dm[1:-1, 1:-1], np.where(np.isfinite(D[1 + di:res + 1 + di, 1 + dj:res + 1 + dj]),
-                                                               D[1 + di:res + 1 + di, 1 + dj:res + 1 + dj], np.inf))
+            Dm[1:-1, 1:-1] = np.minimum(
+                Dm[1:-1, 1:-1],
+                np.where(
+                    np.isfinite(D[1 + di : res + 1 + di, 1 + dj : res + 1 + dj]),
+                    D[1 + di : res + 1 + di, 1 + dj : res + 1 + dj],
+                    np.inf,
+                ),
+            )
     front = np.where(np.isfinite(Dm), Dm, D)[i + 1, j + 1]
     return z >= front - OUTER_TOL * np.ptp(z)
 

@@ -32,7 +32,9 @@ from .errors import FacebonesError
 DENSITY_NEIGHBOURS = 8  # density ∝ 1 / r_8^d, r_8 = distance to the 8th nearest neighbour
 
 
-def lloyd(X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER) -> tuple[np.ndarray, np.ndarray, int]:
+def lloyd(
+    X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Lloyd's iterations from ``init`` until no vertex changes group.
 
     Parameters
@@ -50,8 +52,8 @@ def lloyd(X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER) -> t
     C = np.array(init, dtype=float)
     k = len(C)
     labels = None
-    it = 0
-    for it in range(1, max_iter + 1):
+    n_iter = 0
+    for n_iter in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         new, dist = vq(X, C, check_finite=False)
         if labels is not None and np.array_equal(new, labels):
             break
@@ -63,7 +65,7 @@ def lloyd(X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER) -> t
         if empty.any():  # re-seed an empty group at the vertex farthest from its centroid
             far = np.argsort(-dist)[: int(empty.sum())]
             C[empty] = X[far]
-    return C, labels, it
+    return C, labels, n_iter
 
 
 def dense_seeds(X: np.ndarray, k: int, rng: np.random.Generator, density: np.ndarray) -> np.ndarray:
@@ -121,8 +123,13 @@ class FaceKMeans:
         ``KMeans(init=init_, n_init=1, algorithm="lloyd", tol=0)``).
     """
 
-    def __init__(self, n_clusters: int = 20, n_init: int = KMEANS_RUNS, max_iter: int = KMEANS_MAX_ITER,
-                 random_state: int = DEFAULT_SEED):
+    def __init__(
+        self,
+        n_clusters: int = 20,
+        n_init: int = KMEANS_RUNS,
+        max_iter: int = KMEANS_MAX_ITER,
+        random_state: int = DEFAULT_SEED,
+    ):
         self.n_clusters = n_clusters
         self.n_init = n_init
         self.max_iter = max_iter
@@ -166,7 +173,8 @@ class FaceKMeans:
         return self
 
 
-def place_facial_bones(X: np.ndarray, n_bones: int, seed: int = DEFAULT_SEED,
-                       n_init: int = KMEANS_RUNS) -> FaceKMeans:
+def place_facial_bones(
+    X: np.ndarray, n_bones: int, seed: int = DEFAULT_SEED, n_init: int = KMEANS_RUNS
+) -> FaceKMeans:
     """One-shot wrapper: fit :class:`FaceKMeans` on face-mask positions X (n, 3)."""
     return FaceKMeans(n_clusters=n_bones, n_init=n_init, random_state=seed).fit(X)

@@ -104,6 +104,10 @@ def build_skeleton(
         s = side_of(facial[i, 0], width)
         counts[s] = counts.get(s, 0) + 1
         facial_index[i] = add(f"face_{rank:02d}_{s}", i_jaw if under_jaw[i] else i_head, facial[i], True)
-    sk = Skeleton(names=names, parents=np.asarray(parents, np.int64), positions=np.asarray(pos),
-                  facial=np.asarray(is_facial, bool))
+    sk = Skeleton(
+        names=names,
+        parents=np.asarray(parents, np.int64),
+        positions=np.asarray(pos),
+        facial=np.asarray(is_facial, bool),
+    )
     return sk, facial_index

@@ -93,8 +93,9 @@ class SurfaceDiffusion:
         eps = REGULARISE * (diag.mean() if diag.size else 1.0)
         A = (self.M + t * self.L + eps * sp.identity(len(V), format="csc")).tocsc()
         # symmetric mode: SuperLU keeps the minimum-degree ordering of A + Aᵀ and pivots on the diagonal
-        self._lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                             options={"SymmetricMode": True})
+        self._lu = spla.splu(
+            A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+        )
 
     def solve(self, S: np.ndarray) -> np.ndarray:
         """Diffuse source columns S (n, b) → (n, b); all-zero columns are skipped."""

@@ -61,8 +61,19 @@ def test_summary_and_progress_on_stderr(tmp_path):
 
 def test_axis_overrides(tmp_path):
     rep = tmp_path / "r.json"
-    res = run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "a.glb", "--up", "y", "--forward", "z",
-              "--report", rep, "--quiet")
+    res = run(
+        "rig",
+        corpus_file("suzanne/suzanne.obj"),
+        "-o",
+        tmp_path / "a.glb",
+        "--up",
+        "y",
+        "--forward",
+        "z",
+        "--report",
+        rep,
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     fr = json.loads(rep.read_text())["frame"]
     assert fr["y_up"] == [0, 1, 0] and fr["z_forward"] == [0, 0, 1]
@@ -117,7 +128,9 @@ def test_fewer_face_vertices_than_bones(tmp_path):
 
 
 def test_unwritable_output(tmp_path):
-    res = run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "no" / "such" / "dir.glb", "--quiet")
+    res = run(
+        "rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "no" / "such" / "dir.glb", "--quiet"
+    )
     one_error_line(res, "does not exist")
     ro = tmp_path / "ro"
     ro.mkdir()
@@ -125,14 +138,17 @@ def test_unwritable_output(tmp_path):
     try:
         if os.access(ro, os.W_OK):  # root ignores permissions; the folder check above still ran
             pytest.skip("running as root: a read-only folder is still writable")
-        one_error_line(run("rig", corpus_file("suzanne/suzanne.obj"), "-o", ro / "x.glb", "--quiet"),
-                       "not writable")
+        one_error_line(
+            run("rig", corpus_file("suzanne/suzanne.obj"), "-o", ro / "x.glb", "--quiet"), "not writable"
+        )
     finally:
         ro.chmod(0o755)
 
 
 def test_output_must_be_glb(tmp_path):
-    one_error_line(run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "x.fbx", "--quiet"), ".glb")
+    one_error_line(
+        run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "x.fbx", "--quiet"), ".glb"
+    )
 
 
 def test_demo(tmp_path):

@@ -102,7 +102,7 @@ def test_rigid_parts_and_jaw(ict_rig):
     eL, eR = names.index("eye_L"), names.index("eye_R")
     assert set(np.unique(r.joints[eyes, 0])) == {eL, eR}
     P = r.frame.to_frame(r.V)
-    left = (r.joints[eyes, 0] == eL)
+    left = r.joints[eyes, 0] == eL
     assert (P[eyes][left, 0] > 0).all()
     teeth = slice(17039, 21451)
     jaw, head = names.index("jaw"), names.index("head")
@@ -160,8 +160,11 @@ def test_frame_detects_rotations(suzanne):
 
 @pytest.mark.parametrize(
     "rel,kind",
-    [("ict-facekit/generic_neutral_mesh.obj", "head"), ("lee-perry-smith/LeePerrySmith.obj", "bust"),
-     ("mediapipe-canonical/canonical_face_model.obj", "mask")],
+    [
+        ("ict-facekit/generic_neutral_mesh.obj", "head"),
+        ("lee-perry-smith/LeePerrySmith.obj", "bust"),
+        ("mediapipe-canonical/canonical_face_model.obj", "mask"),
+    ],
 )
 def test_kind_and_orientation(rel, kind):
     from facebones.frame import detect_frame

@@ -1,0 +1,90 @@
+"""Time each stage and peak memory: ICT head (26.7k vertices) and ICT subdivided once (~106k).
+
+Run: .venv/bin/python bench/bench_stages.py  (writes bench/RESULTS_stages.md)
+Each case runs in its own process so that peak RSS belongs to that case alone.
+"""
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+CORPUS = Path(os.environ.get("FACEBONES_CORPUS", HERE.parents[1] / "shared" / "corpus"))
+ICT = CORPUS / "ict-facekit" / "generic_neutral_mesh.obj"
+
+
+def case(name: str, subdivide: bool, bones: int) -> dict:
+    import numpy as np
+
+    from facebones.export import build_glb
+    from facebones.io import load_mesh
+    from facebones.pipeline import rig
+
+    t = time.perf_counter()
+    m = load_mesh(ICT)
+    load_s = time.perf_counter() - t
+    V, parts = m.V, m.parts
+    if subdivide:
+        import trimesh
+
+        V, F = trimesh.remesh.subdivide(V, m.F)
+        parts = [("mesh", np.asarray(F))]
+    t0 = time.perf_counter()
+    r = rig(V, parts, n_bones=bones)
+    t1 = time.perf_counter()
+    data = build_glb(r.V, r.parts, r.joint_names, r.joint_parents, r.joint_positions, r.joints, r.weights)
+    t2 = time.perf_counter()
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {
+        "case": name,
+        "vertices": len(V),
+        "bones": bones,
+        "load_s": load_s,
+        **{f"{k}_s": v for k, v in r.timings.items()},
+        "rig_s": t1 - t0,
+        "export_s": t2 - t1,
+        "end_to_end_s": (t2 - t1) + (t1 - t0) + (0.0 if subdivide else load_s),
+        "glb_mb": len(data) / 2**20,
+        "peak_rss_mb": peak_mb,
+    }
+
+
+def main():
+    if len(sys.argv) > 1 and sys.argv[1] == "--case":
+        name, sub, bones = sys.argv[2], sys.argv[3] == "1", int(sys.argv[4])
+        print(json.dumps(case(name, sub, bones)))
+        return
+    rows = []
+    for name, sub, bones in [("ICT", False, 20), ("ICT", False, 40), ("ICT subdivided", True, 20)]:
+        best = None
+        for _ in range(3):  # best of 3 (a shared 2-core machine is noisy)
+            out = subprocess.run([sys.executable, __file__, "--case", name, "1" if sub else "0", str(bones)],
+                                 capture_output=True, text=True, check=True)
+            row = json.loads(out.stdout.strip().splitlines()[-1])
+            if best is None or row["end_to_end_s"] < best["end_to_end_s"]:
+                best = row
+        rows.append(best)
+        print(json.dumps(best))
+    cols = ["case", "vertices", "bones", "load_s", "frame_s", "parts_s", "grouping_s", "placement_s",
+            "skeleton_s", "weights_s", "export_s", "end_to_end_s", "peak_rss_mb"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        lines.append("| " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+    text = (
+        "# Stage timings and peak memory\n\n"
+        f"`.venv/bin/python bench/bench_stages.py` on {os.cpu_count()} cores, best of 3 runs, each in a fresh "
+        "process (peak RSS = the whole process: Python, NumPy, SciPy included). end_to_end = load (OBJ parse; "
+        "not for the subdivided mesh, which is made in memory) + rig + GLB export.\n\n"
+        + "\n".join(lines)
+        + "\n\nTargets: ICT end to end ≤ 2 s; 106k ≤ 5 s and ≤ 1.5 GB peak; weights on ICT with 20 facial "
+        "bones ≤ 0.25 s.\n"
+    )
+    (HERE / "RESULTS_stages.md").write_text(text)
+
+
+if __name__ == "__main__":
+    main()
