@@ -62,23 +62,42 @@ def main():
     for name, sub, bones in [("ICT", False, 20), ("ICT", False, 40), ("ICT subdivided", True, 20)]:
         best = None
         for _ in range(3):  # best of 3 (a shared 2-core machine is noisy)
-            out = subprocess.run([sys.executable, __file__, "--case", name, "1" if sub else "0", str(bones)],
-                                 capture_output=True, text=True, check=True)
+            out = subprocess.run(
+                [sys.executable, __file__, "--case", name, "1" if sub else "0", str(bones)],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             row = json.loads(out.stdout.strip().splitlines()[-1])
             if best is None or row["end_to_end_s"] < best["end_to_end_s"]:
                 best = row
         rows.append(best)
         print(json.dumps(best))
-    cols = ["case", "vertices", "bones", "load_s", "frame_s", "parts_s", "grouping_s", "placement_s",
-            "skeleton_s", "weights_s", "export_s", "end_to_end_s", "peak_rss_mb"]
+    cols = [
+        "case",
+        "vertices",
+        "bones",
+        "load_s",
+        "frame_s",
+        "parts_s",
+        "grouping_s",
+        "placement_s",
+        "skeleton_s",
+        "weights_s",
+        "export_s",
+        "end_to_end_s",
+        "peak_rss_mb",
+    ]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
-        lines.append("| " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+        lines.append(
+            "| " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |"
+        )
     text = (
         "# Stage timings and peak memory\n\n"
-        f"`.venv/bin/python bench/bench_stages.py` on {os.cpu_count()} cores, best of 3 runs, each in a fresh "
-        "process (peak RSS = the whole process: Python, NumPy, SciPy included). end_to_end = load (OBJ parse; "
-        "not for the subdivided mesh, which is made in memory) + rig + GLB export.\n\n"
+        f"`.venv/bin/python bench/bench_stages.py` on {os.cpu_count()} cores, best of 3 runs, each in "
+        "a fresh process (peak RSS = the whole process: Python, NumPy, SciPy included). end_to_end = "
+        "load (OBJ parse; not for the subdivided mesh, which is made in memory) + rig + GLB export.\n\n"
         + "\n".join(lines)
         + "\n\nTargets: ICT end to end ≤ 2 s; 106k ≤ 5 s and ≤ 1.5 GB peak; weights on ICT with 20 facial "
         "bones ≤ 0.25 s.\n"

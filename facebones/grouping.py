@@ -10,20 +10,21 @@ generic O(n^2)-memory algorithm (``scipy.cluster.hierarchy.linkage``) is not nee
 :func:`average_linkage_1d` returns exactly the same dendrogram in O(n log n) time and
 O(n) memory (the proof is in its docstring).
 
-Approaches tried (2-core machine, uniform random depths; ``bench/bench_grouping.py``,
-full table in ``bench/RESULTS_grouping.md``):
+Approaches tried (2-core x86_64, uniform random depths, linkage + cut into 3 groups;
+``bench/bench_grouping.py``, full table in ``bench/RESULTS_grouping.md``):
 
-* ``scipy.cluster.hierarchy.linkage(x[:, None], 'average')``: O(n^2) time and memory
-  (condensed distance matrix, 8 n^2 / 2 bytes): ~7.2 s and ~1.6 GB at n = 20k;
-  ``fastcluster.linkage`` is ~3x faster but also O(n^2) memory.
-* Sequential merging of adjacent groups with a binary heap of gaps and a linked list,
-  in pure Python (``_merge_sequential`` alone): exact, O(n log n), but the interpreter
-  loop costs ~3 us per merge: ~0.05 s at 20k, ~0.4 s at 100k, ~4.8 s at 1M.
-* Kept: vectorised rounds of simultaneous reciprocal-nearest-neighbour merges of
-  adjacent groups (numpy), falling back to the heap only when a round merges fewer
-  than 1 % of the groups (adversarial, e.g. exponentially spaced values) or fewer
-  than 256 groups remain: ~0.003 s at 20k (>2000x scipy), ~0.02 s at 100k and
-  ~0.3 s / ~0.2 GB peak at 1M, linkage + cut.
+* ``scipy.cluster.hierarchy.linkage(x[:, None], "average")``: O(n^2) time and memory
+  (condensed distance matrix): 11.9 s and ~1.7 GB peak at n = 20k;
+  ``fastcluster.linkage`` 4.2 s, also O(n^2) memory. Neither is usable at 100k+.
+* Greedy merging of the closest adjacent pair with a binary heap of gaps and a linked
+  list, in pure Python (``_merge_sequential`` alone): exact and O(n log n), but the
+  interpreter loop dominates: 0.16 s at 20k, 1.2 s at 100k, 17 s at 1M.
+* Kept: vectorised rounds (numpy) merging every adjacent reciprocal-nearest-neighbour
+  pair at once, with the heap as fallback only when a round merges < 1 % of the
+  groups (adversarial input, e.g. exponentially spaced values) or < 256 groups are
+  left: 0.0065 s at 20k (~1800x scipy), 0.03 s at 100k, 0.5 s and ~130 MB peak at 1M.
+  The stable sorts use the default quicksort plus an integer re-sort of tied runs
+  (~5x faster than ``kind="stable"`` on floats).
 
 Public API: :func:`average_linkage_1d`, :func:`cut_tree_1d`, :class:`DepthGrouping`,
 :func:`group_along`. All functions are pure: inputs are never modified.
