@@ -37,6 +37,13 @@ def _add_rig_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--up", default=None, help="override the detected up axis: x, y, z, -x, -y, -z")
     p.add_argument("--forward", default=None, help="override the direction the face looks: x, y, z, -x, ...")
     p.add_argument("--report", default=None, metavar="OUT.json", help="write the rig report as JSON")
+    p.add_argument(
+        "--expressions",
+        default=None,
+        metavar="MY.json",
+        help='extra clips: {"clips": {"name": {"aus": {"12": 1.0}, "arkit": {"mouthSmile_L": 0.5}}}}',
+    )
+    p.add_argument("--no-clips", action="store_true", help="skeleton and skin only, no animation clips")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -115,6 +122,18 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
 
     if out_path.suffix.lower() != ".glb":
         raise FacebonesError(f"{out_path}: the output must end in .glb")
+    custom = None
+    if getattr(args, "expressions", None):
+        from .expressions import parse_expressions
+
+        src = Path(args.expressions)
+        try:
+            doc = json.loads(src.read_text())
+        except FileNotFoundError:
+            raise FacebonesError(f"{src}: no such expressions file") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise FacebonesError(f"{src}: not valid JSON ({exc})") from None
+        custom = parse_expressions(doc, str(src))
     t0 = time.perf_counter()
     prog = _Progress(args.quiet, STAGES)
     try:
@@ -134,6 +153,11 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
         prog.close()
     rep = r.report()
     t1 = time.perf_counter()
+    clips = ()
+    if not getattr(args, "no_clips", False):
+        from .expressions import build_clips
+
+        clips = build_clips(r, custom)
     data = build_glb(
         r.V,
         r.parts,
@@ -142,6 +166,7 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
         r.joint_positions,
         r.joints,
         r.weights,
+        clips,
         extras={"facebones": {"version": __version__, "kind": rep["kind"], "bones": rep["bones"]["total"]}},
     )
     write_bytes(out_path, data)

@@ -7,8 +7,9 @@ clustering with *average linkage*,
 
 and cut the tree into 3 groups (face mask / middle / back). On one coordinate the
 generic O(n^2)-memory algorithm (``scipy.cluster.hierarchy.linkage``) is not needed:
-:func:`average_linkage_1d` returns exactly the same dendrogram in O(n log n) time and
-O(n) memory (the proof is in its docstring).
+:func:`average_linkage_1d` returns the same dendrogram in O(n log n) time and O(n)
+memory (heights equal up to float rounding; with exactly tied distances any of the
+equally valid trees may be returned; the proof is in its docstring).
 
 Approaches tried (2-core x86_64, uniform random depths, linkage + cut into 3 groups;
 ``bench/bench_grouping.py``, full table in ``bench/RESULTS_grouping.md``):
@@ -539,12 +540,6 @@ def group_along(V, axis: int, k: int = DEPTH_GROUPS) -> np.ndarray:
         raise FacebonesError(f"V must be an array of shape (n_vertices, 3), got shape {VV.shape}")
     if isinstance(axis, bool | np.bool_) or not isinstance(axis, numbers.Integral) or not 0 <= axis <= 2:
         raise FacebonesError(f"axis must be an int in [0, 2], got {axis!r}")
-    try:
-        return DepthGrouping(n_clusters=k).fit(VV[:, int(axis)]).labels_
-    except FacebonesError as exc:
-        msg = str(exc)
-        if msg.startswith("n_clusters"):
-            msg = "k" + msg[len("n_clusters") :]
-        elif msg.startswith("x "):
-            msg = f"V[:, {int(axis)}] " + msg[2:]
-        raise FacebonesError(msg) from None
+    x = _check_x(VV[:, int(axis)], name=f"V[:, {int(axis)}]")
+    k = _check_n_clusters(k, x.shape[0], name="k")
+    return DepthGrouping(n_clusters=k).fit(x).labels_

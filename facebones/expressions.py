@@ -1,0 +1,251 @@
+"""Stage 6: facial expressions and animation clips from FACS action units, on any rig.
+
+Each action unit (AU) is a displacement field over the face, defined around anchor points
+that are found on the head itself (eye centres, nose tip, mouth line, chin; see
+:func:`face_anchors`), sampled at the facial bones: bone j moves by
+
+    d_j = Σ_a A_a · exp(−‖p_j − a‖² / 2σ²) · u_a,
+
+with anchors a, amplitudes A_a (a share of the face height h) and directions u_a in the
+head frame (x left, y up, z forward); σ is a share of the eye spacing. The jaw drop (AU26)
+and lips part (AU25) rotate the jaw about its hinge. An emotion is a weighted sum of AUs
+(EMFACS recipes, ``data/emfacs.json``). Nothing here reads example shapes of the head.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FacebonesError
+from .export import Clip
+
+EMFACS = Path(__file__).parent / "data" / "emfacs.json"
+EMOTIONS = ("happiness", "anger", "sadness", "fear", "disgust", "surprise")
+CLIP_TIMES = (0.0, 0.4, 1.1, 1.5)  # rest → apex → hold → rest
+JAW_DROP_DEG = 14.0  # AU26 at intensity 1
+LIPS_PART_DEG = 4.0  # AU25 at intensity 1
+SIGMA = 0.55  # anchor falloff, share of half the eye spacing
+
+# AU → list of (anchor, side, amplitude as share of the face height, direction (x, y, z)).
+# side: "LR" mirrored pair (x direction mirrored), "M" mid-plane.
+AU_FIELDS: dict[str, list] = {
+    "1": [("brow_inner", "LR", 0.035, (0, 1, 0))],
+    "2": [("brow_outer", "LR", 0.035, (0, 1, 0))],
+    "4": [("brow_inner", "LR", 0.03, (-0.6, -1, 0)), ("brow_outer", "LR", 0.015, (0, -1, 0))],
+    "5": [("lid_upper", "LR", 0.012, (0, 1, 0))],
+    "6": [("cheek", "LR", 0.025, (0, 1, 0.3))],
+    "7": [("lid_lower", "LR", 0.012, (0, 1, 0))],
+    "9": [("nose", "LR", 0.02, (0, 1, 0.2)), ("lip_upper", "M", 0.01, (0, 1, 0))],
+    "10": [("lip_upper", "M", 0.02, (0, 1, 0.2))],
+    "12": [("corner", "LR", 0.04, (0.6, 1, -0.4))],
+    "15": [("corner", "LR", 0.035, (0.1, -1, 0))],
+    "16": [("lip_lower", "M", 0.025, (0, -1, 0.1))],
+    "17": [("chin", "M", 0.02, (0, 1, 0.3))],
+    "20": [("corner", "LR", 0.04, (1, -0.2, -0.2))],
+    "23": [
+        ("lip_upper", "M", 0.008, (0, -1, 0)),
+        ("lip_lower", "M", 0.008, (0, 1, 0)),
+        ("corner", "LR", 0.01, (-1, 0, 0)),
+    ],
+    "24": [("lip_upper", "M", 0.012, (0, -1, 0)), ("lip_lower", "M", 0.012, (0, 1, 0))],
+    "25": [],
+    "26": [],
+    "45": [("lid_upper", "LR", 0.03, (0, -1, 0)), ("lid_lower", "LR", 0.01, (0, 1, 0))],
+}
+AUS = tuple(AU_FIELDS)
+
+
+def load_recipes(path: str | Path = EMFACS) -> dict:
+    """The EMFACS recipes: ``{"emotions": {name: {"aus": {au: w}}}, "au_to_arkit": {...}}``."""
+    return json.loads(Path(path).read_text())
+
+
+def face_anchors(rig) -> tuple[dict, float, float]:
+    """Anchor points (head frame) of the face regions, the face height h and the falloff σ.
+
+    Uses the rig's eye joints when eyeballs exist, else estimates eye height and spacing from
+    the nose tip and the top of the face mask; the mouth line and chin come from the rig.
+    """
+    sk = rig.skeleton
+    fr = rig.frame
+    face = rig.facial_group >= 0
+    P = fr.to_frame(rig.V)
+    F = P[face] if face.any() else P
+    nose = fr.to_frame(np.asarray(rig.landmarks["nose_tip"])[None])[0]
+    y_top, y_bot = float(F[:, 1].max()), float(F[:, 1].min())
+    h = max(y_top - y_bot, 1e-12)
+    if "eye_L" in sk.names and "eye_R" in sk.names:
+        eL = sk.positions[sk.index("eye_L")]
+        eR = sk.positions[sk.index("eye_R")]
+        ex, ey = 0.5 * abs(eL[0] - eR[0]), 0.5 * (eL[1] + eR[1])
+    else:
+        ex = 0.19 * float(np.ptp(F[:, 0]))
+        ey = float(nose[1] + 0.3 * (y_top - nose[1]))
+    ym = float(rig.landmarks["mouth_height"])
+    a = {
+        "brow_inner": (0.45 * ex, ey + 0.12 * h),
+        "brow_outer": (1.25 * ex, ey + 0.10 * h),
+        "lid_upper": (ex, ey + 0.025 * h),
+        "lid_lower": (ex, ey - 0.03 * h),
+        "cheek": (1.15 * ex, 0.5 * (ey + ym)),
+        "nose": (0.3 * ex, float(nose[1]) + 0.04 * h),
+        "corner": (0.7 * ex, ym),
+        "lip_upper": (0.0, ym + 0.035 * h),
+        "lip_lower": (0.0, ym - 0.045 * h),
+        "chin": (0.0, ym - 0.16 * h),
+    }
+    return a, h, SIGMA * ex
+
+
+def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
+    """Bone translations (b, 3) in the head frame and the jaw angle (radians) for AU weights.
+
+    Parameters
+    ----------
+    rig : Rig
+    aus : dict
+        ``{au: intensity}`` with AU keys from :data:`AUS` (strings) and intensities in [0, 1].
+    """
+    sk = rig.skeleton
+    anchors, h, sigma = face_anchors(rig)
+    pos = sk.positions
+    fac = np.flatnonzero(sk.facial)
+    off = np.zeros((len(sk.names), 3))
+    jaw = 0.0
+    for au, w in aus.items():
+        w = float(w)
+        if au == "26":
+            jaw += np.radians(JAW_DROP_DEG) * w
+        elif au == "25":
+            jaw += np.radians(LIPS_PART_DEG) * w
+        for anchor, side, amp, d in AU_FIELDS[au]:
+            ax, ay = anchors[anchor]
+            d = np.asarray(d, float)
+            signs = (1.0, -1.0) if side == "LR" else (0.0,)
+            for sgn in signs:
+                centre = np.array([sgn * ax, ay])
+                r2 = ((pos[fac, :2] - centre) ** 2).sum(1)
+                g = np.exp(-r2 / (2 * sigma**2))
+                if sgn:  # a mirrored field only moves bones on its own side
+                    g = g * (np.sign(pos[fac, 0]) == sgn)
+                dd = d * np.array([sgn if sgn else 1.0, 1.0, 1.0])
+                off[fac] += w * amp * h * g[:, None] * dd
+    return off, jaw
+
+
+def _quat(axis: np.ndarray, angle: float) -> np.ndarray:
+    axis = axis / np.linalg.norm(axis)
+    return np.r_[np.sin(angle / 2) * axis, np.cos(angle / 2)]
+
+
+def pose_arrays(rig, aus: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Local rotations (b, 4) xyzw and local translations (b, 3) in input coordinates for AUs."""
+    sk = rig.skeleton
+    off_f, jaw = au_offsets(rig, aus)
+    R = rig.frame.R
+    # a bone under the jaw moves with it: its offset is in the jaw's (rotated) space; fine for small angles
+    off = off_f @ R
+    pos = rig.joint_positions
+    par = sk.parents
+    rest_local = pos - np.where(par[:, None] >= 0, pos[np.maximum(par, 0)], 0.0)
+    rot = np.tile([0.0, 0.0, 0.0, 1.0], (len(sk.names), 1))
+    rot[sk.index("jaw")] = _quat(R[0], jaw)  # about the head's x axis: positive opens the mouth
+    return rot, rest_local + off
+
+
+def clip_for(rig, name: str, aus: dict) -> Clip:
+    """rest → apex → hold → rest (``CLIP_TIMES``) for one AU combination."""
+    rot, tr = pose_arrays(rig, aus)
+    rest_rot, rest_tr = pose_arrays(rig, {})
+    keys = [0.0, 1.0, 1.0, 0.0]
+    R = np.stack([rest_rot + k * (rot - rest_rot) for k in keys])
+    R /= np.linalg.norm(R, axis=2, keepdims=True)
+    T = np.stack([rest_tr + k * (tr - rest_tr) for k in keys])
+    b = len(rig.skeleton.names)
+    return Clip(name=name, times=np.array(CLIP_TIMES), joints=np.arange(b), rotations=R, translations=T)
+
+
+def parse_expressions(data: dict, where: str = "expressions") -> dict:
+    """Validate a custom-expressions document → ``{clip name: {au: intensity}}``.
+
+    Format::
+
+        {"clips": {"smirk": {"aus": {"12": 0.8}, "arkit": {"mouthSmile_L": 0.5}}, ...}}
+
+    ARKit names map to AUs through ``au_to_arkit`` of the EMFACS recipes (a ``_L``/``_R``
+    suffix is accepted and applies to both sides).
+    """
+    recipes = load_recipes()
+    arkit_to_au = {}
+    for au, shapes in recipes["au_to_arkit"].items():
+        for shp, wt in shapes.items():
+            arkit_to_au.setdefault(shp, (au, wt))
+    if not isinstance(data, dict) or "clips" not in data or not isinstance(data["clips"], dict):
+        raise FacebonesError(f'{where}: needs a top-level object {{"clips": {{name: {{"aus": ...}}}}}}')
+    out = {}
+    for name, spec in data["clips"].items():
+        if not isinstance(name, str) or not name.strip():
+            raise FacebonesError(f"{where}: clip names must be non-empty strings, got {name!r}")
+        if not isinstance(spec, dict) or not set(spec) <= {"aus", "arkit"} or not spec:
+            raise FacebonesError(
+                f"{where}: clip {name!r} must be an object with 'aus' and/or 'arkit', got {spec!r}"
+            )
+        aus: dict = {}
+        for au, w in (spec.get("aus") or {}).items():
+            key = str(au).upper().removeprefix("AU")
+            if key not in AU_FIELDS:
+                raise FacebonesError(
+                    f"{where}: clip {name!r}: unknown action unit {au!r}; allowed: {', '.join(AUS)}"
+                )
+            aus[key] = aus.get(key, 0.0) + _intensity(w, where, name, au)
+        for shp, w in (spec.get("arkit") or {}).items():
+            base = shp[:-2] if shp.endswith(("_L", "_R")) else shp
+            if base not in arkit_to_au:
+                raise FacebonesError(
+                    f"{where}: clip {name!r}: unknown ARKit shape {shp!r}; allowed: "
+                    f"{', '.join(sorted(arkit_to_au))} (optionally with _L/_R)"
+                )
+            au, wt = arkit_to_au[base]
+            aus[au] = aus.get(au, 0.0) + _intensity(w, where, name, shp) / wt
+        out[name] = {k: min(v, 2.0) for k, v in aus.items()}
+    return out
+
+
+def _intensity(w, where, name, key) -> float:
+    if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or not 0 <= w <= 1:
+        raise FacebonesError(f"{where}: clip {name!r}: {key!r} must be a number in [0, 1], got {w!r}")
+    return float(w)
+
+
+def build_clips(rig, custom: dict | None = None) -> list[Clip]:
+    """The standard clips (six emotions, blink, jaw_open, showcase) plus custom ones."""
+    recipes = load_recipes()
+    specs = {e: recipes["emotions"][e]["aus"] for e in EMOTIONS}
+    clips = [clip_for(rig, e, specs[e]) for e in EMOTIONS]
+    clips.append(clip_for(rig, "blink", {"45": 1.0}))
+    clips.append(clip_for(rig, "jaw_open", {"26": 1.0}))
+    # showcase: all six in turn
+    times, rots, trs = [], [], []
+    for i, c in enumerate(clips[: len(EMOTIONS)]):
+        t = c.times + i * (CLIP_TIMES[-1] + 0.1)
+        times.append(t)
+        rots.append(c.rotations)
+        trs.append(c.translations)
+    clips.append(
+        Clip(
+            name="showcase",
+            times=np.concatenate(times),
+            joints=clips[0].joints,
+            rotations=np.concatenate(rots),
+            translations=np.concatenate(trs),
+        )
+    )
+    taken = {c.name for c in clips}
+    for name, aus in (custom or {}).items():
+        if name in taken:
+            raise FacebonesError(f"expressions: clip name {name!r} is already a built-in clip; rename it")
+        clips.append(clip_for(rig, name, aus))
+    return clips

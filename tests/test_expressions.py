@@ -1,0 +1,155 @@
+"""Expression clips: they move the face, return to rest, are symmetric, and custom files are checked."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import corpus_file
+
+from facebones.errors import FacebonesError
+from facebones.expressions import EMOTIONS, build_clips, face_anchors, parse_expressions, pose_arrays
+from facebones.gltf_read import pose_globals, skin_vertices
+from facebones.pipeline import rig
+
+
+def _ibm(r):
+    ibm = np.tile(np.eye(4), (len(r.joint_names), 1, 1))
+    ibm[:, :3, 3] = -r.joint_positions
+    return ibm
+
+
+def _displacement(r, rot, tr):
+    G = pose_globals(r.joint_parents, r.joint_positions, rot, tr)
+    return skin_vertices(r.V, r.joints, r.weights, G, _ibm(r)) - r.V
+
+
+@pytest.fixture(scope="module")
+def suz_rig():
+    from facebones.io import load_mesh
+
+    m = load_mesh(corpus_file("suzanne/suzanneHi.obj"))
+    return rig(m.V, m.parts, n_bones=30)
+
+
+def test_clips_present_move_and_return(suz_rig):
+    r = suz_rig
+    clips = {c.name: c for c in build_clips(r)}
+    assert set(EMOTIONS) | {"blink", "jaw_open", "showcase"} <= set(clips)
+    for name in (*EMOTIONS, "jaw_open"):
+        c = clips[name]
+        assert c.times[-1] == pytest.approx(1.5)
+        start = _displacement(r, c.rotations[0], c.translations[0])
+        apex = _displacement(r, c.rotations[1], c.translations[1])
+        end = _displacement(r, c.rotations[-1], c.translations[-1])
+        assert np.abs(start).max() < 1e-9 and np.abs(end).max() < 1e-9, name
+        assert np.linalg.norm(apex, axis=1).max() > 1e-3 * r.frame.size, name
+    assert clips["showcase"].times[-1] > 6 * 1.5
+
+
+def test_symmetric_head_gives_symmetric_emotions(suz_rig):
+    """Suzanne is mirror-symmetric: each emotion's field mirrored through x = 0 is itself."""
+    r = suz_rig
+    P = r.frame.to_frame(r.V)
+    from scipy.spatial import cKDTree
+
+    mirror = P * [-1, 1, 1]
+    dist, mate = cKDTree(P).query(mirror)
+    ok = dist < 1e-3 * r.frame.size
+    assert ok.mean() > 0.9
+    for e in ("happiness", "surprise"):
+        from facebones.expressions import load_recipes
+
+        rot, tr = pose_arrays(r, load_recipes()["emotions"][e]["aus"])
+        D = _displacement(r, rot, tr) @ r.frame.R.T  # in the head frame
+        Dm = D[mate] * [-1, 1, 1]
+        big = ok & (np.linalg.norm(D, axis=1) > 0.2 * np.linalg.norm(D, axis=1).max())
+        cosine = (D[big] * Dm[big]).sum() / (np.linalg.norm(D[big]) * np.linalg.norm(Dm[big]))
+        assert cosine > 0.8, (e, cosine)
+
+
+def test_smile_corners_up_sad_down_jaw_opens(suz_rig):
+    r = suz_rig
+    a, h, _ = face_anchors(r)
+    P = r.frame.to_frame(r.V)
+    cx, cy = a["corner"]
+    near = (np.hypot(np.abs(P[:, 0]) - cx, P[:, 1] - cy) < 0.06 * h) & (r.facial_group >= 0)
+    assert near.sum() > 3
+    from facebones.expressions import load_recipes
+
+    em = load_recipes()["emotions"]
+    for e, sign in (("happiness", 1), ("sadness", -1)):
+        D = _displacement(r, *pose_arrays(r, em[e]["aus"])) @ r.frame.R.T
+        assert sign * D[near, 1].mean() > 0, e
+    D = _displacement(r, *pose_arrays(r, {"26": 1.0})) @ r.frame.R.T
+    chin = (P[:, 1] < r.landmarks["mouth_height"] - 0.1 * h) & (r.facial_group >= 0)
+    top = P[:, 1] > P[:, 1].max() - 0.1 * np.ptp(P[:, 1])
+    assert D[chin, 1].mean() < 0 and np.abs(D[top]).max() < 0.2 * np.abs(D[chin]).max()
+
+
+@pytest.mark.parametrize(
+    "doc,words",
+    [
+        ([], ["clips"]),
+        ({"clips": {"x": {"aus": {"99": 1}}}}, ["unknown action unit", "99"]),
+        ({"clips": {"x": {"aus": {"12": 3}}}}, ["[0, 1]"]),
+        ({"clips": {"x": {"arkit": {"mouthBanana": 0.5}}}}, ["unknown ARKit shape", "mouthBanana"]),
+        ({"clips": {"x": {"faces": {}}}}, ["'aus'"]),
+    ],
+)
+def test_parser_rejects_bad_files(doc, words):
+    with pytest.raises(FacebonesError) as ei:
+        parse_expressions(doc, "my.json")
+    for w in words:
+        assert w in str(ei.value)
+
+
+def test_parser_accepts_aus_and_arkit():
+    out = parse_expressions({"clips": {"smirk": {"aus": {"AU12": 0.5}, "arkit": {"mouthSmile_L": 0.25}}}})
+    assert out["smirk"]["12"] == pytest.approx(0.75)
+
+
+def test_cli_custom_expressions(tmp_path):
+    from facebones.gltf_read import read_glb
+
+    spec = tmp_path / "my.json"
+    spec.write_text(json.dumps({"clips": {"smirk": {"aus": {"12": 1.0}}}}))
+    out = tmp_path / "o.glb"
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "facebones.cli",
+            "rig",
+            str(corpus_file("suzanne/suzanne.obj")),
+            "-o",
+            str(out),
+            "--expressions",
+            str(spec),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+    assert "smirk" in read_glb(out.read_bytes())["clips"]
+    spec.write_text(json.dumps({"clips": {"smirk": {"aus": {"12": "lots"}}}}))
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "facebones.cli",
+            "rig",
+            str(corpus_file("suzanne/suzanne.obj")),
+            "-o",
+            str(tmp_path / "p.glb"),
+            "--expressions",
+            str(spec),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 2 and "smirk" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "p.glb").exists()
