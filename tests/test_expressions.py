@@ -110,46 +110,23 @@ def test_parser_accepts_aus_and_arkit():
     assert out["smirk"]["12"] == pytest.approx(0.75)
 
 
+def _rig_cli(out, spec):
+    cmd = [sys.executable, "-m", "facebones.cli", "rig", str(corpus_file("suzanne/suzanne.obj"))]
+    return subprocess.run(
+        [*cmd, "-o", str(out), "--expressions", str(spec), "--quiet"], capture_output=True, text=True
+    )
+
+
 def test_cli_custom_expressions(tmp_path):
     from facebones.gltf_read import read_glb
 
     spec = tmp_path / "my.json"
     spec.write_text(json.dumps({"clips": {"smirk": {"aus": {"12": 1.0}}}}))
     out = tmp_path / "o.glb"
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "facebones.cli",
-            "rig",
-            str(corpus_file("suzanne/suzanne.obj")),
-            "-o",
-            str(out),
-            "--expressions",
-            str(spec),
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    res = _rig_cli(out, spec)
     assert res.returncode == 0, res.stderr
     assert "smirk" in read_glb(out.read_bytes())["clips"]
     spec.write_text(json.dumps({"clips": {"smirk": {"aus": {"12": "lots"}}}}))
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "facebones.cli",
-            "rig",
-            str(corpus_file("suzanne/suzanne.obj")),
-            "-o",
-            str(tmp_path / "p.glb"),
-            "--expressions",
-            str(spec),
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    res = _rig_cli(tmp_path / "p.glb", spec)
     assert res.returncode == 2 and "smirk" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "p.glb").exists()
