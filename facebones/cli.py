@@ -59,6 +59,17 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="rig the built-in demo head (ICT-FaceKit neutral, MIT)")
     d.add_argument("-o", "--output-dir", default="demo_out", help="output folder (default demo_out)")
     _add_rig_options(d)
+    rp = sub.add_parser("render", help="previews of a rig: contact sheet, animation, bones")
+    rp.add_argument("rig", help="a GLB written by facebones rig")
+    rp.add_argument("--sheet", metavar="OUT.png", help="neutral + six emotions, front and three-quarter")
+    rp.add_argument("--gif", metavar="OUT.gif", help="an animation (.gif, or .mp4 with imageio-ffmpeg)")
+    rp.add_argument("--clip", default="showcase", help="clip for --gif (default showcase)")
+    rp.add_argument("--fps", type=float, default=15.0)
+    rp.add_argument("--size", type=int, default=320, help="pixels per view for --gif (default 320)")
+    rp.add_argument(
+        "--bones", metavar="OUT.png", help="depth groups coloured and bones drawn, front and side"
+    )
+    rp.add_argument("--compare", action="store_true", help="with --bones: sparse and dense side by side")
     gp = sub.add_parser("groups", help="depth grouping: merge heights and group sizes")
     gp.add_argument("input")
     gp.add_argument("-k", "--groups", type=int, default=DEPTH_GROUPS, help="number of groups to show")
@@ -167,7 +178,21 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
         r.joints,
         r.weights,
         clips,
-        extras={"facebones": {"version": __version__, "kind": rep["kind"], "bones": rep["bones"]["total"]}},
+        extras={
+            "facebones": {
+                "version": __version__,
+                "kind": rep["kind"],
+                "bones": rep["bones"]["total"],
+                "frame": rep["frame"],
+                "settings": {
+                    "facial_bones": rep["bones"]["facial"],
+                    "seed": args.seed,
+                    "runs": args.runs,
+                    "up": args.up,
+                    "forward": args.forward,
+                },
+            }
+        },
     )
     write_bytes(out_path, data)
     if report_path:
@@ -213,6 +238,62 @@ def _cmd_groups(args) -> int:
     return 0
 
 
+def _cmd_render(args) -> int:
+    import numpy as np
+
+    from . import render as rd
+    from .gltf_read import read_glb
+
+    if not (args.sheet or args.gif or args.bones):
+        raise FacebonesError("render needs at least one of --sheet, --gif, --bones")
+    src = Path(args.rig)
+    if not src.exists():
+        raise FacebonesError(f"{src}: no such file")
+    try:
+        glb = read_glb(src.read_bytes())
+    except FacebonesError:
+        raise
+    except Exception as exc:
+        raise FacebonesError(
+            f"{src}: not a readable GLB ({type(exc).__name__}); give a file from facebones rig"
+        ) from None
+    meta = (glb.get("extras") or {}).get("facebones", {})
+    fr = meta.get("frame")
+    R = np.array([fr["x_width"], fr["y_up"], fr["z_forward"]]) if fr else None
+    if args.sheet:
+        rd.save_png(rd.contact_sheet(glb, R=R), args.sheet)
+        print(f"wrote {args.sheet}", file=sys.stderr)
+    if args.gif:
+        frames = rd.animation_frames(glb, args.clip, fps=args.fps, size=(args.size, args.size), R=R)
+        rd.save_animation(frames, args.gif, fps=args.fps)
+        print(f"wrote {args.gif} ({len(frames)} frames)", file=sys.stderr)
+    if args.bones:
+        from .pipeline import rig
+
+        st = meta.get("settings", {})
+        counts = [st.get("facial_bones")] if not args.compare else [DENSITIES["sparse"], DENSITIES["dense"]]
+        panels = []
+        for k in counts:
+            r = rig(
+                glb["V"],
+                glb["parts"],
+                n_bones=k,
+                seed=st.get("seed", DEFAULT_SEED),
+                n_init=st.get("runs", KMEANS_RUNS),
+                up=st.get("up"),
+                forward=st.get("forward"),
+            )
+            groups = np.where(r.facial_group >= 0, 3 + r.facial_group, r.depth_group)
+            panels.append(
+                rd.bones_figure(
+                    r.V, r.parts, groups, r.joint_positions, r.joint_parents, r.joint_names, R=r.frame.R
+                )
+            )
+        rd.save_png(np.concatenate(panels, axis=1), args.bones)
+        print(f"wrote {args.bones}", file=sys.stderr)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -239,6 +320,8 @@ def main(argv=None) -> int:
             return _run_rig(args, mesh, out / "demo_head.glb", args.report or str(out / "demo_head.json"))
         if args.command == "groups":
             return _cmd_groups(args)
+        if args.command == "render":
+            return _cmd_render(args)
     except FacebonesError as exc:
         print(f"facebones: error: {exc}", file=sys.stderr)
         return 2

@@ -28,6 +28,8 @@ CLIP_TIMES = (0.0, 0.4, 1.1, 1.5)  # rest → apex → hold → rest
 JAW_DROP_DEG = 14.0  # AU26 at intensity 1
 LIPS_PART_DEG = 4.0  # AU25 at intensity 1
 SIGMA = 0.55  # anchor falloff, share of half the eye spacing
+LID_RAISE = 0.35  # AU5: upper lid raised by this share of its closing angle
+LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
 
 # AU → list of (anchor, side, amplitude as share of the face height, direction (x, y, z)).
 # side: "LR" mirrored pair (x direction mirrored), "M" mid-plane.
@@ -100,6 +102,23 @@ def face_anchors(rig) -> tuple[dict, float, float]:
     return a, h, SIGMA * ex
 
 
+def lid_angles(rig, aus: dict) -> dict:
+    """Rotation (radians, about the head's x axis) of each lid joint for AU weights.
+
+    AU45 (blink) turns each lid by its closing angle so the margins meet; AU5 raises the upper
+    lid by ``LID_RAISE`` of it; AU7 lifts the lower lid by ``LID_TIGHTEN`` of its closing angle.
+    """
+    out = {}
+    for side, g in rig.landmarks.get("lids", {}).items():
+        up, lo = np.radians(g["upper_close_deg"]), np.radians(g["lower_close_deg"])
+        blink = float(aus.get("45", 0.0))
+        out[f"lid_upper_{side}"] = up * (
+            blink - LID_RAISE * float(aus.get("5", 0.0)) + 0.1 * float(aus.get("7", 0.0))
+        )
+        out[f"lid_lower_{side}"] = lo * (blink + LID_TIGHTEN * float(aus.get("7", 0.0)))
+    return out
+
+
 def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     """Bone translations (b, 3) in the head frame and the jaw angle (radians) for AU weights.
 
@@ -115,8 +134,11 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     fac = np.flatnonzero(sk.facial)
     off = np.zeros((len(sk.names), 3))
     jaw = 0.0
+    has_lids = bool(rig.landmarks.get("lids"))
     for au, w in aus.items():
         w = float(w)
+        if has_lids and au in ("5", "45"):
+            continue  # the lid bones do it
         if au == "26":
             jaw += np.radians(JAW_DROP_DEG) * w
         elif au == "25":
@@ -153,6 +175,8 @@ def pose_arrays(rig, aus: dict) -> tuple[np.ndarray, np.ndarray]:
     rest_local = pos - np.where(par[:, None] >= 0, pos[np.maximum(par, 0)], 0.0)
     rot = np.tile([0.0, 0.0, 0.0, 1.0], (len(sk.names), 1))
     rot[sk.index("jaw")] = _quat(R[0], jaw)  # about the head's x axis: positive opens the mouth
+    for name, ang in lid_angles(rig, aus).items():
+        rot[sk.index(name)] = _quat(R[0], ang)  # positive turns the front of the eye downward
     return rot, rest_local + off
 
 

@@ -23,6 +23,7 @@ from .constants import (
     WELD_TOL,
 )
 from .errors import FacebonesError
+from .eyelids import lid_opening, lid_weights
 from .frame import Frame, detect_frame
 from .grouping import DepthGrouping
 from .placement import FaceKMeans
@@ -378,7 +379,20 @@ def rig(
     if body.any():
         root_p = U[body].mean(0)
         root_p[0] = 0.0
-    sk, fidx = build_skeleton(neck_p, head_p, jaw_p, eyes, C, under_jaw, width, root=root_p)
+    lids = {}
+    part_w = _welded_part_labels(parts, pa.rep, len(V), len(U))
+    for side, c in eyes.items():
+        rad = pa.eye_radii[side]
+        # the lids are measured on the input part that holds most skin around the eye (not lashes)
+        around = skin[np.linalg.norm(U[skin] - c, axis=1) < 1.75 * rad]
+        lid_skin = S
+        if len(around):
+            main = np.bincount(part_w[around] + 1).argmax() - 1
+            lid_skin = U[skin[part_w[skin] == main]]
+        op = lid_opening(lid_skin, c, rad)
+        if op is not None:
+            lids[side] = op
+    sk, fidx = build_skeleton(neck_p, head_p, jaw_p, eyes, C, under_jaw, width, root=root_p, lids=tuple(lids))
 
     stage("weights")
     b = len(sk.names)
@@ -410,6 +424,12 @@ def rig(
         W[mouth_parts] = 0.0
         W[mouth_parts, sk.index("head")] = mouth_upper[mouth_parts]
         W[mouth_parts, sk.index("jaw")] = ~mouth_upper[mouth_parts]
+    for side, (phi_u, phi_l) in lids.items():
+        wu, wl = lid_weights(U[skin], eyes[side], pa.eye_radii[side], 0.5 * (phi_u + phi_l))
+        keep = (1.0 - wu - wl)[:, None]
+        W[skin] *= keep
+        W[skin, sk.index(f"lid_upper_{side}")] += wu
+        W[skin, sk.index(f"lid_lower_{side}")] += wl
     empty = W.sum(1) <= 0
     if empty.any():
         W[empty, sk.index("head")] = 1.0
@@ -426,6 +446,15 @@ def rig(
         "chin_height": y_neck,
         "jaw_hinge": frame.from_frame(jaw_p[None])[0],
         "eyes_found": sorted(eyes),
+        "lids": {
+            side: {
+                "upper_margin_deg": float(np.degrees(u)),
+                "lower_margin_deg": float(np.degrees(lo)),
+                "upper_close_deg": float(np.degrees(0.5 * (u - lo))),
+                "lower_close_deg": float(-np.degrees(0.5 * (u - lo))),
+            }
+            for side, (u, lo) in lids.items()
+        },
         "mouth_parts_vertices": int(np.isin(pa.rep, mouth_parts).sum()),
     }
     return Rig(
@@ -444,6 +473,18 @@ def rig(
         landmarks=landmarks,
         timings=timings,
     )
+
+
+def _welded_part_labels(parts: list, rep: np.ndarray, n: int, u: int) -> np.ndarray:
+    """Input part index of each welded vertex (the first part whose faces use it; −1 if none)."""
+    lab = np.full(n, -1, np.int64)
+    for i in range(len(parts) - 1, -1, -1):
+        f = np.asarray(parts[i][1], np.int64).ravel()
+        lab[f] = i
+    out = np.full(u, -1, np.int64)
+    order = np.argsort(lab, kind="stable")  # larger labels first overwritten by smaller ones below
+    out[rep[order[::-1]]] = lab[order[::-1]]
+    return out
 
 
 def _nearest_centre(X: np.ndarray, C: np.ndarray) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 Hierarchy (paper Sec. 3.1/3.2: "We connect the facial bones to the head bone for children"):
 
-    [root] → neck → head → { jaw → lower facial bones, eye_L, eye_R, upper facial bones }
+    [root] → neck → head → { jaw → lower facial bones, eye_L, eye_R,
+                             lid_upper_L/R, lid_lower_L/R, upper facial bones }
 
 ``root`` exists for busts (the shoulders). Facial bones below the mouth line hang under the
 jaw so that opening the jaw carries the chin and lower lip; all facial bones are descendants
@@ -56,6 +57,7 @@ def build_skeleton(
     under_jaw: np.ndarray,
     width: float,
     root: np.ndarray | None = None,
+    lids: tuple = (),
 ) -> tuple[Skeleton, np.ndarray]:
     """Assemble the skeleton.
 
@@ -73,6 +75,9 @@ def build_skeleton(
         Head width, for the mid-plane tolerance.
     root : (3,) float, optional
         Root joint (busts).
+    lids : tuple of str
+        Sides (``"L"``, ``"R"``) that get ``lid_upper_<side>`` and ``lid_lower_<side>`` joints,
+        pivoting at the eye centre.
 
     Returns
     -------
@@ -96,6 +101,10 @@ def build_skeleton(
     for side in ("L", "R"):
         if side in eyes:
             add(f"eye_{side}", i_head, eyes[side])
+    for side in ("L", "R"):
+        if side in lids:
+            add(f"lid_upper_{side}", i_head, eyes[side])
+            add(f"lid_lower_{side}", i_head, eyes[side])
     # stable names: top to bottom, then right to left
     order = np.lexsort((facial[:, 0], -facial[:, 1]))
     facial_index = np.zeros(len(facial), np.int64)

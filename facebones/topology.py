@@ -102,6 +102,8 @@ class Parts:
         ``SKIN``, ``EYE_L``, ``EYE_R``, ``MOUTH`` (teeth, gums, tongue) or ``OTHER`` (follows the skin).
     eye_centres : dict
         ``{"L": (3,), "R": (3,)}`` sphere centres (frame coordinates) of the eyeballs found.
+    eye_radii : dict
+        ``{"L": r, "R": r}`` their radii.
     """
 
     rep: np.ndarray
@@ -110,6 +112,7 @@ class Parts:
     comp: np.ndarray
     role: np.ndarray
     eye_centres: dict
+    eye_radii: dict
 
 
 SKIN, EYE_L, EYE_R, MOUTH, OTHER = 0, 1, 2, 3, 4
@@ -155,6 +158,7 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
         ):
             balls.append((c, cc, r))
     eyes: dict = {}
+    radii: dict = {}
     for side, sgn, rl in (("L", 1.0, EYE_L), ("R", -1.0, EYE_R)):
         mine = [(c, cc, r) for c, cc, r in balls if sgn * (cc[0] - centre[0]) > 0]
         if not mine:
@@ -162,13 +166,14 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
         # the largest ball on this side is the eye; balls centred within its radius belong to it
         c0, cc0, r0 = max(mine, key=lambda t: t[2])
         eyes[side] = cc0
+        radii[side] = r0
         for c, cc, _ in mine:
             if np.linalg.norm(cc - cc0) < 0.6 * r0:
                 role[comp == c] = rl
                 skin[c] = False
     if len(eyes) == 1:  # one eye only (cyclops or a failed fit): treat as a generic part
         role[(role == EYE_L) | (role == EYE_R)] = OTHER
-        eyes = {}
+        eyes, radii = {}, {}
     # mouth parts: inner components below the eyes, near the mid-plane, in front of the centre
     eye_y = min((e[1] for e in eyes.values()), default=centre[1] + 0.1 * size)
     outer = U[comp == big]
@@ -186,7 +191,7 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
             skin[c] = False
     for c in np.flatnonzero(skin):
         role[comp == c] = SKIN
-    return Parts(rep=rep, U=U, Fw=Fw, comp=comp, role=role, eye_centres=eyes)
+    return Parts(rep=rep, U=U, Fw=Fw, comp=comp, role=role, eye_centres=eyes, eye_radii=radii)
 
 
 def _inside_skin(p: np.ndarray, S: np.ndarray) -> bool:

@@ -130,3 +130,27 @@ def test_cli_custom_expressions(tmp_path):
     res = _rig_cli(tmp_path / "p.glb", spec)
     assert res.returncode == 2 and "smirk" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "p.glb").exists()
+
+
+def test_blink_closes_the_lids(ict_rig):
+    """ICT has eyeballs: at the blink apex the upper and lower lid margins meet."""
+    r = ict_rig
+    assert {"lid_upper_L", "lid_lower_L", "lid_upper_R", "lid_lower_R"} <= set(r.joint_names)
+    rot, tr = pose_arrays(r, {"45": 1.0})
+    P = r.frame.to_frame(r.V)[:9409]  # ICT face part (corpus README)
+    Q = r.frame.to_frame(r.V + _displacement(r, rot, tr))[:9409]
+    for side in ("L", "R"):
+        c = r.skeleton.positions[r.joint_names.index(f"eye_{side}")]
+        d, e = P - c, Q - c
+        rad = 1.607  # ICT eyeball radius (the sphere fit of the rig)
+        mid = (np.abs(d[:, 0]) < 0.4 * rad) & (d[:, 2] > 0.2 * rad) & (np.linalg.norm(d, axis=1) < 1.75 * rad)
+        phi = np.degrees(np.arctan2(d[:, 1], d[:, 2]))
+        psi = np.degrees(np.arctan2(e[:, 1], e[:, 2]))
+        lids = r.landmarks["lids"][side]
+        meet = 0.5 * (lids["upper_margin_deg"] + lids["lower_margin_deg"])
+        up = np.flatnonzero(mid & (phi > meet))
+        lo = np.flatnonzero(mid & (phi < meet))
+        u, l = up[np.argmin(phi[up])], lo[np.argmax(phi[lo])]
+        assert phi[u] - phi[l] > 10  # open at rest
+        assert abs(psi[u] - psi[l]) < 1.5  # closed at the apex: the margins meet
+        assert psi[u] >= psi[l] - 1.5  # and do not cross

@@ -1,0 +1,83 @@
+"""Eyelids that open and close: lid bones pivoting at the eyeball centre.
+
+Around an eyeball of centre c and radius r, the skin in front of the eye is described by its
+elevation φ = atan2(y − c_y, z − c_z) in the head frame (x left, y up, z forward). Near the
+eye's vertical mid-line the lid skin covers every elevation except the opening, which is the
+widest gap in φ around the forward direction: its top edge φ_u is the upper lid margin, its
+bottom edge φ_l the lower one. A rotation by α about the head's x axis through c lowers φ by α,
+so the lids meet at φ_m = ½(φ_u + φ_l) when the upper lid turns by φ_u − φ_m and the lower by
+−(φ_m − φ_l). Lid weights are 1 on the lid skin near the eyeball and fall smoothly to 0 at
+``LID_OUTER`` radii; upper versus lower is φ above or below φ_m, so the lids never share a bone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+LID_INNER = 1.25  # full lid weight within this many eyeball radii of the centre
+LID_OUTER = 1.75  # no lid weight beyond this many radii
+MID_LINE = 0.4  # |x − c_x| < MID_LINE · r: the skin used to find the opening
+MIN_GAP_DEG = 2.0
+MIN_OPEN_DEG = 8.0  # a narrower opening means something covers the eye: look again without shells
+SHELL = 1.13  # skin closer than this many radii to the centre may be a shell on the eyeball
+
+
+def lid_opening(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, float] | None:
+    """Upper and lower margin elevations (radians) of the eye opening, or None if not found.
+
+    Parameters
+    ----------
+    S : (m, 3) float
+        Skin positions in the head frame.
+    centre : (3,) float
+    r : float
+        Eyeball radius.
+    """
+    d = S - centre
+    dist = np.linalg.norm(d, axis=1)
+    base = (dist < LID_OUTER * r) & (np.abs(d[:, 0]) < MID_LINE * r) & (d[:, 2] > 0.2 * r)
+    found = _widest_gap(d[base])
+    if found is None or found[0] - found[1] < np.radians(MIN_OPEN_DEG):
+        # thin shells hugging the eyeball (tear line, occlusion meshes) fill the opening: skip them
+        found = _widest_gap(d[base & (dist > SHELL * r)])
+    return found
+
+
+def _widest_gap(d: np.ndarray) -> tuple[float, float] | None:
+    if len(d) < 6:
+        return None
+    phi = np.sort(np.arctan2(d[:, 1], d[:, 2]))
+    phi = phi[np.abs(phi) < np.radians(80)]
+    if len(phi) < 4:
+        return None
+    gaps = np.diff(phi)
+    # the opening: widest gap whose span contains or is nearest to straight ahead
+    mid = 0.5 * (phi[1:] + phi[:-1])
+    score = gaps - 0.25 * np.abs(mid)
+    i = int(np.argmax(score))
+    if gaps[i] < np.radians(MIN_GAP_DEG):
+        return None
+    return float(phi[i + 1]), float(phi[i])
+
+
+def lid_weights(P: np.ndarray, centre: np.ndarray, r: float, phi_mid: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth lid weights (n,) for the upper and lower lid of one eye.
+
+    Parameters
+    ----------
+    P : (n, 3) float
+        Positions (head frame) of the vertices that may belong to a lid (skin).
+    centre : (3,) float
+    r : float
+    phi_mid : float
+        Elevation where the lids meet.
+    """
+    d = P - centre
+    dist = np.linalg.norm(d, axis=1)
+    t = np.clip((LID_OUTER * r - dist) / ((LID_OUTER - LID_INNER) * r), 0.0, 1.0)
+    w = t * t * (3 - 2 * t)  # smoothstep
+    front = d[:, 2] > -0.1 * r
+    w = np.where(front, w, 0.0)
+    phi = np.arctan2(d[:, 1], d[:, 2])
+    upper = phi >= phi_mid
+    return np.where(upper, w, 0.0), np.where(~upper, w, 0.0)

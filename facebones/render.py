@@ -1,0 +1,938 @@
+"""Headless pictures of a rig: shaded views, expression contact sheets, animations, bone figures.
+
+The renderer is a small z-buffer rasterizer written in NumPy, so pictures need no GPU, no
+OpenGL/EGL libraries and no extra packages: whatever installs ``facebones`` can render.
+It draws triangles with an orthographic camera fitted to the mesh's bounding box, Lambert
+shading from a headlight (the light sits at the camera), vertex normals and colours
+interpolated across each triangle, and optional supersampling (``ssaa``) for smooth edges.
+Measured on this project's 2-core machine, a 512x512 view of the ICT head (26.7k vertices,
+52k triangles) takes about 0.15 s (0.55 s with ``ssaa=2``, i.e. 1024x1024 averaged down).
+
+Cameras work in a head frame ``R`` whose rows are the head's width (x, toward the head's
+left), up (y) and forward (z, toward the face) axes in the mesh's coordinates; the default
+``R = identity`` is glTF's convention (Y up, face toward +Z). ``"front"`` looks at the face,
+``"three_quarter"`` from 45 degrees to the head's right, ``"side"`` at the right cheek
+(the face points to the right of the image).
+
+The core functions return images (``numpy.uint8`` arrays of shape ``(H, W, 3)``, or a
+``PIL.Image`` for :func:`contact_sheet`); only :func:`save_png` and :func:`save_animation`
+write files, atomically (temporary file + rename, :mod:`facebones.io`).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from facebones.errors import FacebonesError
+from facebones.export import part_colour, vertex_normals
+from facebones.gltf_read import skin_vertices, trs_matrix
+from facebones.io import atomic_path, write_bytes
+
+__all__ = [
+    "VIEWS",
+    "EMOTIONS",
+    "OVERLAY_HINTS",
+    "Camera",
+    "make_camera",
+    "pose_at",
+    "clip_apex",
+    "render_view",
+    "contact_sheet",
+    "animation_frames",
+    "save_animation",
+    "bones_figure",
+    "group_colours",
+    "save_png",
+]
+
+#: Camera azimuth in degrees about the head's up axis; 0 looks at the face, negative turns to its right.
+VIEWS = {"front": 0.0, "three_quarter": -45.0, "side": -90.0}
+#: The default rows of :func:`contact_sheet`: the rest pose and the six basic emotions.
+EMOTIONS = ("neutral", "happiness", "anger", "sadness", "fear", "disgust", "surprise")
+
+BACKGROUND = (255, 255, 255)
+AMBIENT = 0.28  # share of the light that does not depend on the surface angle
+MARGIN = 0.06  # empty border around the fitted mesh, share of the image size
+GREY = (0.62, 0.62, 0.62)  # vertices outside every group in bones_figure
+#: Parts drawn as see-through overlays by their authors (ICT's eye occlusion and tear line, corneas);
+#: drawn opaque they would hide the eyes, so ``(name, F)`` parts with these hints are left out.
+OVERLAY_HINTS = ("occlusion", "lacrimal", "tearline", "tear_line", "cornea", "eyeblend", "eye_blend")
+_CHUNK = 1 << 21  # candidate pixels handled at once by the rasterizer (bounds the memory)
+_EPS = 1e-7  # barycentric tolerance: pixel centres on a shared edge belong to both triangles
+
+
+# ----------------------------------------------------------------------------- camera
+
+
+@dataclass(frozen=True)
+class Camera:
+    """An orthographic camera producing pixel coordinates.
+
+    Attributes
+    ----------
+    basis : (3, 3) float
+        Rows: the image's right, the image's up and the direction toward the camera, in
+        mesh coordinates (orthonormal).
+    centre : (3,) float
+        Mesh point shown at the image centre.
+    scale : float
+        Pixels per mesh unit.
+    size : (int, int)
+        Image ``(width, height)`` in pixels.
+    """
+
+    basis: np.ndarray
+    centre: np.ndarray
+    scale: float
+    size: tuple[int, int]
+
+    def project(self, P: np.ndarray) -> np.ndarray:
+        """Mesh points (n, 3) → ``(x, y, depth)`` (n, 3): pixel column and row (y down, pixel
+        centres at ``i + 0.5``) and the distance along the viewing direction (larger is farther)."""
+        Q = (np.asarray(P, dtype=np.float64).reshape(-1, 3) - self.centre) @ self.basis.T
+        W, H = self.size
+        return np.column_stack([W / 2 + self.scale * Q[:, 0], H / 2 - self.scale * Q[:, 1], -Q[:, 2]])
+
+    def scaled(self, k: int) -> Camera:
+        """The same view on an image ``k`` times larger (for supersampling)."""
+        return Camera(self.basis, self.centre, self.scale * k, (self.size[0] * k, self.size[1] * k))
+
+
+def _check_frame(R) -> np.ndarray:
+    if R is None:
+        return np.eye(3)
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise FacebonesError(f"the head frame R must be a finite 3x3 matrix, got shape {R.shape}")
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-3:
+        raise FacebonesError(
+            "the head frame R must be orthonormal (rows: width, up, forward unit axes in mesh coordinates)"
+        )
+    return R
+
+
+def _check_size(size, name: str = "size") -> tuple[int, int]:
+    try:
+        W, H = (int(s) for s in size)
+    except (TypeError, ValueError):
+        raise FacebonesError(f"{name} must be (width, height) in pixels, got {size!r}") from None
+    if not (8 <= W <= 8192 and 8 <= H <= 8192):
+        raise FacebonesError(f"{name} must be between 8 and 8192 pixels each way, got {W}x{H}")
+    return W, H
+
+
+def _view_basis(view, R: np.ndarray) -> np.ndarray:
+    if isinstance(view, str):
+        if view not in VIEWS:
+            raise FacebonesError(
+                f"unknown view {view!r}; use one of {', '.join(VIEWS)} or an azimuth in degrees"
+            )
+        az = math.radians(VIEWS[view])
+    else:
+        try:
+            az = math.radians(float(view))
+        except (TypeError, ValueError):
+            raise FacebonesError(
+                f"view must be a name ({', '.join(VIEWS)}) or degrees, got {view!r}"
+            ) from None
+    back = np.array([math.sin(az), 0.0, math.cos(az)])
+    up = np.array([0.0, 1.0, 0.0])
+    right = np.cross(up, back)
+    return np.stack([right, up, back]) @ R  # head-frame directions → mesh coordinates
+
+
+def make_camera(
+    V_fit: np.ndarray,
+    view: str | float = "front",
+    size: tuple[int, int] = (512, 512),
+    R: np.ndarray | None = None,
+    margin: float = MARGIN,
+) -> Camera:
+    """An orthographic camera that frames the points ``V_fit``.
+
+    Parameters
+    ----------
+    V_fit : (n, 3) float
+        Points to fit (usually the rest-pose vertices, so every pose shares one camera).
+    view : {"front", "three_quarter", "side"} or float
+        Named view or azimuth in degrees about the head's up axis (0 = front, -90 = right side).
+    size : (int, int)
+        Image ``(width, height)``.
+    R : (3, 3) float, optional
+        Head frame, rows x (width), y (up), z (forward) in mesh coordinates; identity by default.
+    margin : float
+        Empty border on each side, share of the image size.
+
+    Returns
+    -------
+    Camera
+    """
+    W, H = _check_size(size)
+    basis = _view_basis(view, _check_frame(R))
+    P = np.asarray(V_fit, dtype=np.float64).reshape(-1, 3)
+    P = P[np.all(np.isfinite(P), axis=1)]
+    if len(P) == 0:
+        raise FacebonesError("cannot fit a camera: the mesh has no finite vertices")
+    Q = P @ basis.T
+    lo, hi = Q.min(axis=0), Q.max(axis=0)
+    ext = np.maximum(hi - lo, 1e-12 * max(float(np.abs(Q).max()), 1e-30))
+    scale = min(W * (1 - 2 * margin) / ext[0], H * (1 - 2 * margin) / ext[1])
+    return Camera(basis=basis, centre=basis.T @ ((lo + hi) / 2), scale=float(scale), size=(W, H))
+
+
+# ----------------------------------------------------------------------------- posing
+
+
+def _slerp(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
+    """Shortest-path slerp of unit quaternions, rows ``(x, y, z, w)``."""
+    q0 = q0 / np.linalg.norm(q0, axis=-1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=-1, keepdims=True)
+    d = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(d < 0, -q1, q1)
+    d = np.clip(np.abs(d), 0.0, 1.0)
+    theta = np.arccos(d)
+    s = np.sin(theta)
+    near = s < 1e-6
+    safe = np.where(near, 1.0, s)
+    a = np.where(near, 1 - u, np.sin((1 - u) * theta) / safe)
+    b = np.where(near, u, np.sin(u * theta) / safe)
+    q = a * q0 + b * q1
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _rest_locals(glb: dict) -> np.ndarray:
+    P = np.asarray(glb["joint_positions"], dtype=np.float64)
+    parents = np.asarray(glb["joint_parents"], dtype=np.int64)
+    t = P.copy()
+    has = parents >= 0
+    t[has] = P[has] - P[parents[has]]
+    return t
+
+
+def _get_clip(glb: dict, clip: str) -> dict:
+    clips = glb.get("clips") or {}
+    if clip not in clips:
+        have = ", ".join(repr(c) for c in clips) if clips else "none (the file has no animations)"
+        raise FacebonesError(f"clip {clip!r} is not in this rig; available clips: {have}")
+    return clips[clip]
+
+
+def _sample(c: dict, t: float) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """Joint indices and their interpolated rotations / translations / scales at time ``t``."""
+    times = np.asarray(c["times"], dtype=np.float64)
+    t = float(np.clip(t, times[0], times[-1]))
+    i = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)) if len(times) > 1 else 0
+    span = times[i + 1] - times[i] if len(times) > 1 else 0.0
+    u = float((t - times[i]) / span) if span > 0 else 0.0
+    j1 = min(i + 1, len(times) - 1)
+    rot = tr = sc = None
+    if c.get("rotations") is not None:
+        rot = _slerp(np.asarray(c["rotations"][i]), np.asarray(c["rotations"][j1]), u)
+    if c.get("translations") is not None:
+        tr = (1 - u) * np.asarray(c["translations"][i]) + u * np.asarray(c["translations"][j1])
+    if c.get("scales") is not None:
+        sc = (1 - u) * np.asarray(c["scales"][i]) + u * np.asarray(c["scales"][j1])
+    return np.asarray(c["joints"], dtype=np.int64), rot, tr, sc
+
+
+def _globals(parents: np.ndarray, L: np.ndarray) -> np.ndarray:
+    b = len(parents)
+    G = np.empty_like(L)
+    done = np.zeros(b, bool)
+    for _ in range(b + 1):  # parents first, whatever the joint order
+        if done.all():
+            return G
+        for i in np.flatnonzero(~done):
+            p = parents[i]
+            if p < 0:
+                G[i], done[i] = L[i], True
+            elif done[p]:
+                G[i], done[i] = G[p] @ L[i], True
+    raise FacebonesError("the joint hierarchy has a cycle")
+
+
+def pose_at(glb: dict, clip: str | None, t: float) -> np.ndarray:
+    """Skinned vertex positions of a rig posed by a clip at time ``t``.
+
+    Parameters
+    ----------
+    glb : dict
+        A rig as returned by :func:`facebones.gltf_read.read_glb`.
+    clip : str or None
+        Animation name; ``None`` gives the rest pose.
+    t : float
+        Time in seconds, clamped to the clip's key range. Rotations are slerped,
+        translations and scales interpolated linearly; joints or paths the clip does not
+        animate keep their rest values (identity rotation, translation ``position - parent
+        position``, unit scale).
+
+    Returns
+    -------
+    (n, 3) float64
+
+    Raises
+    ------
+    FacebonesError
+        If the clip is missing (the message lists the available clips) or ``t`` is not finite.
+    """
+    parents = np.asarray(glb["joint_parents"], dtype=np.int64)
+    b = len(parents)
+    rot = np.tile([0.0, 0.0, 0.0, 1.0], (b, 1))
+    tr = _rest_locals(glb)
+    sc = np.ones((b, 3))
+    if clip is not None:
+        c = _get_clip(glb, clip)
+        if not np.isfinite(t):
+            raise FacebonesError(f"clip {clip!r}: time must be a finite number of seconds, got {t!r}")
+        joints, r, tt, s = _sample(c, t)
+        if r is not None:
+            rot[joints] = r
+        if tt is not None:
+            tr[joints] = tt
+        if s is not None:
+            sc[joints] = s
+    G = _globals(parents, trs_matrix(tr, rot, sc))
+    return skin_vertices(glb["V"], glb["joints"], glb["weights"], G, glb["inverse_bind_matrices"])
+
+
+def clip_apex(glb: dict, clip: str) -> float:
+    """Key time at which a clip's joints are farthest from rest.
+
+    The distance of a key is the sum over the animated joints of the rotation angle (radians)
+    plus the translation offset from rest in units of a tenth of the head size (rest bounding
+    box diagonal) plus ``|scale - 1|``.
+
+    Raises
+    ------
+    FacebonesError
+        If the clip is missing.
+    """
+    c = _get_clip(glb, clip)
+    times = np.asarray(c["times"], dtype=np.float64)
+    joints = np.asarray(c["joints"], dtype=np.int64)
+    score = np.zeros(len(times))
+    if c.get("rotations") is not None:
+        q = np.asarray(c["rotations"], dtype=np.float64)
+        w = np.abs(q[..., 3]) / np.maximum(np.linalg.norm(q, axis=-1), 1e-30)
+        score += (2 * np.arccos(np.clip(w, 0.0, 1.0))).sum(axis=1)
+    if c.get("translations") is not None:
+        V = np.asarray(glb["V"], dtype=np.float64)
+        unit = 0.1 * max(float(np.linalg.norm(np.ptp(V, axis=0))), 1e-12)
+        off = np.asarray(c["translations"]) - _rest_locals(glb)[joints][None]
+        score += np.linalg.norm(off, axis=-1).sum(axis=1) / unit
+    if c.get("scales") is not None:
+        score += np.abs(np.asarray(c["scales"]) - 1.0).sum(axis=(1, 2))
+    return float(times[int(np.argmax(score))])
+
+
+# ----------------------------------------------------------------------------- rasterizer
+
+
+def _to_unit_rgb(colour, where: str) -> np.ndarray:
+    c = np.asarray(colour, dtype=np.float64)
+    if c.shape[-1:] not in ((3,), (4,)) or not np.all(np.isfinite(c)):
+        raise FacebonesError(f"{where}: colours must be RGB triples, got shape {c.shape}")
+    c = c[..., :3]
+    if np.issubdtype(np.asarray(colour).dtype, np.integer) or c.max(initial=0) > 1.0:
+        c = c / 255.0
+    return np.clip(c, 0.0, 1.0)
+
+
+def _srgb(linear) -> np.ndarray:
+    return np.clip(np.asarray(linear, dtype=np.float64), 0, 1) ** (1 / 2.2)
+
+
+def _faces_and_colours(parts, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Normalise the ``parts`` argument into triangles (m, 3) and per-face sRGB colours (m, 3)."""
+    if isinstance(parts, np.ndarray):
+        parts = [parts]
+    Fs, Cs = [], []
+    skin = _srgb(part_colour("skin")[0][:3])
+    for k, item in enumerate(parts):
+        if isinstance(item, np.ndarray):
+            F, col = item, skin
+        elif isinstance(item, Sequence) and len(item) == 2 and isinstance(item[0], str):
+            if any(h in item[0].lower() for h in OVERLAY_HINTS):
+                continue
+            F, col = item[1], _srgb(part_colour(item[0])[0][:3])
+        elif isinstance(item, Sequence) and len(item) == 2:
+            F = item[0]
+            col = skin if item[1] is None else _to_unit_rgb(item[1], f"part {k}")
+        else:
+            raise FacebonesError(
+                f"part {k}: give a triangle array, (name, triangles) or (triangles, colour), got {type(item)}"
+            )
+        F = np.asarray(F)
+        if F.size == 0:
+            continue
+        if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
+            raise FacebonesError(
+                f"part {k}: triangles must be an (m, 3) integer array, got {F.dtype} {F.shape}"
+            )
+        if F.min() < 0 or F.max() >= n:
+            raise FacebonesError(f"part {k}: triangle indices must lie in [0, {n}), got {F.min()}..{F.max()}")
+        Fs.append(F.astype(np.int64))
+        Cs.append(np.broadcast_to(col, (len(F), 3)))
+    if not Fs:
+        return np.zeros((0, 3), np.int64), np.zeros((0, 3))
+    return np.concatenate(Fs), np.concatenate(Cs)
+
+
+def _rasterize(S: np.ndarray, F: np.ndarray, W: int, H: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Z-buffer: for each pixel the nearest triangle (−1 for none) and its barycentrics ``(l1, l2)``.
+
+    ``S`` (n, 3) holds pixel x, pixel y and depth per vertex. Triangles are grouped by the
+    power-of-two size of their pixel bounding box so each group is one vectorised pass over
+    a fixed grid of candidate pixels.
+    """
+    npix = W * H
+    tri_img = np.full(npix, -1, np.int64)
+    b1_img = np.zeros(npix)
+    b2_img = np.zeros(npix)
+    if len(F) == 0:
+        return tri_img, b1_img, b2_img
+    X, Y, Z = S[:, 0][F], S[:, 1][F], S[:, 2][F]  # (m, 3) each
+    area = (X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0]) - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0])
+    with np.errstate(invalid="ignore"):
+        x0 = np.maximum(np.ceil(X.min(1) - 0.5), 0)
+        x1 = np.minimum(np.floor(X.max(1) - 0.5), W - 1)
+        y0 = np.maximum(np.ceil(Y.min(1) - 0.5), 0)
+        y1 = np.minimum(np.floor(Y.max(1) - 0.5), H - 1)
+        ok = np.isfinite(area) & (np.abs(area) > 1e-12) & (x1 >= x0) & (y1 >= y0) & np.isfinite(Z).all(1)
+    idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return tri_img, b1_img, b2_img
+    X, Y, Z, area = X[idx], Y[idx], Z[idx], area[idx]
+    x0, x1, y0, y1 = (
+        x0[idx].astype(np.int64),
+        x1[idx].astype(np.int64),
+        y0[idx].astype(np.int64),
+        y1[idx].astype(np.int64),
+    )
+    # barycentrics as affine functions of the pixel position: l = A x + B y + C
+    inv = 1.0 / area
+    A1, B1 = (Y[:, 2] - Y[:, 0]) * inv, -(X[:, 2] - X[:, 0]) * inv
+    A2, B2 = -(Y[:, 1] - Y[:, 0]) * inv, (X[:, 1] - X[:, 0]) * inv
+    C1 = -(X[:, 0] * A1 + Y[:, 0] * B1)
+    C2 = -(X[:, 0] * A2 + Y[:, 0] * B2)
+    dz1, dz2 = Z[:, 1] - Z[:, 0], Z[:, 2] - Z[:, 0]
+    kx = np.ceil(np.log2(x1 - x0 + 1)).astype(np.int64)
+    ky = np.ceil(np.log2(y1 - y0 + 1)).astype(np.int64)
+    key = kx * 64 + ky
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.diff(key[order])) + 1
+    pix_l, z_l, tri_l, b1_l, b2_l = [], [], [], [], []
+    for grp in np.split(order, bounds):
+        sx, sy = 1 << int(kx[grp[0]]), 1 << int(ky[grp[0]])
+        gx = np.tile(np.arange(sx), sy)
+        gy = np.repeat(np.arange(sy), sx)
+        step = max(1, _CHUNK // (sx * sy))
+        for s in range(0, len(grp), step):
+            g = grp[s : s + step]
+            px = x0[g, None] + gx
+            py = y0[g, None] + gy
+            inside = (px <= x1[g, None]) & (py <= y1[g, None])
+            cx, cy = px + 0.5, py + 0.5
+            l1 = A1[g, None] * cx + B1[g, None] * cy + C1[g, None]
+            l2 = A2[g, None] * cx + B2[g, None] * cy + C2[g, None]
+            inside &= (l1 >= -_EPS) & (l2 >= -_EPS) & (l1 + l2 <= 1 + _EPS)
+            r, c = np.nonzero(inside)
+            if len(r) == 0:
+                continue
+            gi = g[r]
+            a, b = l1[r, c], l2[r, c]
+            pix_l.append(py[r, c] * W + px[r, c])
+            z_l.append(Z[gi, 0] + a * dz1[gi] + b * dz2[gi])
+            tri_l.append(idx[gi])
+            b1_l.append(a)
+            b2_l.append(b)
+    if not pix_l:
+        return tri_img, b1_img, b2_img
+    pix, z = np.concatenate(pix_l), np.concatenate(z_l)
+    zbuf = np.full(npix, np.inf)
+    np.minimum.at(zbuf, pix, z)
+    win = z <= zbuf[pix]
+    p = pix[win]
+    tri_img[p] = np.concatenate(tri_l)[win]
+    b1_img[p] = np.concatenate(b1_l)[win]
+    b2_img[p] = np.concatenate(b2_l)[win]
+    return tri_img, b1_img, b2_img
+
+
+def render_view(
+    V: np.ndarray,
+    parts,
+    view: str | float = "front",
+    size: tuple[int, int] = (512, 512),
+    R: np.ndarray | None = None,
+    *,
+    vertex_colours: np.ndarray | None = None,
+    camera: Camera | None = None,
+    background: tuple[int, int, int] = BACKGROUND,
+    ssaa: int = 1,
+    smooth: bool = True,
+) -> np.ndarray:
+    """Shade a mesh from one view.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mesh coordinates; e.g. from :func:`pose_at`).
+    parts : array or sequence
+        Triangles to draw: one ``(m, 3)`` integer array, or a sequence whose items are
+        ``(m, 3)`` arrays (skin colour), ``(name, F)`` pairs (colour chosen from the part
+        name, as in the exported materials; ``read_glb(...)["parts"]`` works as is; names
+        with an :data:`OVERLAY_HINTS` hint, such as eye occlusion shells, are skipped) or
+        ``(F, colour)`` pairs (RGB in 0..1 or 0..255).
+    view : {"front", "three_quarter", "side"} or float
+        Named view or azimuth in degrees (ignored when ``camera`` is given).
+    size : (int, int)
+        Output ``(width, height)`` (ignored when ``camera`` is given).
+    R : (3, 3) float, optional
+        Head frame: rows width (x), up (y), forward (z) in mesh coordinates. Identity (glTF
+        Y up, face toward +Z) by default.
+    vertex_colours : (n, 3), optional
+        Per-vertex RGB (0..1 floats or 0..255 integers); overrides the part colours.
+    camera : Camera, optional
+        Use this camera instead of fitting one to ``V`` (keeps poses of an animation aligned).
+    background : (int, int, int)
+        RGB of empty pixels.
+    ssaa : int
+        Supersampling factor (render ``ssaa`` times larger, then average down).
+    smooth : bool
+        Interpolate vertex normals (True) or shade each triangle flat.
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    V = np.asarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise FacebonesError(f"vertices must be an (n, 3) array, got shape {V.shape}")
+    n = len(V)
+    F, Cf = _faces_and_colours(parts, n)
+    if camera is None:
+        used = np.unique(F) if len(F) else np.arange(n)
+        camera = make_camera(V[used] if len(used) else np.zeros((1, 3)), view, size, R)
+    ssaa = int(ssaa)
+    if not 1 <= ssaa <= 4:
+        raise FacebonesError(f"ssaa must be 1..4, got {ssaa}")
+    Cv = None
+    if vertex_colours is not None:
+        Cv = _to_unit_rgb(vertex_colours, "vertex_colours")
+        if Cv.shape != (n, 3):
+            raise FacebonesError(f"vertex_colours must have shape ({n}, 3), got {Cv.shape}")
+    cam = camera.scaled(ssaa)
+    W, H = cam.size
+    tri, l1, l2 = _rasterize(cam.project(V), F, W, H)
+    bg = np.asarray(background, dtype=np.float64) / 255.0
+    img = np.broadcast_to(bg, (H * W, 3)).copy()
+    fg = np.flatnonzero(tri >= 0)
+    if len(fg):
+        t = tri[fg]
+        a, b = l1[fg, None], l2[fg, None]
+        c = 1.0 - a - b
+        v0, v1, v2 = F[t, 0], F[t, 1], F[t, 2]
+        toward = cam.basis[2]
+        if smooth:
+            N = vertex_normals(V, F).astype(np.float64)
+            nrm = c * N[v0] + a * N[v1] + b * N[v2]
+        else:
+            nrm = np.cross(V[v1] - V[v0], V[v2] - V[v0])
+        lam = np.abs(nrm @ toward) / np.maximum(np.linalg.norm(nrm, axis=1), 1e-30)
+        col = Cf[t] if Cv is None else c * Cv[v0] + a * Cv[v1] + b * Cv[v2]
+        img[fg] = col * (AMBIENT + (1 - AMBIENT) * lam)[:, None]
+    img = img.reshape(H, W, 3)
+    if ssaa > 1:
+        img = img.reshape(H // ssaa, ssaa, W // ssaa, ssaa, 3).mean(axis=(1, 3))
+    return np.clip(np.rint(img * 255), 0, 255).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------- sheets and animations
+
+
+def _font(size: int):
+    try:
+        return ImageFont.load_default(size=size)
+    except (TypeError, OSError, ImportError):  # Pillow without FreeType: the small bitmap font
+        return ImageFont.load_default()
+
+
+def _head_frame(glb: dict, R) -> np.ndarray | None:
+    """``R`` if given, else a frame stored in the file's extras (``facebones.frame``), else None."""
+    if R is not None:
+        return R
+    fr = ((glb.get("extras") or {}).get("facebones") or {}).get("frame") or {}
+    try:
+        M = np.array([fr["x_width"], fr["y_up"], fr["z_forward"]], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return M if M.shape == (3, 3) and np.abs(M @ M.T - np.eye(3)).max() < 1e-3 else None
+
+
+def contact_sheet(
+    glb: dict,
+    clips: Sequence[str] | None = EMOTIONS,
+    views: Sequence[str | float] = ("front", "three_quarter"),
+    cell: tuple[int, int] = (256, 256),
+    R: np.ndarray | None = None,
+    ssaa: int = 2,
+) -> Image.Image:
+    """A grid of expression renders: one column per clip, one row per view.
+
+    Parameters
+    ----------
+    glb : dict
+        A rig from :func:`facebones.gltf_read.read_glb`.
+    clips : sequence of str or None
+        Columns. ``"neutral"`` is the rest pose; any other name is rendered at its apex
+        (:func:`clip_apex`). ``None`` means ``"neutral"`` followed by every clip in the file.
+    views : sequence
+        Rows (view names or azimuths in degrees).
+    cell : (int, int)
+        Size of one cell in pixels.
+    R : (3, 3), optional
+        Head frame; defaults to ``extras["facebones"]["frame"]`` when the file stores one
+        (``x_width``, ``y_up``, ``z_forward`` rows), else the identity.
+    ssaa : int
+        Supersampling factor of each cell.
+
+    Returns
+    -------
+    PIL.Image.Image
+        RGB, ``len(clips) * cell[0]`` wide and ``len(views) * cell[1]`` high; each cell is
+        labelled with its clip name (and the apex time).
+
+    Raises
+    ------
+    FacebonesError
+        If a clip is missing (the message lists the available ones).
+    """
+    cw, ch = _check_size(cell, "cell")
+    if clips is None:
+        clips = ["neutral"] + [c for c in (glb.get("clips") or {}) if c != "neutral"]
+    clips, views = list(clips), list(views)
+    if not clips or not views:
+        raise FacebonesError("contact_sheet needs at least one clip and one view")
+    R = _head_frame(glb, R)
+    for c in clips:
+        if c != "neutral":
+            _get_clip(glb, c)  # fail before rendering anything
+    rest = np.asarray(glb["V"], dtype=np.float64)
+    parts = glb["parts"]
+    F_all, _ = _faces_and_colours(parts, len(rest))
+    fit = rest[np.unique(F_all)] if len(F_all) else rest
+    cams = [make_camera(fit, v, (cw, ch), R) for v in views]
+    sheet = Image.new("RGB", (cw * len(clips), ch * len(views)), BACKGROUND)
+    draw = ImageDraw.Draw(sheet)
+    font = _font(max(10, ch // 16))
+    for i, c in enumerate(clips):
+        if c == "neutral":
+            V, label = rest, "neutral"
+        else:
+            t = clip_apex(glb, c)
+            V, label = pose_at(glb, c, t), f"{c}  t={t:.2f}s"
+        for j, cam in enumerate(cams):
+            img = render_view(V, parts, camera=cam, ssaa=ssaa)
+            sheet.paste(Image.fromarray(img), (i * cw, j * ch))
+            draw.text((i * cw + 6, j * ch + 4), label, fill=(20, 20, 20), font=font)
+    for i in range(1, len(clips)):
+        draw.line([(i * cw, 0), (i * cw, sheet.height)], fill=(210, 210, 210))
+    for j in range(1, len(views)):
+        draw.line([(0, j * ch), (sheet.width, j * ch)], fill=(210, 210, 210))
+    return sheet
+
+
+def animation_frames(
+    glb: dict,
+    clip: str,
+    fps: float = 15,
+    size: tuple[int, int] = (320, 320),
+    view: str | float = "front",
+    R: np.ndarray | None = None,
+    ssaa: int = 1,
+) -> list[np.ndarray]:
+    """Render a clip frame by frame with one fixed camera (fitted to the rest pose).
+
+    Parameters
+    ----------
+    glb : dict
+        A rig from :func:`facebones.gltf_read.read_glb`.
+    clip : str
+        Animation name.
+    fps : float
+        Frames per second; frames are sampled at ``first key + i / fps`` up to and including
+        the last key (``round(duration * fps) + 1`` frames).
+    size : (int, int)
+        Frame ``(width, height)``.
+    view, R, ssaa
+        As in :func:`render_view` (``R`` defaults as in :func:`contact_sheet`).
+
+    Returns
+    -------
+    list of (H, W, 3) uint8
+
+    Raises
+    ------
+    FacebonesError
+        If the clip is missing or ``fps`` is not positive.
+    """
+    c = _get_clip(glb, clip)
+    if not (np.isfinite(fps) and 0 < fps <= 120):
+        raise FacebonesError(f"fps must be in (0, 120], got {fps!r}")
+    times = np.asarray(c["times"], dtype=np.float64)
+    t0, t1 = float(times[0]), float(times[-1])
+    count = int(round((t1 - t0) * fps)) + 1
+    ts = np.minimum(t0 + np.arange(count) / fps, t1)
+    R = _head_frame(glb, R)
+    rest = np.asarray(glb["V"], dtype=np.float64)
+    F_all, _ = _faces_and_colours(glb["parts"], len(rest))
+    cam = make_camera(rest[np.unique(F_all)] if len(F_all) else rest, view, size, R, margin=0.1)
+    return [render_view(pose_at(glb, clip, t), glb["parts"], camera=cam, ssaa=ssaa) for t in ts]
+
+
+def _as_pil(image) -> Image.Image:
+    if isinstance(image, Image.Image):
+        return image.convert("RGB")
+    a = np.asarray(image)
+    if a.ndim != 3 or a.shape[2] not in (3, 4) or a.dtype != np.uint8:
+        raise FacebonesError(
+            f"an image must be an (H, W, 3) uint8 array or a PIL image, got {a.dtype} {a.shape}"
+        )
+    return Image.fromarray(a[..., :3])
+
+
+def _gif_duration(fps: float) -> int:
+    """Frame duration in ms for a GIF: GIF counts in 10 ms steps and players slow down below 20 ms."""
+    return int(max(2, round(100 / fps)) * 10)
+
+
+def save_animation(frames: Sequence, path: str | os.PathLike, fps: float = 15) -> None:
+    """Write frames as an animated GIF (``.gif``) or an H.264 MP4 (``.mp4``), atomically.
+
+    GIF uses Pillow: an adaptive palette per frame, looping forever, each frame lasting
+    ``1000 / fps`` ms rounded to GIF's 10 ms steps (15 fps → 70 ms). Pillow stores a run of
+    identical consecutive frames (a held pose) once with the summed duration, so a reader may
+    count fewer frames than given while the playback time is unchanged. MP4 (H.264,
+    yuv420p; odd sizes padded by one pixel) needs the optional ``imageio-ffmpeg`` package,
+    which bundles an ffmpeg binary.
+
+    Raises
+    ------
+    FacebonesError
+        For an empty frame list, an unknown extension, or MP4 without imageio-ffmpeg.
+    """
+    p = Path(path)
+    ext = p.suffix.lower()
+    if ext not in (".gif", ".mp4"):
+        raise FacebonesError(
+            f"{p}: animations are written as .gif or .mp4, got {p.suffix or 'no extension'!r}"
+        )
+    if not (np.isfinite(fps) and 0 < fps <= 120):
+        raise FacebonesError(f"fps must be in (0, 120], got {fps!r}")
+    ims = [_as_pil(f) for f in frames]
+    if not ims:
+        raise FacebonesError(f"{p}: no frames to write")
+    if any(im.size != ims[0].size for im in ims):
+        raise FacebonesError(f"{p}: all frames must have the same size")
+    if ext == ".gif":
+        buf = io.BytesIO()
+        ims[0].save(
+            buf,
+            format="GIF",
+            save_all=True,
+            append_images=ims[1:],
+            duration=_gif_duration(fps),
+            loop=0,
+        )
+        write_bytes(p, buf.getvalue())
+        return
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        raise FacebonesError(
+            f"{p}: writing MP4 needs the optional package imageio-ffmpeg; install it with "
+            "`.venv/bin/pip install imageio-ffmpeg`, or write a .gif instead"
+        ) from None
+    W, H = ims[0].size
+    We, He = W + W % 2, H + H % 2  # yuv420p needs even sizes
+    with atomic_path(p) as tmp:
+        writer = imageio_ffmpeg.write_frames(
+            tmp,
+            (We, He),
+            fps=float(fps),
+            codec="libx264",
+            pix_fmt_in="rgb24",
+            pix_fmt_out="yuv420p",
+            macro_block_size=1,
+            output_params=["-f", "mp4"],
+        )
+        writer.send(None)
+        try:
+            for im in ims:
+                if (We, He) != (W, H):
+                    canvas = Image.new("RGB", (We, He), BACKGROUND)
+                    canvas.paste(im, (0, 0))
+                    im = canvas
+                writer.send(np.ascontiguousarray(np.asarray(im)).tobytes())
+        finally:
+            writer.close()
+
+
+# ----------------------------------------------------------------------------- bones
+
+
+_PALETTE = np.array(
+    [
+        (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+        (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207), (174, 199, 232),
+        (255, 187, 120), (152, 223, 138), (255, 152, 150), (197, 176, 213), (196, 156, 148),
+        (247, 182, 210), (219, 219, 141), (158, 218, 229), (57, 59, 121), (99, 121, 57),
+    ],
+    dtype=np.float64,
+) / 255.0  # fmt: skip
+
+
+def group_colours(groups: np.ndarray) -> np.ndarray:
+    """Distinct RGB (0..1) per group value: a 20-colour palette, then golden-angle hues; −1 grey.
+
+    Parameters
+    ----------
+    groups : (n,) int
+
+    Returns
+    -------
+    (n, 3) float
+    """
+    g = np.asarray(groups)
+    if g.ndim != 1 or not np.issubdtype(g.dtype, np.integer):
+        raise FacebonesError(f"groups must be a 1-D integer array, got {g.dtype} {g.shape}")
+    out = np.broadcast_to(np.asarray(GREY), (len(g), 3)).copy()
+    vals = np.unique(g[g >= 0])
+    for rank, v in enumerate(vals):
+        if rank < len(_PALETTE):
+            col = _PALETTE[rank]
+        else:
+            h = (rank * 0.618033988749895) % 1.0
+            col = np.asarray(_hsv(h, 0.55 + 0.35 * (rank % 2), 0.85 - 0.2 * (rank % 3 == 0)))
+        out[g == v] = col
+    return out
+
+
+def _hsv(h: float, s: float, v: float) -> tuple[float, float, float]:
+    i = int(h * 6) % 6
+    f = h * 6 - int(h * 6)
+    p, q, t = v * (1 - s), v * (1 - f * s), v * (1 - (1 - f) * s)
+    return [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)][i]
+
+
+def bones_figure(
+    V: np.ndarray,
+    F,
+    groups: np.ndarray,
+    joint_positions: np.ndarray,
+    joint_parents: np.ndarray,
+    joint_names: Sequence[str],
+    R: np.ndarray | None = None,
+    size: tuple[int, int] = (420, 420),
+    views: Sequence[str | float] = ("front", "side"),
+    ssaa: int = 2,
+) -> np.ndarray:
+    """The head coloured by vertex group, with its skeleton drawn on top; one panel per view.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertex positions (mesh coordinates).
+    F : array or sequence
+        Triangles, in any form :func:`render_view` accepts (part colours are replaced).
+    groups : (n,) int
+        Group per vertex (e.g. ``Rig.facial_group``); each value gets a distinct colour,
+        ``-1`` is grey.
+    joint_positions : (b, 3) float
+        Global rest joint positions in mesh coordinates.
+    joint_parents : (b,) int
+        Parent per joint, ``-1`` for roots; a bone is drawn from each joint to its parent.
+    joint_names : sequence of str
+        Joint names; the non-facial joints (names not starting with ``face_``) are labelled.
+    R : (3, 3), optional
+        Head frame as in :func:`render_view`.
+    size : (int, int)
+        Size of one panel.
+    views : sequence
+        Panels, left to right.
+    ssaa : int
+        Supersampling of the mesh render.
+
+    Returns
+    -------
+    (H, len(views) * W, 3) uint8
+        Bones are drawn over the mesh whatever their depth, so joints inside the head show.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    g = np.asarray(groups)
+    if g.shape != (len(V),):
+        raise FacebonesError(f"groups must have one entry per vertex ({len(V)}), got shape {g.shape}")
+    P = np.asarray(joint_positions, dtype=np.float64)
+    par = np.asarray(joint_parents, dtype=np.int64)
+    names = list(joint_names)
+    if P.ndim != 2 or P.shape[1] != 3 or par.shape != (len(P),) or len(names) != len(P):
+        raise FacebonesError(
+            f"joint_positions (b, 3), joint_parents (b,) and joint_names (b) must agree, got "
+            f"{P.shape}, {par.shape} and {len(names)}"
+        )
+    if len(par) and (par.max() >= len(P) or par.min() < -1):
+        raise FacebonesError("joint_parents must be -1 or indices of other joints")
+    W, H = _check_size(size)
+    Fa, _ = _faces_and_colours(F, len(V))
+    colours = group_colours(g)
+    fit = np.vstack([V[np.unique(Fa)] if len(Fa) else V, P])
+    font = _font(max(10, H // 32))
+    panels = []
+    for view in views:
+        cam = make_camera(fit, view, (W, H), R)
+        im = Image.fromarray(render_view(V, Fa, camera=cam, vertex_colours=colours, ssaa=ssaa))
+        draw = ImageDraw.Draw(im)
+        Q = cam.project(P)[:, :2]
+        r = max(2.0, W / 140)
+        for i, p in enumerate(par):
+            if p >= 0:
+                seg = [tuple(Q[p]), tuple(Q[i])]
+                draw.line(seg, fill=(255, 255, 255), width=max(3, int(r * 1.2)))
+                draw.line(seg, fill=(25, 25, 25), width=max(1, int(r * 0.5)))
+        facial = np.array([nm.startswith("face_") for nm in names], bool)
+        for i, (x, y) in enumerate(Q):
+            rr = r if facial[i] else r * 1.4
+            fill = (230, 40, 40) if facial[i] else (255, 210, 0)
+            draw.ellipse([x - rr, y - rr, x + rr, y + rr], fill=fill, outline=(0, 0, 0))
+        for i in np.flatnonzero(~facial):  # labels last, so no marker covers them
+            x, y = Q[i]
+            draw.text(
+                (x + 1.4 * r + 3, y - 1.4 * r - 3),
+                names[i],
+                fill=(0, 0, 0),
+                font=font,
+                stroke_width=2,
+                stroke_fill=(255, 255, 255),
+            )
+        draw.text((6, 4), str(view), fill=(60, 60, 60), font=font)
+        panels.append(np.asarray(im))
+    return np.concatenate(panels, axis=1)
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def save_png(image, path: str | os.PathLike) -> None:
+    """Write an image (``(H, W, 3)`` uint8 array or PIL image) as PNG, atomically."""
+    buf = io.BytesIO()
+    _as_pil(image).save(buf, format="PNG")
+    write_bytes(path, buf.getvalue())
