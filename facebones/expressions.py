@@ -21,29 +21,34 @@ import numpy as np
 
 from .errors import FacebonesError
 from .export import Clip
+from .landmarks import ANCHOR_SIGMA as SIGMA
+from .landmarks import anchor_points
 
 EMFACS = Path(__file__).parent / "data" / "emfacs.json"
 EMOTIONS = ("happiness", "anger", "sadness", "fear", "disgust", "surprise")
 CLIP_TIMES = (0.0, 0.4, 1.1, 1.5)  # rest → apex → hold → rest
-JAW_DROP_DEG = 14.0  # AU26 at intensity 1
+JAW_DROP_DEG = 10.0  # AU26 at intensity 1 (jaw drop; a wider opening is AU27)
 LIPS_PART_DEG = 4.0  # AU25 at intensity 1
-SIGMA = 0.55  # anchor falloff, share of half the eye spacing
 LID_RAISE = 0.35  # AU5: upper lid raised by this share of its closing angle
 LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
 
 # AU → list of (anchor, side, amplitude as share of the face height, direction (x, y, z)).
+# Amplitudes follow the usual FACS excursions for an adult face (face height h ≈ 20 cm
+# hairline to chin): lip corners 8 mm up and back in AU12, 4 mm down in AU15, brows 7 mm
+# in AU1/AU2, the upper lip 6 mm in AU10.
 # side: "LR" mirrored pair (x direction mirrored), "M" mid-plane.
 AU_FIELDS: dict[str, list] = {
     "1": [("brow_inner", "LR", 0.035, (0, 1, 0))],
     "2": [("brow_outer", "LR", 0.035, (0, 1, 0))],
     "4": [("brow_inner", "LR", 0.03, (-0.6, -1, 0)), ("brow_outer", "LR", 0.015, (0, -1, 0))],
     "5": [("lid_upper", "LR", 0.012, (0, 1, 0))],
-    "6": [("cheek", "LR", 0.025, (0, 1, 0.3))],
+    # FACS AU6 (orbicularis oculi, orbital part): lifts the skin below the eye, narrows the eye from below
+    "6": [("cheek", "LR", 0.025, (0, 1, 0.3)), ("lid_lower", "LR", 0.008, (0, 1, 0))],
     "7": [("lid_lower", "LR", 0.012, (0, 1, 0))],
-    "9": [("nose", "LR", 0.02, (0, 1, 0.2)), ("lip_upper", "M", 0.01, (0, 1, 0))],
-    "10": [("lip_upper", "M", 0.02, (0, 1, 0.2))],
+    "9": [("nose", "LR", 0.03, (0, 1, 0.2)), ("lip_upper", "M", 0.01, (0, 1, 0))],
+    "10": [("lip_upper", "M", 0.03, (0, 1, 0.2))],
     "12": [("corner", "LR", 0.04, (0.6, 1, -0.4))],
-    "15": [("corner", "LR", 0.035, (0.1, -1, 0))],
+    "15": [("corner", "LR", 0.02, (0.1, -1, 0))],
     "16": [("lip_lower", "M", 0.025, (0, -1, 0.1))],
     "17": [("chin", "M", 0.02, (0, 1, 0.3))],
     "20": [("corner", "LR", 0.04, (1, -0.2, -0.2))],
@@ -66,39 +71,11 @@ def load_recipes(path: str | Path = EMFACS) -> dict:
 
 
 def face_anchors(rig) -> tuple[dict, float, float]:
-    """Anchor points (head frame) of the face regions, the face height h and the falloff σ.
-
-    Uses the rig's eye joints when eyeballs exist, else estimates eye height and spacing from
-    the nose tip and the top of the face mask; the mouth line and chin come from the rig.
-    """
-    sk = rig.skeleton
-    fr = rig.frame
-    face = rig.facial_group >= 0
-    P = fr.to_frame(rig.V)
-    F = P[face] if face.any() else P
-    nose = fr.to_frame(np.asarray(rig.landmarks["nose_tip"])[None])[0]
-    y_top, y_bot = float(F[:, 1].max()), float(F[:, 1].min())
-    h = max(y_top - y_bot, 1e-12)
-    if "eye_L" in sk.names and "eye_R" in sk.names:
-        eL = sk.positions[sk.index("eye_L")]
-        eR = sk.positions[sk.index("eye_R")]
-        ex, ey = 0.5 * abs(eL[0] - eR[0]), 0.5 * (eL[1] + eR[1])
-    else:
-        ex = 0.19 * float(np.ptp(F[:, 0]))
-        ey = float(nose[1] + 0.3 * (y_top - nose[1]))
-    ym = float(rig.landmarks["mouth_height"])
-    a = {
-        "brow_inner": (0.45 * ex, ey + 0.12 * h),
-        "brow_outer": (1.25 * ex, ey + 0.10 * h),
-        "lid_upper": (ex, ey + 0.025 * h),
-        "lid_lower": (ex, ey - 0.03 * h),
-        "cheek": (1.15 * ex, 0.5 * (ey + ym)),
-        "nose": (0.3 * ex, float(nose[1]) + 0.04 * h),
-        "corner": (0.7 * ex, ym),
-        "lip_upper": (0.0, ym + 0.035 * h),
-        "lip_lower": (0.0, ym - 0.045 * h),
-        "chin": (0.0, ym - 0.16 * h),
-    }
+    """Anchor points (head frame) of the face regions, the face height h and the falloff σ."""
+    lm = rig.landmarks
+    nose_y = float(rig.frame.to_frame(np.asarray(lm["nose_tip"])[None])[0, 1])
+    ex, h = float(lm["eye_half_spacing"]), float(lm["face_height"])
+    a = anchor_points(ex, float(lm["eye_height"]), float(lm["mouth_height"]), nose_y, h)
     return a, h, SIGMA * ex
 
 

@@ -20,12 +20,14 @@ from .constants import (
     KMEANS_RUNS,
     MAX_INFLUENCES,
     MIDDLE_GROUPS,
+    MOBILITY_GAIN,
     WELD_TOL,
 )
 from .errors import FacebonesError
 from .eyelids import lid_opening, lid_weights
 from .frame import Frame, detect_frame
 from .grouping import DepthGrouping
+from .landmarks import ANCHOR_SIGMA, EYE_FROM_NOSE, EYE_SPACING_SHARE, anchor_points, mobility
 from .placement import FaceKMeans
 from .skeleton import Skeleton, build_skeleton
 from .weights import diffusion_weights, fill_unreached, top_influences
@@ -34,7 +36,9 @@ DIFFUSION_SPREAD = 0.6  # falloff length of a facial bone's weights, share of th
 MOUTH_FROM_NOSE = 0.4  # without mouth parts, the mouth line sits this share from nose tip to chin
 OUTER_RES = 64  # front depth-map resolution for telling outer skin from mouth and eye sockets
 OUTER_TOL = 0.04  # share of the face depth behind the front surface still counted as outer
-PROFILE_BINS = 60  # height bins of the mid-plane profile
+PROFILE_BINS = 60
+MOUTH_RANGE = (0.2, 0.6)  # the mouth slit lies this share of the way from the nose tip to the chin
+MOUTH_BINS = 30  # height bins of the mid-plane profile
 CHIN_DROP = 0.3  # the neck starts where the profile is this share of the head depth behind the nose
 STAGES = ("frame", "parts", "grouping", "placement", "skeleton", "weights")
 
@@ -242,6 +246,7 @@ def rig(
     up: str | None = None,
     forward: str | None = None,
     n_init: int = KMEANS_RUNS,
+    mobility_gain: float = MOBILITY_GAIN,
     progress=None,
     where: str = "mesh",
 ) -> Rig:
@@ -262,6 +267,9 @@ def rig(
         Axis overrides such as ``"y"``, ``"-z"``.
     n_init : int
         k-means runs.
+    mobility_gain : float
+        Extra k-means weight of vertices near the face's mobile features (lips, lids, brows):
+        weight = 1 + gain · mobility(v). 0 is the paper's unweighted k-means.
     progress : callable(str), optional
         Called before each stage.
     where : str
@@ -347,11 +355,6 @@ def rig(
     stage("placement")
     outer = _outer(U[face_idx])
     fit_idx = face_idx[outer] if outer.sum() >= max(k, 0.3 * len(face_idx)) else face_idx
-    Xf = U[fit_idx]
-    km = FaceKMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(Xf)
-    C = km.cluster_centers_
-
-    stage("skeleton")
     mid_strip = face_idx[np.abs(U[face_idx, 0]) < 0.06 * width]
     if len(mid_strip) == 0:
         mid_strip = face_idx
@@ -365,10 +368,27 @@ def rig(
         mouth_upper[mouth_parts[ml == 1]] = True
     else:
         y_mouth = float(nose[1] - MOUTH_FROM_NOSE * (nose[1] - y_chin))
+    y_slit = _mouth_slit(U[fit_idx], nose, y_chin, width)  # outer skin only: no mouth interior
+    if y_slit is not None:
+        y_mouth = y_slit
     eyes = dict(pa.eye_centres)
-    y_eye = (
-        float(np.mean([e[1] for e in eyes.values()])) if eyes else float(nose[1] + 0.15 * (y_top - y_chin))
-    )
+    y_face_top = float(U[face_idx, 1].max())
+    if "L" in eyes and "R" in eyes:
+        ex = 0.5 * abs(eyes["L"][0] - eyes["R"][0])
+        y_eye = 0.5 * float(eyes["L"][1] + eyes["R"][1])
+    else:
+        ex = EYE_SPACING_SHARE * float(np.ptp(U[face_idx, 0]))
+        y_eye = float(nose[1] + EYE_FROM_NOSE * (y_face_top - nose[1]))
+    h_face = max(y_face_top - y_chin, 1e-12)
+    anchors = anchor_points(ex, y_eye, y_mouth, float(nose[1]), h_face)
+    Xf = U[fit_idx]
+    sw = mobility(Xf, anchors, ANCHOR_SIGMA * ex) if mobility_gain > 0 else None
+    if sw is not None:
+        sw = 1.0 + mobility_gain * sw
+    km = FaceKMeans(n_clusters=k, n_init=n_init, random_state=seed).fit(Xf, sample_weight=sw)
+    C = km.cluster_centers_
+
+    stage("skeleton")
     if frame.kind == "mask":
         jaw_z = float(head_p[2])
     else:
@@ -444,6 +464,9 @@ def rig(
         "mouth_height": y_mouth,
         "split_height": y_split,
         "chin_height": y_neck,
+        "eye_half_spacing": ex,
+        "eye_height": y_eye,
+        "face_height": h_face,
         "jaw_hinge": frame.from_frame(jaw_p[None])[0],
         "eyes_found": sorted(eyes),
         "lids": {
@@ -518,6 +541,39 @@ def _outer(X: np.ndarray, res: int = OUTER_RES) -> np.ndarray:
             )
     front = np.where(np.isfinite(Dm), Dm, D)[i + 1, j + 1]
     return z >= front - OUTER_TOL * np.ptp(z)
+
+
+def _mouth_slit(X: np.ndarray, nose: np.ndarray, y_chin: float, width: float) -> float | None:
+    """Height of the mouth slit: the deepest dip of the mid-plane profile between the lips.
+
+    Between 20% and 60% of the way from the nose tip down to the chin, the front profile
+    z_f(y) has the upper and the lower lip as bumps and the slit between them as its deepest
+    dip (depth measured against the lower of the highest points above and below it). None when
+    the profile is too sparse or has no dip (then the caller keeps its estimate).
+    """
+    D = float(nose[1] - y_chin)
+    if D <= 0:
+        return None
+    lo, hi = nose[1] - MOUTH_RANGE[1] * D, nose[1] - MOUTH_RANGE[0] * D
+    strip = (np.abs(X[:, 0]) < 0.05 * width) & (X[:, 1] > lo) & (X[:, 1] < hi)
+    if strip.sum() < 8:
+        return None
+    edges = np.linspace(lo, hi, MOUTH_BINS + 1)
+    b = np.clip(np.searchsorted(edges, X[strip, 1], side="right") - 1, 0, MOUTH_BINS - 1)
+    zf = np.full(MOUTH_BINS, -np.inf)
+    np.maximum.at(zf, b, X[strip, 2])
+    ok = np.isfinite(zf)
+    if ok.sum() < 5:
+        return None
+    zf = np.interp(np.arange(MOUTH_BINS), np.flatnonzero(ok), zf[ok])
+    best, where = 0.0, None
+    for i in range(1, MOUTH_BINS - 1):
+        depth = min(zf[:i].max(), zf[i + 1 :].max()) - zf[i]
+        if depth > best:
+            best, where = depth, i
+    if where is None or best < 0.01 * D:
+        return None
+    return float(0.5 * (edges[where] + edges[where + 1]))
 
 
 def _chin_height(H: np.ndarray, width: float) -> float:

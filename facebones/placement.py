@@ -33,7 +33,7 @@ DENSITY_NEIGHBOURS = 8  # density ∝ 1 / r_8^d, r_8 = distance to the 8th neare
 
 
 def lloyd(
-    X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER
+    X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER, sample_weight: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Lloyd's iterations from ``init`` until no vertex changes group.
 
@@ -42,6 +42,8 @@ def lloyd(
     X : (n, d) float
     init : (k, d) float
     max_iter : int
+    sample_weight : (n,) float, optional
+        Weights of the points (the centroid is the weighted mean).
 
     Returns
     -------
@@ -58,8 +60,11 @@ def lloyd(
         if labels is not None and np.array_equal(new, labels):
             break
         labels = new
-        counts = np.bincount(labels, minlength=k)
-        sums = np.stack([np.bincount(labels, weights=X[:, j], minlength=k) for j in range(X.shape[1])], 1)
+        wts = np.ones(len(X)) if sample_weight is None else sample_weight
+        counts = np.bincount(labels, weights=wts, minlength=k)
+        sums = np.stack(
+            [np.bincount(labels, weights=wts * X[:, j], minlength=k) for j in range(X.shape[1])], 1
+        )
         empty = counts == 0
         C[~empty] = sums[~empty] / counts[~empty, None]
         if empty.any():  # re-seed an empty group at the vertex farthest from its centroid
@@ -135,7 +140,8 @@ class FaceKMeans:
         self.max_iter = max_iter
         self.random_state = random_state
 
-    def fit(self, X: np.ndarray) -> FaceKMeans:
+    def fit(self, X: np.ndarray, sample_weight: np.ndarray | None = None) -> FaceKMeans:
+        """Fit on points X (n, d); ``sample_weight`` (n,) ≥ 0 weights E = Σ w ‖v − μ‖² (default 1)."""
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or not np.isfinite(X).all():
             raise FacebonesError(f"X must be a finite (n, d) array, got shape {X.shape}")
@@ -150,6 +156,17 @@ class FaceKMeans:
             )
         if not isinstance(self.n_init, (int, np.integer)) or self.n_init < 1:
             raise FacebonesError(f"n_init must be a positive int, got {self.n_init!r}")
+        if sample_weight is not None:
+            sample_weight = np.asarray(sample_weight, float)
+            if (
+                sample_weight.shape != (len(X),)
+                or not np.isfinite(sample_weight).all()
+                or (sample_weight < 0).any()
+            ):
+                raise FacebonesError(
+                    f"sample_weight must be {len(X)} finite non-negative numbers, "
+                    f"got shape {sample_weight.shape}"
+                )
         rng = np.random.default_rng(self.random_state)
         ext = float(np.ptp(X, axis=0).max()) or 1.0
         dist, _ = cKDTree(X).query(X, k=min(DENSITY_NEIGHBOURS + 1, len(X)))
@@ -157,9 +174,10 @@ class FaceKMeans:
         best = None
         inertias = []
         for _ in range(self.n_init):
-            init = dense_seeds(X, k, rng, density)
-            C, labels, n_iter = lloyd(X, init, self.max_iter)
-            E = float(((X - C[labels]) ** 2).sum())
+            init = dense_seeds(X, k, rng, density if sample_weight is None else density * sample_weight)
+            C, labels, n_iter = lloyd(X, init, self.max_iter, sample_weight)
+            err = ((X - C[labels]) ** 2).sum(1)
+            E = float(err.sum() if sample_weight is None else (sample_weight * err).sum())
             inertias.append(E)
             if best is None or E < best[0]:
                 best = (E, C, labels, n_iter, init)
