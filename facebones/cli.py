@@ -44,6 +44,13 @@ def _add_rig_options(p: argparse.ArgumentParser) -> None:
         help='extra clips: {"clips": {"name": {"aus": {"12": 1.0}, "arkit": {"mouthSmile_L": 0.5}}}}',
     )
     p.add_argument("--no-clips", action="store_true", help="skeleton and skin only, no animation clips")
+    p.add_argument(
+        "--landmarks",
+        default=None,
+        metavar="LM.json",
+        help='override face landmarks: {"nose_tip": 123, "mouth": [x, y, z], "chin": ..., '
+        '"eye_L": ..., "eye_R": ...} (vertex index or point)',
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -145,6 +152,15 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise FacebonesError(f"{src}: not valid JSON ({exc})") from None
         custom = parse_expressions(doc, str(src))
+    lms = None
+    if getattr(args, "landmarks", None):
+        src = Path(args.landmarks)
+        try:
+            lms = json.loads(src.read_text())
+        except FileNotFoundError:
+            raise FacebonesError(f"{src}: no such landmarks file") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise FacebonesError(f"{src}: not valid JSON ({exc})") from None
     t0 = time.perf_counter()
     prog = _Progress(args.quiet, STAGES)
     try:
@@ -159,6 +175,7 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
             n_init=args.runs,
             progress=prog,
             where=mesh.source,
+            landmarks=lms,
         )
     finally:
         prog.close()
@@ -168,7 +185,13 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
     if not getattr(args, "no_clips", False):
         from .expressions import build_clips
 
-        clips = build_clips(r, custom)
+        try:
+            clips = build_clips(r, custom)
+        except FacebonesError as exc:
+            if r.landmarks.get("face_found", True):
+                raise
+            print(f"facebones: warning: {mesh.source}: {exc}", file=sys.stderr)
+            clips = ()
     data = build_glb(
         r.V,
         r.parts,

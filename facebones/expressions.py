@@ -222,7 +222,20 @@ def _intensity(w, where, name, key) -> float:
 
 
 def build_clips(rig, custom: dict | None = None) -> list[Clip]:
-    """The standard clips (six emotions, blink, jaw_open, showcase) plus custom ones."""
+    """The standard clips (six emotions, blink, jaw_open, showcase) plus custom ones.
+
+    Raises
+    ------
+    FacebonesError
+        When no face was found on the head (``rig.landmarks["face_found"]`` is false): no
+        expression is made up; landmarks can be given instead.
+    """
+    if not rig.landmarks.get("face_found", True):
+        raise FacebonesError(
+            "no face found (the surface has no facial detail: evidence "
+            f"{rig.landmarks.get('face_evidence')}); "
+            "the rig has no expression clips; give --landmarks FILE to place the face"
+        )
     recipes = load_recipes()
     specs = {e: recipes["emotions"][e]["aus"] for e in EMOTIONS}
     clips = [clip_for(rig, e, specs[e]) for e in EMOTIONS]

@@ -36,9 +36,10 @@ DIFFUSION_SPREAD = 0.6  # falloff length of a facial bone's weights, share of th
 MOUTH_FROM_NOSE = 0.4  # without mouth parts, the mouth line sits this share from nose tip to chin
 OUTER_RES = 64  # front depth-map resolution for telling outer skin from mouth and eye sockets
 OUTER_TOL = 0.04  # share of the face depth behind the front surface still counted as outer
-PROFILE_BINS = 60
+PROFILE_BINS = 60  # height bins of the mid-plane profile
 MOUTH_RANGE = (0.2, 0.6)  # the mouth slit lies this share of the way from the nose tip to the chin
-MOUTH_BINS = 30  # height bins of the mid-plane profile
+MOUTH_BINS = 30
+FACE_EVIDENCE = 1.4  # below this roughness contrast (a sphere 1.18, a capsule 1.25, ICT 1.57) no face
 CHIN_DROP = 0.3  # the neck starts where the profile is this share of the head depth behind the nose
 STAGES = ("frame", "parts", "grouping", "placement", "skeleton", "weights")
 
@@ -249,6 +250,7 @@ def rig(
     mobility_gain: float = MOBILITY_GAIN,
     progress=None,
     where: str = "mesh",
+    landmarks: dict | None = None,
 ) -> Rig:
     """Rig a head: Lin & Cheng's bone placement with surface-diffusion skinning.
 
@@ -274,6 +276,10 @@ def rig(
         Called before each stage.
     where : str
         Name of the input, for messages.
+    landmarks : dict, optional
+        Overrides of the automatic face landmarks: keys ``nose_tip``, ``mouth``, ``chin``,
+        ``eye_L``, ``eye_R``; each value a vertex index or an ``[x, y, z]`` point in input
+        coordinates (see :func:`check_landmarks`).
 
     Returns
     -------
@@ -281,6 +287,7 @@ def rig(
     """
     k = resolve_bones(n_bones, density)
     V, F = validate_mesh(V, parts, where)
+    given = check_landmarks(landmarks, V, where)
     timings: dict = {}
     clock = [time.perf_counter()]
 
@@ -343,6 +350,8 @@ def rig(
         neck_p[0] = 0.0
         front = head_idx[depth_w[head_idx] == 2]
         y_neck = _chin_height(H, float(np.ptp(S[:, 0])))
+        if "chin" in given:
+            y_neck = float(frame.to_frame(given["chin"][None])[0, 1])
         face_idx = front[U[front, 1] >= y_neck]  # neck vertices excluded from the face mask
         if len(face_idx) < k:
             face_idx = front
@@ -359,6 +368,8 @@ def rig(
     if len(mid_strip) == 0:
         mid_strip = face_idx
     nose = U[mid_strip[int(np.argmax(U[mid_strip, 2]))]]
+    if "nose_tip" in given:
+        nose = frame.to_frame(given["nose_tip"][None])[0]
     y_chin = float(U[face_idx, 1].min())
     mouth_parts = np.flatnonzero(role == tp.MOUTH)
     mouth_upper = np.zeros(len(U), bool)
@@ -371,11 +382,17 @@ def rig(
     y_slit = _mouth_slit(U[fit_idx], nose, y_chin, width)  # outer skin only: no mouth interior
     if y_slit is not None:
         y_mouth = y_slit
+    if "mouth" in given:
+        y_mouth = float(frame.to_frame(given["mouth"][None])[0, 1])
     eyes = dict(pa.eye_centres)
     y_face_top = float(U[face_idx, 1].max())
-    if "L" in eyes and "R" in eyes:
-        ex = 0.5 * abs(eyes["L"][0] - eyes["R"][0])
-        y_eye = 0.5 * float(eyes["L"][1] + eyes["R"][1])
+    eye_pts = {
+        sd: frame.to_frame(given[f"eye_{sd}"][None])[0] if f"eye_{sd}" in given else eyes.get(sd)
+        for sd in ("L", "R")
+    }
+    if eye_pts["L"] is not None and eye_pts["R"] is not None:
+        ex = 0.5 * abs(eye_pts["L"][0] - eye_pts["R"][0])
+        y_eye = 0.5 * float(eye_pts["L"][1] + eye_pts["R"][1])
     else:
         ex = EYE_SPACING_SHARE * float(np.ptp(U[face_idx, 0]))
         y_eye = float(nose[1] + EYE_FROM_NOSE * (y_face_top - nose[1]))
@@ -469,6 +486,9 @@ def rig(
         "face_height": h_face,
         "jaw_hinge": frame.from_frame(jaw_p[None])[0],
         "eyes_found": sorted(eyes),
+        "landmarks_given": sorted(given),
+        "face_found": bool(given) or _face_evidence(frame) >= FACE_EVIDENCE,
+        "face_evidence": round(_face_evidence(frame), 4),
         "lids": {
             side: {
                 "upper_margin_deg": float(np.degrees(u)),
@@ -496,6 +516,56 @@ def rig(
         landmarks=landmarks,
         timings=timings,
     )
+
+
+LANDMARK_KEYS = ("nose_tip", "mouth", "chin", "eye_L", "eye_R")
+
+
+def check_landmarks(landmarks: dict | None, V: np.ndarray, where: str = "landmarks") -> dict:
+    """Validate landmark overrides → ``{key: (3,) point in input coordinates}``.
+
+    Each value is a vertex index (int, 0-based) or a point ``[x, y, z]``.
+    """
+    if landmarks is None:
+        return {}
+    if not isinstance(landmarks, dict):
+        raise FacebonesError(f"{where}: landmarks must be an object with keys {', '.join(LANDMARK_KEYS)}")
+    out = {}
+    for key, val in landmarks.items():
+        if key not in LANDMARK_KEYS:
+            raise FacebonesError(f"{where}: unknown landmark {key!r}; allowed: {', '.join(LANDMARK_KEYS)}")
+        if isinstance(val, bool):
+            val = None
+        if isinstance(val, (int, np.integer)):
+            if not 0 <= int(val) < len(V):
+                raise FacebonesError(
+                    f"{where}: landmark {key!r} is vertex {val}, but the mesh has {len(V)} "
+                    "vertices (indices are 0-based)"
+                )
+            out[key] = np.asarray(V[int(val)], float)
+        elif (
+            isinstance(val, (list, tuple))
+            and len(val) == 3
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in val)
+            and np.isfinite(val).all()
+        ):
+            out[key] = np.asarray(val, float)
+        else:
+            raise FacebonesError(
+                f"{where}: landmark {key!r} must be a vertex index or [x, y, z], got {val!r}"
+            )
+    return out
+
+
+def _face_evidence(frame: Frame) -> float:
+    """Facial detail: the roughest view's depth-map roughness over the smoothest (1 = featureless)."""
+    if frame.info.get("forward_from", "").startswith("normals"):
+        return float("inf")  # an open shell facing one way is a face mask
+    r = frame.info.get("roughness")
+    if not r:
+        return float("inf")  # axes given by the user
+    lo = min(r)
+    return float(max(r) / lo) if lo > 0 else (float("inf") if max(r) > 0 else 1.0)
 
 
 def _welded_part_labels(parts: list, rep: np.ndarray, n: int, u: int) -> np.ndarray:

@@ -160,3 +160,55 @@ def test_demo(tmp_path):
     assert {"neck", "head", "jaw", "eye_L", "eye_R"} <= set(rep["bones"]["names"])
     v = validate_glb(glb)
     assert v["issues"]["numErrors"] == 0 and v["issues"]["numWarnings"] == 0, v["issues"]["messages"]
+
+
+def test_no_face_warns_and_writes_rig_without_expressions(tmp_path):
+    import trimesh
+
+    from facebones.gltf_read import read_glb
+
+    ball = tmp_path / "ball.ply"
+    trimesh.creation.icosphere(4, radius=10.0).export(ball)
+    out = tmp_path / "ball.glb"
+    res = run("rig", ball, "-o", out, "--bones", "8", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "no face found" in res.stderr and "--landmarks" in res.stderr
+    assert read_glb(out.read_bytes())["clips"] == {}
+
+
+def test_landmarks_file_overrides_and_is_checked(tmp_path):
+    src = corpus_file("suzanne/suzanne.obj")
+    lm = tmp_path / "lm.json"
+    lm.write_text(json.dumps({"nose_tip": [0.0, 0.2, 0.9], "mouth": 10}))
+    rep = tmp_path / "r.json"
+    res = run("rig", src, "-o", tmp_path / "a.glb", "--landmarks", lm, "--report", rep, "--quiet")
+    assert res.returncode == 0, res.stderr
+    report = json.loads(rep.read_text())
+    assert report["landmarks"]["landmarks_given"] == ["mouth", "nose_tip"]
+    np.testing.assert_allclose(report["landmarks"]["nose_tip"], [0.0, 0.2, 0.9], atol=1e-9)
+    lm.write_text(json.dumps({"nose": 3}))
+    one_error_line(
+        run("rig", src, "-o", tmp_path / "b.glb", "--landmarks", lm, "--quiet"), "unknown landmark"
+    )
+    lm.write_text(json.dumps({"chin": 10**9}))
+    one_error_line(run("rig", src, "-o", tmp_path / "b.glb", "--landmarks", lm, "--quiet"), "vertex")
+    assert not (tmp_path / "b.glb").exists()
+
+
+def test_render_command(tmp_path):
+    from PIL import Image
+
+    glb = tmp_path / "s.glb"
+    assert run("rig", corpus_file("suzanne/suzanneHi.obj"), "-o", glb, "--quiet").returncode == 0
+    sheet, gif, bones = tmp_path / "sheet.png", tmp_path / "a.gif", tmp_path / "bones.png"
+    res = run(
+        "render", glb, "--sheet", sheet, "--gif", gif, "--clip", "jaw_open", "--bones", bones, "--compare"
+    )
+    assert res.returncode == 0, res.stderr
+    im = Image.open(sheet)
+    assert im.size[0] > 4 * im.size[1] / 2  # 7 columns x 2 rows
+    assert Image.open(gif).n_frames > 3
+    b = np.asarray(Image.open(bones).convert("RGB"))
+    assert b.shape[1] == 4 * b.shape[0]  # sparse and dense, front and side each
+    assert (b < 250).any(axis=2).mean() > 0.1  # not blank
+    one_error_line(run("render", glb, "--gif", tmp_path / "x.gif", "--clip", "nope"), "nope")

@@ -1,0 +1,48 @@
+"""Run by Blender's Python (``.venv-blender``), not importable from the main venv: GLB → FBX.
+
+Usage: ``python _bpy_fbx.py IN.glb OUT.fbx``. Imports the GLB with Blender's glTF importer
+(armature, skinned mesh, one action per glTF animation), then exports FBX with every action
+baked as a take and no leaf bones. Prints one JSON line (bones, actions) on success; on
+failure prints ``facebones-blender: error: …`` to stderr and exits with status 2.
+"""
+
+import json
+import sys
+
+
+def main(src: str, dst: str) -> int:
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=src, disable_bone_shape=True)
+    arms = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+    if len(arms) != 1 or not meshes:
+        return _fail(f"{src}: expected one armature and a mesh, found {len(arms)} and {len(meshes)}")
+    arm = arms[0]
+    for i, m in enumerate(meshes):  # "facebones_rig.001" → "facebones_rig_mesh"
+        m.name = f"{arm.name}_mesh" if len(meshes) == 1 else f"{arm.name}_mesh{i}"
+    res = bpy.ops.export_scene.fbx(
+        filepath=dst,
+        object_types={"ARMATURE", "MESH"},
+        add_leaf_bones=False,
+        mesh_smooth_type="FACE",
+        bake_anim=True,
+        bake_anim_use_all_actions=True,
+        bake_anim_use_nla_strips=False,
+        bake_anim_force_startend_keying=True,
+    )
+    if "FINISHED" not in res:
+        return _fail(f"FBX export returned {sorted(res)}")
+    info = {"bones": [b.name for b in arm.data.bones], "actions": sorted(a.name for a in bpy.data.actions)}
+    sys.stdout.write(json.dumps(info) + "\n")
+    return 0
+
+
+def _fail(msg: str) -> int:
+    sys.stderr.write(f"facebones-blender: error: {msg}\n")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1], sys.argv[2]))

@@ -1,0 +1,353 @@
+"""facebones rig: a Blender add-on that rigs the selected head mesh in place.
+
+View3D > Sidebar (N) > facebones > "Rig face". The selected mesh object is written to a temporary
+OBJ (its local coordinates, every vertex in order), rigged by the facebones CLI in a subprocess
+(in the Python set in the add-on preferences, ``$FACEBONES_PYTHON``, Blender's own Python if it has
+facebones, or a ``facebones`` on PATH), and the resulting GLB is brought back: Blender's glTF
+importer builds the armature and one action per clip (happiness, anger, sadness, fear, disgust,
+surprise, blink, jaw_open, showcase), the imported mesh is discarded, and the selected object gets
+one vertex group per joint (weights read straight from the GLB, vertex i = vertex i), an
+Armature modifier and the armature as parent. Its world placement does not change.
+
+Installs as a Blender 4.2+ extension (``blender_manifest.toml``) or as a legacy add-on (``bl_info``).
+"""
+
+bl_info = {
+    "name": "facebones rig",
+    "author": "facebones",
+    "version": (0, 1, 0),
+    "blender": (4, 2, 0),
+    "location": "View3D > Sidebar > facebones",
+    "description": "Automatic face rig (bones, weights, expression clips) for the selected head mesh",
+    "category": "Rigging",
+}
+
+import os  # noqa: E402
+import re  # noqa: E402
+import tempfile  # noqa: E402
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+from mathutils import Matrix  # noqa: E402
+
+from . import core  # noqa: E402
+
+DENSITY_ITEMS = (
+    ("sparse", "Sparse", "20 facial bones"),
+    ("dense", "Dense", "40 facial bones"),
+)
+ORIENTATION_ITEMS = (
+    ("AUTO", "Detect", "facebones finds up and the face direction itself"),
+    ("SCENE", "Scene axes", "The head stands in the scene the Blender way: Z up, facing -Y"),
+)
+RIG_TAG = "facebones_rig"  # custom property on the armatures this add-on made
+
+
+def _prefs(context):
+    addon = context.preferences.addons.get(__package__)
+    return addon.preferences if addon is not None else None
+
+
+class FacebonesPreferences(bpy.types.AddonPreferences):
+    bl_idname = __package__
+
+    python: bpy.props.StringProperty(
+        name="facebones Python",
+        description="A Python interpreter that has the facebones package (e.g. <repo>/.venv/bin/python); "
+        "empty: $FACEBONES_PYTHON, then Blender's own Python, then 'facebones' on PATH",
+        subtype="FILE_PATH",
+        default="",
+    )
+
+    def draw(self, context):
+        col = self.layout.column()
+        col.prop(self, "python")
+        col.label(text="The rig runs in that Python (facebones needs scipy and scikit-learn).")
+
+
+class FacebonesSettings(bpy.types.PropertyGroup):
+    density: bpy.props.EnumProperty(name="Density", items=DENSITY_ITEMS, default="sparse")
+    seed: bpy.props.IntProperty(name="Seed", description="k-means seed", default=0, min=0)
+    orientation: bpy.props.EnumProperty(name="Orientation", items=ORIENTATION_ITEMS, default="AUTO")
+
+
+def _mesh_arrays(me):
+    n = len(me.vertices)
+    V = np.empty(n * 3, np.float64)
+    me.vertices.foreach_get("co", V)
+    totals = np.empty(len(me.polygons), np.int64)
+    me.polygons.foreach_get("loop_total", totals)
+    loops = np.empty(len(me.loops), np.int64)
+    me.loops.foreach_get("vertex_index", loops)
+    starts = np.empty(len(me.polygons), np.int64)
+    me.polygons.foreach_get("loop_start", starts)
+    if len(starts) and not np.array_equal(starts, np.concatenate([[0], np.cumsum(totals)[:-1]])):
+        loops = np.concatenate([loops[s : s + t] for s, t in zip(starts, totals, strict=True)])
+    mats = np.empty(len(me.polygons), np.int64)
+    me.polygons.foreach_get("material_index", mats)
+    return V.reshape(n, 3), totals, loops, mats
+
+
+def _remove_new(before_objects, before_data):
+    """Delete the objects and data-blocks an import added (on failure, and the imported mesh)."""
+    for ob in [o for o in bpy.data.objects if o not in before_objects]:
+        bpy.data.objects.remove(ob, do_unlink=True)
+    for coll_name, before in before_data.items():
+        coll = getattr(bpy.data, coll_name)
+        for block in [b for b in coll if b not in before and b.users == 0]:
+            coll.remove(block)
+
+
+def _unrig(obj):
+    """Take an earlier facebones rig off ``obj``: its Armature modifier, its vertex groups, and the
+    parenting to its armature (the object's world placement is kept). Returns the old armature."""
+    old = None
+    for mod in list(obj.modifiers):
+        if mod.type == "ARMATURE" and mod.object is not None and mod.object.get(RIG_TAG):
+            old = mod.object
+            obj.modifiers.remove(mod)
+    if old is None:
+        return None
+    for name in old.get(RIG_TAG + "_joints", []):
+        vg = obj.vertex_groups.get(name)
+        if vg is not None:
+            obj.vertex_groups.remove(vg)
+    if obj.parent == old:
+        world = obj.matrix_world.copy()
+        obj.parent = old.parent
+        obj.matrix_parent_inverse = old.matrix_parent_inverse.copy()
+        P = old.parent.matrix_world if old.parent is not None else Matrix.Identity(4)
+        obj.matrix_basis = (P @ obj.matrix_parent_inverse).inverted_safe() @ world
+    return old
+
+
+def _drop_armature(old):
+    """Delete an old facebones armature with its data and clips, unless something else still uses it."""
+    if old.children:
+        return
+    actions = [bpy.data.actions.get(n) for n in old.get(RIG_TAG + "_actions", [])]
+    data = old.data
+    bpy.data.objects.remove(old, do_unlink=True)
+    if data.users == 0:
+        bpy.data.armatures.remove(data)
+    for a in actions:
+        if a is not None and a.users == 0:
+            bpy.data.actions.remove(a)
+
+
+def rig_object(context, obj, density: str, seed: int, python: str = "", orientation: str = "AUTO"):
+    """Rig ``obj`` (a mesh object) in place; returns the new armature object. Raises core.RigError.
+
+    The head goes to facebones as the scene shows it: local vertices times the rotation and scale
+    of ``obj.matrix_world`` (not its translation), turned from Blender's Z-up to glTF's Y-up as
+    (x, z, -y), which the glTF importer's (x, -z, y) undoes. ``orientation="SCENE"`` tells facebones
+    the head stands in the scene the Blender way (Z up, facing -Y) instead of detecting it.
+    """
+    me = obj.data
+    if len(me.polygons) == 0:
+        raise core.RigError(f"facebones: error: {obj.name} has no faces; select a head mesh")
+    L3 = obj.matrix_world.to_3x3()
+    if abs(L3.determinant()) < 1e-12:
+        raise core.RigError(f"facebones: error: {obj.name} has zero scale; apply or fix its scale")
+    cmd = core.facebones_command(python)
+    V, totals, loop_verts, mats = _mesh_arrays(me)
+    names = [s.material.name if s.material else f"part{i}" for i, s in enumerate(obj.material_slots)]
+    Vw = V @ np.array(L3).T
+    Vy = np.stack([Vw[:, 0], Vw[:, 2], -Vw[:, 1]], axis=1)
+    axes = ("y", "z") if orientation == "SCENE" else None
+    with tempfile.TemporaryDirectory(prefix="facebones_") as tmp:
+        src = os.path.join(tmp, "head.obj")
+        glb = os.path.join(tmp, "rig.glb")
+        core.write_obj(src, Vy, totals, loop_verts, mats if len(names) > 1 else None, names)
+        core.run_rig(cmd, src, glb, density, seed, axes)
+        joint_names, joints, weights = core.read_skin(glb)
+        clip_names = core.read_clip_names(glb)
+        if len(joints) != len(me.vertices):
+            raise core.RigError(
+                f"facebones: error: the rig has {len(joints)} vertices, the mesh {len(me.vertices)}"
+            )
+        before_objects = set(bpy.data.objects)
+        kinds = ("meshes", "materials", "armatures", "actions", "images", "textures")
+        before_data = {k: set(getattr(bpy.data, k)) for k in kinds}
+        try:
+            res = bpy.ops.import_scene.gltf(filepath=glb, disable_bone_shape=True)
+            if "FINISHED" not in res:
+                raise core.RigError("facebones: error: Blender's glTF importer could not read the rig")
+            new = [o for o in bpy.data.objects if o not in before_objects]
+            arms = [o for o in new if o.type == "ARMATURE"]
+            if len(arms) != 1:
+                raise core.RigError(f"facebones: error: the rig imported {len(arms)} armatures, expected 1")
+            arm = arms[0]
+            missing = [n for n in joint_names if n not in arm.data.bones]
+            if missing:
+                raise core.RigError(f"facebones: error: imported armature lacks bones {missing[:5]}")
+        except Exception:
+            _remove_new(before_objects, before_data)
+            raise
+    # the imported skinned mesh is not needed: the selected object takes its place
+    for ob in [o for o in bpy.data.objects if o not in before_objects and o is not arm]:
+        bpy.data.objects.remove(ob, do_unlink=True)
+    _remove_new(
+        set(bpy.data.objects), {k: before_data[k] for k in ("meshes", "materials", "images", "textures")}
+    )
+    old = _unrig(obj)
+    arm[RIG_TAG] = True
+    arm[RIG_TAG + "_joints"] = list(joint_names)
+    arm[RIG_TAG + "_density"] = density
+    arm[RIG_TAG + "_seed"] = int(seed)
+    arm[RIG_TAG + "_orientation"] = orientation
+    new_actions = [a for a in bpy.data.actions if a not in before_data["actions"]]
+    arm[RIG_TAG + "_actions"] = [a.name for a in new_actions]
+    # The importer leaves the first clip active (and every clip in a muted NLA track): clear it and
+    # reset the pose so the head keeps its rest shape until a clip is chosen.
+    if arm.animation_data is not None:
+        arm.animation_data.action = None
+    for pb in arm.pose.bones:
+        pb.location = (0.0, 0.0, 0.0)
+        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+        pb.rotation_euler = (0.0, 0.0, 0.0)
+        pb.scale = (1.0, 1.0, 1.0)
+
+    # collections: where the mesh is
+    for c in list(arm.users_collection):
+        c.objects.unlink(arm)
+    for c in obj.users_collection:
+        c.objects.link(arm)
+    if not arm.users_collection:
+        context.scene.collection.objects.link(arm)
+
+    # Placement. The imported armature (matrix A) has its bones at L3 @ p for the object's local
+    # vertices p, and the object's world matrix is L = (parent chain) @ B. The armature goes to
+    # L @ L3⁻¹ @ A (same parent as the object) so that its bones sit on the vertices as the scene
+    # shows them; the object becomes its child with B unchanged and the parent inverse that keeps
+    # its world matrix L. Nothing moves.
+    A = arm.matrix_world.copy()
+    B = obj.matrix_basis.copy()
+    L3i = L3.to_4x4().inverted()
+    arm.parent = obj.parent
+    arm.parent_type = "OBJECT"
+    arm.matrix_parent_inverse = obj.matrix_parent_inverse.copy()
+    arm.matrix_basis = B @ L3i @ A
+    obj.parent = arm
+    obj.parent_type = "OBJECT"
+    obj.matrix_parent_inverse = A.inverted() @ L3.to_4x4() @ B.inverted_safe()
+    obj.matrix_basis = B
+
+    # one vertex group per joint, weights straight from the GLB (same vertex order)
+    groups = [obj.vertex_groups.new(name=n) for n in joint_names]
+    for s in range(joints.shape[1]):
+        j, w = joints[:, s], weights[:, s]
+        for b, vg in enumerate(groups):
+            idx = np.flatnonzero((j == b) & (w > 0))
+            if len(idx) == 0:
+                continue
+            ones = idx[w[idx] >= 1.0]
+            if len(ones):
+                vg.add(ones.tolist(), 1.0, "REPLACE")
+            for i in idx[w[idx] < 1.0].tolist():
+                vg.add([i], float(w[i]), "REPLACE")
+    mod = obj.modifiers.new(name="facebones", type="ARMATURE")
+    mod.object = arm
+    mod.use_vertex_groups = True
+    mod.use_bone_envelopes = False
+    if len(obj.modifiers) > 1:
+        obj.modifiers.move(len(obj.modifiers) - 1, 0)
+    if old is not None:
+        _drop_armature(old)
+        for a in new_actions:  # "happiness.001" → "happiness" once the old clip is gone
+            base = re.sub(r"\.\d{3}$", "", a.name)
+            if base != a.name and base in clip_names and bpy.data.actions.get(base) is None:
+                a.name = base
+        arm[RIG_TAG + "_actions"] = [a.name for a in new_actions]
+    arm.name = f"{obj.name}_rig"
+    arm.data.name = f"{obj.name}_rig"
+
+    for o in context.selected_objects:
+        o.select_set(False)
+    obj.select_set(True)
+    arm.select_set(True)
+    context.view_layer.objects.active = arm
+    return arm
+
+
+class FACEBONES_OT_rig_face(bpy.types.Operator):
+    """Rig the selected head mesh: bones, weights and expression clips (facebones)"""
+
+    bl_idname = "facebones.rig_face"
+    bl_label = "Rig face"
+    bl_options = {"REGISTER", "UNDO"}
+
+    density: bpy.props.EnumProperty(name="Density", items=DENSITY_ITEMS, default="sparse")
+    seed: bpy.props.IntProperty(name="Seed", default=0, min=0)
+    orientation: bpy.props.EnumProperty(name="Orientation", items=ORIENTATION_ITEMS, default="AUTO")
+
+    @classmethod
+    def poll(cls, context):
+        return context.mode == "OBJECT"
+
+    def execute(self, context):
+        settings = getattr(context.scene, "facebones", None)
+        if settings is not None:  # the panel's settings unless the caller gave its own
+            if not self.properties.is_property_set("density"):
+                self.density = settings.density
+            if not self.properties.is_property_set("seed"):
+                self.seed = settings.seed
+            if not self.properties.is_property_set("orientation"):
+                self.orientation = settings.orientation
+        obj = context.active_object
+        if obj is None or obj.type != "MESH":
+            self.report({"ERROR"}, "facebones: error: select a mesh object (the head) first")
+            return {"CANCELLED"}
+        prefs = _prefs(context)
+        try:
+            arm = rig_object(
+                context, obj, self.density, self.seed, prefs.python if prefs else "", self.orientation
+            )
+        except core.RigError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        except Exception as exc:  # never leave the user with a traceback only
+            self.report({"ERROR"}, f"facebones: error: internal error ({type(exc).__name__}: {exc})")
+            return {"CANCELLED"}
+        n_act = len(arm.get(RIG_TAG + "_actions", []))
+        self.report({"INFO"}, f"facebones: rigged {obj.name}: {len(arm.data.bones)} bones, {n_act} clips")
+        return {"FINISHED"}
+
+
+class FACEBONES_PT_panel(bpy.types.Panel):
+    bl_label = "facebones"
+    bl_idname = "FACEBONES_PT_panel"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "facebones"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.facebones
+        layout.prop(settings, "density")
+        layout.prop(settings, "seed")
+        layout.prop(settings, "orientation")
+        obj = context.active_object
+        row = layout.row()
+        row.enabled = obj is not None and obj.type == "MESH"
+        op = row.operator(FACEBONES_OT_rig_face.bl_idname, icon="ARMATURE_DATA")
+        op.density = settings.density
+        op.seed = settings.seed
+        op.orientation = settings.orientation
+        if obj is not None and obj.type != "MESH":
+            layout.label(text="Select the head mesh", icon="INFO")
+
+
+CLASSES = (FacebonesPreferences, FacebonesSettings, FACEBONES_OT_rig_face, FACEBONES_PT_panel)
+
+
+def register():
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.facebones = bpy.props.PointerProperty(type=FacebonesSettings)
+
+
+def unregister():
+    del bpy.types.Scene.facebones
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

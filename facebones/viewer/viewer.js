@@ -1,0 +1,480 @@
+// facebones viewer: loads /rig.glb, plays its clips, blends poses rest → apex with sliders.
+//
+// Test hook: window.facebonesViewer = {ready, failed, clips, errors, play(name, loop), stop(), playing,
+// playTime(), setPose(name, w), resetPose(), poses, sliders, apex, showBones(on), renderNow(),
+// capture() -> {width, height, data}, regions() -> {mouth, top} rectangles in canvas pixels}.
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+const EMOTIONS = ['happiness', 'anger', 'sadness', 'fear', 'disgust', 'surprise'];
+const isAU = (name) => /^AU/i.test(name);
+const $ = (id) => document.getElementById(id);
+
+const api = {
+  ready: false,
+  failed: false,
+  clips: [],
+  sliders: [],
+  apex: {},
+  poses: {},
+  playing: null,
+  errors: [],
+};
+window.facebonesViewer = api;
+
+function report(msg) {
+  const text = String(msg);
+  api.errors.push(text);
+  const box = $('errors');
+  box.hidden = false;
+  box.textContent = api.errors.join('\n');
+}
+window.addEventListener('error', (e) => report(e.message || e.error || 'error'));
+window.addEventListener('unhandledrejection', (e) => report((e.reason && e.reason.message) || e.reason));
+
+// ------------------------------------------------------------------ renderer, scene, lights
+const stage = $('stage');
+const renderer = new THREE.WebGLRenderer({ antialias: true });
+renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+renderer.outputColorSpace = THREE.SRGBColorSpace;
+stage.appendChild(renderer.domElement);
+
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x2a2d33);
+const camera = new THREE.PerspectiveCamera(30, 1, 0.01, 1000);
+scene.add(camera);
+scene.add(new THREE.HemisphereLight(0xf4f1ee, 0x3a342f, 1.4));
+// Key, fill and rim lights ride with the camera so the face stays lit while orbiting.
+function cameraLight(intensity, x, y, z) {
+  const light = new THREE.DirectionalLight(0xffffff, intensity);
+  light.position.set(x, y, z);
+  light.target.position.set(0, 0, -1);
+  camera.add(light, light.target);
+  return light;
+}
+cameraLight(2.2, 0.6, 0.8, 0.6);
+cameraLight(0.7, -0.8, 0.1, 0.5);
+cameraLight(0.6, 0.0, 0.7, -1.0);
+
+let controls = null;
+let mixer = null;
+let root = null;
+let helper = null;
+let jawPoints = [];
+const entries = new Map(); // clip name -> {clip, action, pose, apex, peaks, slider, out, buttons}
+
+// Renders on demand: while a clip plays, after a change (pose, orbit, resize), never otherwise,
+// so an idle page costs no CPU (software WebGL is slow).
+let dirty = true;
+let settle = false; // a clip just stopped: apply the remaining poses once more
+const invalidate = () => {
+  dirty = true;
+};
+
+function resize() {
+  const w = Math.max(1, stage.clientWidth);
+  const h = Math.max(1, stage.clientHeight);
+  renderer.setSize(w, h, false);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+  dirty = true;
+}
+new ResizeObserver(resize).observe(stage);
+resize();
+
+let last = performance.now();
+function tick(now) {
+  const dt = Math.min(Math.max((now - last) / 1000, 0), 0.1);
+  last = now;
+  const moving = controls ? controls.update() : false;
+  if (mixer && (api.playing || settle)) {
+    mixer.update(api.playing ? dt : 0);
+    settle = false;
+    dirty = true;
+  }
+  if (dirty || moving) {
+    dirty = false;
+    renderer.render(scene, camera);
+  }
+  requestAnimationFrame(tick);
+}
+requestAnimationFrame(tick);
+
+// ------------------------------------------------------------------ clips and poses
+function restValue(track) {
+  // The node's own (rest) value of an animated property, or null.
+  const parsed = THREE.PropertyBinding.parseTrackName(track.name);
+  const node = THREE.PropertyBinding.findNode(root, parsed.nodeName);
+  const prop = node && node[parsed.propertyName];
+  if (!prop || typeof prop.toArray !== 'function' || parsed.propertyIndex !== undefined) return null;
+  const v = prop.toArray();
+  return v.length === track.getValueSize() ? v : null;
+}
+
+function restClip(clip) {
+  // One-key clip holding every animated property at rest: the additive reference.
+  const tracks = clip.tracks.map((tr) => {
+    const v = restValue(tr) || Array.from(tr.values.slice(0, tr.getValueSize()));
+    return new tr.constructor(tr.name, [0], v);
+  });
+  return new THREE.AnimationClip(`${clip.name}__rest`, 0, tracks);
+}
+
+function apexOf(clip) {
+  // The key time farthest from rest (distances normalised per track, summed), and the number of
+  // separate excursions away from rest ("peaks": 1 for rest → apex → hold → rest clips).
+  const score = new Map();
+  for (const tr of clip.tracks) {
+    const n = tr.getValueSize();
+    const rest = restValue(tr) || Array.from(tr.values.slice(0, n));
+    const quat = tr instanceof THREE.QuaternionKeyframeTrack;
+    const d = new Float64Array(tr.times.length);
+    let m = 0;
+    for (let k = 0; k < tr.times.length; k++) {
+      let s = 0;
+      if (quat) {
+        let dot = 0;
+        for (let c = 0; c < 4; c++) dot += tr.values[k * 4 + c] * rest[c];
+        s = 1 - Math.min(1, Math.abs(dot));
+      } else {
+        for (let c = 0; c < n; c++) s += Math.abs(tr.values[k * n + c] - rest[c]);
+      }
+      d[k] = s;
+      m = Math.max(m, s);
+    }
+    if (!(m > 1e-9)) continue;
+    tr.times.forEach((t, k) => score.set(t, (score.get(t) || 0) + d[k] / m));
+  }
+  const times = [...score.keys()].sort((a, b) => a - b);
+  if (!times.length) return { time: 0, peaks: 0 };
+  let best = times[0];
+  for (const t of times) if (score.get(t) > score.get(best) + 1e-9) best = t;
+  const hi = 0.5 * score.get(best);
+  let peaks = 0;
+  let above = false;
+  for (const t of times) {
+    const a = score.get(t) >= hi;
+    if (a && !above) peaks++;
+    above = a;
+  }
+  return { time: best, peaks };
+}
+
+function renderNow() {
+  if (mixer) mixer.update(0);
+  if (controls) controls.update();
+  renderer.render(scene, camera);
+  dirty = false;
+}
+
+function entry(name) {
+  const e = entries.get(name);
+  if (!e) throw new Error(`no clip named ${JSON.stringify(name)}; clips: ${api.clips.join(', ')}`);
+  return e;
+}
+
+function markPlaying() {
+  for (const [name, e] of entries) {
+    for (const [mode, b] of Object.entries(e.buttons)) {
+      b.classList.toggle('playing', api.playing === name && api.playingLoop === (mode === 'loop'));
+    }
+  }
+}
+
+function stop() {
+  for (const e of entries.values()) e.action.stop();
+  api.playing = null;
+  api.playingLoop = false;
+  settle = true;
+  markPlaying();
+}
+
+function play(name, loop = false) {
+  const e = entry(name);
+  stop();
+  e.action.reset();
+  e.action.setLoop(loop ? THREE.LoopRepeat : THREE.LoopOnce, Infinity);
+  e.action.clampWhenFinished = false;
+  e.action.play();
+  api.playing = name;
+  api.playingLoop = !!loop;
+  markPlaying();
+}
+
+function setPose(name, w, render = true) {
+  const e = entry(name);
+  const weight = Math.min(1, Math.max(0, Number(w) || 0));
+  e.pose.setEffectiveWeight(weight);
+  api.poses[name] = weight;
+  if (e.slider) {
+    e.slider.value = String(weight);
+    e.out.value = weight.toFixed(2);
+  }
+  if (render) renderNow();
+  return weight;
+}
+
+function resetPose() {
+  stop();
+  for (const name of entries.keys()) setPose(name, 0, false);
+  renderNow();
+}
+
+function playTime() {
+  const e = api.playing && entries.get(api.playing);
+  return e ? e.action.time : null;
+}
+
+function sliderRow(parent, name) {
+  const e = entries.get(name);
+  const label = document.createElement('label');
+  const span = document.createElement('span');
+  span.textContent = name;
+  span.title = `${name}: apex at ${e.apex.toFixed(2)} s`;
+  const input = document.createElement('input');
+  Object.assign(input, { type: 'range', min: '0', max: '1', step: '0.01', value: '0' });
+  input.dataset.clip = name;
+  input.setAttribute('aria-label', `${name} weight`);
+  const out = document.createElement('output');
+  out.value = '0.00';
+  input.addEventListener('input', () => setPose(name, parseFloat(input.value)));
+  label.append(span, input, out);
+  parent.appendChild(label);
+  e.slider = input;
+  e.out = out;
+  api.sliders.push(name);
+}
+
+function clipRow(name) {
+  const e = entries.get(name);
+  const li = document.createElement('li');
+  li.dataset.clip = name;
+  const span = document.createElement('span');
+  span.className = 'name';
+  span.textContent = name;
+  const dur = document.createElement('span');
+  dur.className = 'dur';
+  dur.textContent = `${e.clip.duration.toFixed(1)} s`;
+  const once = document.createElement('button');
+  once.type = 'button';
+  once.textContent = '▶ once';
+  once.title = `play ${name} once`;
+  once.addEventListener('click', () => play(name, false));
+  const loop = document.createElement('button');
+  loop.type = 'button';
+  loop.textContent = '⟳ loop';
+  loop.title = `loop ${name}`;
+  loop.addEventListener('click', () => (api.playing === name && api.playingLoop ? stop() : play(name, true)));
+  e.buttons = { once, loop };
+  li.append(span, dur, once, loop);
+  $('clips').appendChild(li);
+}
+
+function buildClips(animations) {
+  mixer = new THREE.AnimationMixer(root);
+  mixer.addEventListener('finished', (ev) => {
+    ev.action.stop();
+    api.playing = null;
+    api.playingLoop = false;
+    settle = true;
+    markPlaying();
+  });
+  for (const clip of animations) {
+    if (entries.has(clip.name)) {
+      report(`duplicate clip name ${clip.name}; only the first is shown`);
+      continue;
+    }
+    const { time, peaks } = apexOf(clip);
+    const additive = THREE.AnimationUtils.makeClipAdditive(clip.clone(), 0, restClip(clip));
+    additive.name = `${clip.name}__pose`;
+    const pose = mixer.clipAction(additive, root, THREE.AdditiveAnimationBlendMode);
+    pose.setLoop(THREE.LoopRepeat, Infinity);
+    pose.setEffectiveWeight(0);
+    pose.play();
+    pose.paused = true;
+    pose.time = time;
+    const action = mixer.clipAction(clip, root);
+    entries.set(clip.name, { clip, action, pose, apex: time, peaks, slider: null, out: null, buttons: {} });
+    api.clips.push(clip.name);
+    api.apex[clip.name] = time;
+    api.poses[clip.name] = 0;
+  }
+  for (const name of api.clips) clipRow(name);
+  const emotions = EMOTIONS.filter((n) => entries.has(n));
+  const aus = api.clips
+    .filter(isAU)
+    .sort((a, b) => (parseFloat(a.slice(2)) || 0) - (parseFloat(b.slice(2)) || 0) || a.localeCompare(b));
+  const others = api.clips.filter((n) => !EMOTIONS.includes(n) && !isAU(n) && entries.get(n).peaks === 1);
+  for (const n of emotions) sliderRow($('emotions'), n);
+  for (const n of aus) sliderRow($('aus'), n);
+  for (const n of others) sliderRow($('others'), n);
+  $('clips-section').hidden = api.clips.length === 0;
+  $('emotions-section').hidden = emotions.length === 0;
+  $('aus-section').hidden = aus.length === 0;
+  $('others-section').hidden = others.length === 0;
+}
+
+// ------------------------------------------------------------------ framing
+function boneWorld(bones, name) {
+  const b = bones.find((x) => x.name === name);
+  return b ? b.getWorldPosition(new THREE.Vector3()) : null;
+}
+
+function headFrame(bones, center) {
+  // Up = neck → head; forward = head → centroid of the facial bones (or eyes); else +Y / +Z.
+  const neck = boneWorld(bones, 'neck');
+  const head = boneWorld(bones, 'head');
+  let up = new THREE.Vector3(0, 1, 0);
+  if (neck && head && head.distanceTo(neck) > 1e-9) up = head.clone().sub(neck).normalize();
+  const front = bones.filter((b) => /^(face_|eye_)/.test(b.name));
+  let forward = new THREE.Vector3(0, 0, 1);
+  if (front.length) {
+    const c = new THREE.Vector3();
+    for (const b of front) c.add(b.getWorldPosition(new THREE.Vector3()));
+    c.divideScalar(front.length);
+    const f = c.sub(head || center);
+    f.addScaledVector(up, -f.dot(up));
+    if (f.length() > 1e-9) forward = f.normalize();
+  }
+  if (Math.abs(forward.dot(up)) > 0.99) forward = new THREE.Vector3(1, 0, 0).cross(up).normalize();
+  return { up, forward };
+}
+
+let home = null;
+function frameView() {
+  if (!home) return;
+  const { center, radius, up, forward } = home;
+  const dist = (radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2))) * 1.02;
+  camera.up.copy(up);
+  camera.position.copy(center).addScaledVector(forward, dist);
+  camera.near = dist / 100;
+  camera.far = dist * 100;
+  camera.updateProjectionMatrix();
+  camera.lookAt(center);
+  if (!controls) {
+    controls = new OrbitControls(camera, renderer.domElement); // reads camera.up now
+    controls.enableDamping = false;
+    controls.addEventListener('change', invalidate);
+  }
+  controls.target.copy(center);
+  controls.update();
+}
+
+// ------------------------------------------------------------------ test helpers
+function capture() {
+  // Renders now and returns the frame: {width, height, data (RGBA, top row first)}.
+  renderNow();
+  const gl = renderer.getContext();
+  const w = gl.drawingBufferWidth;
+  const h = gl.drawingBufferHeight;
+  const raw = new Uint8Array(w * h * 4);
+  gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, raw);
+  const data = new Uint8Array(w * h * 4);
+  for (let y = 0; y < h; y++) data.set(raw.subarray((h - 1 - y) * w * 4, (h - y) * w * 4), y * w * 4);
+  return { width: w, height: h, data };
+}
+
+function regions() {
+  // Screen rectangles in drawing-buffer pixels (origin top left) for image comparisons:
+  // mouth = the projected lower-face bones (children of the jaw, at rest) with a margin;
+  // falls back to the lower-centre third of the canvas.
+  const w = renderer.getContext().drawingBufferWidth;
+  const h = renderer.getContext().drawingBufferHeight;
+  const third = (row) => ({ x: Math.round(w / 3), y: Math.round((row * h) / 3), w: Math.round(w / 3), h: Math.round(h / 3) });
+  let mouth = { ...third(2), source: 'lower-centre third of the canvas' };
+  if (jawPoints.length) {
+    camera.updateMatrixWorld();
+    let x0 = Infinity;
+    let y0 = Infinity;
+    let x1 = -Infinity;
+    let y1 = -Infinity;
+    for (const p of jawPoints) {
+      const q = p.clone().project(camera);
+      const x = ((q.x + 1) / 2) * w;
+      const y = ((1 - q.y) / 2) * h;
+      x0 = Math.min(x0, x); x1 = Math.max(x1, x); y0 = Math.min(y0, y); y1 = Math.max(y1, y);
+    }
+    const pad = Math.max(12, 0.3 * Math.max(x1 - x0, y1 - y0));
+    x0 = Math.max(0, Math.floor(x0 - pad)); y0 = Math.max(0, Math.floor(y0 - pad));
+    x1 = Math.min(w, Math.ceil(x1 + pad)); y1 = Math.min(h, Math.ceil(y1 + pad));
+    if (x1 - x0 >= 4 && y1 - y0 >= 4) {
+      mouth = { x: x0, y: y0, w: x1 - x0, h: y1 - y0, source: `projected rest positions of ${jawPoints.length} jaw-child bones` };
+    }
+  }
+  return { width: w, height: h, mouth, top: { ...third(0), source: 'upper-centre third of the canvas' } };
+}
+
+Object.assign(api, {
+  play,
+  stop,
+  setPose,
+  resetPose,
+  playTime,
+  renderNow,
+  capture,
+  regions,
+  frameView,
+  showBones(on) {
+    if (helper) helper.visible = !!on;
+    $('show-bones').checked = !!on;
+    renderNow();
+  },
+});
+
+$('show-bones').addEventListener('change', (ev) => api.showBones(ev.target.checked));
+$('reset').addEventListener('click', resetPose);
+$('frame').addEventListener('click', frameView);
+
+// ------------------------------------------------------------------ load
+new GLTFLoader().load(
+  '/rig.glb',
+  (gltf) => {
+    try {
+      root = gltf.scene;
+      scene.add(root);
+      let bones = [];
+      let vertices = 0;
+      root.traverse((o) => {
+        if (o.isMesh) {
+          o.frustumCulled = false; // skinned: the bind-pose bounds are not the posed ones
+          for (const m of [].concat(o.material)) m.side = THREE.DoubleSide; // open shells (eye holes, necks)
+          if (o.isSkinnedMesh && !bones.length) {
+            bones = o.skeleton.bones;
+            vertices = o.geometry.attributes.position.count;
+          }
+        }
+      });
+      helper = new THREE.SkeletonHelper(root);
+      helper.visible = $('show-bones').checked;
+      scene.add(helper);
+      root.updateMatrixWorld(true);
+      const box = new THREE.Box3().setFromObject(root);
+      const center = box.getCenter(new THREE.Vector3());
+      const radius = Math.max(box.getBoundingSphere(new THREE.Sphere()).radius, 1e-6);
+      home = { center, radius, ...headFrame(bones, center) };
+      const jaw = bones.find((b) => b.name === 'jaw');
+      jawPoints = jaw ? jaw.children.filter((c) => c.isBone).map((c) => c.getWorldPosition(new THREE.Vector3())) : [];
+      frameView();
+      buildClips(gltf.animations || []);
+      const info = (gltf.scene.userData && gltf.scene.userData.facebones) || {};
+      $('status').textContent =
+        `${vertices} vertices, ${bones.length} bones, ${api.clips.length} clips` +
+        (info.version ? ` (facebones ${info.version})` : '');
+      renderNow();
+      api.ready = true;
+      document.body.dataset.ready = 'true';
+    } catch (err) {
+      api.failed = true;
+      report(`setting up the rig failed: ${err.message}`);
+      console.error(err);
+    }
+  },
+  undefined,
+  (err) => {
+    api.failed = true;
+    $('status').textContent = 'could not load /rig.glb';
+    report(`loading /rig.glb failed: ${(err && err.message) || err}`);
+    console.error('facebones viewer:', err);
+  },
+);
