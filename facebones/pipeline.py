@@ -41,6 +41,8 @@ MOUTH_RANGE = (0.2, 0.6)  # the mouth slit lies this share of the way from the n
 MOUTH_BINS = 30
 FACE_EVIDENCE = 1.4  # below this roughness contrast (a sphere 1.18, a capsule 1.25, ICT 1.57) no face
 CHIN_DROP = 0.3  # the neck starts where the profile is this share of the head depth behind the nose
+HEAD_BELOW_JAW = 0.15  # the head joint sits at least this share of the face height below the jaw hinge
+NECK_LENGTH = 0.25  # the neck bone is at least this share of the face height long (when the mesh allows)
 STAGES = ("frame", "parts", "grouping", "placement", "skeleton", "weights")
 
 
@@ -411,6 +413,14 @@ def rig(
     else:
         jaw_z = float(U[mid_w >= 0, 2].mean())
     jaw_p = np.array([0.0, float(nose[1] + 0.1 * (y_eye - nose[1])), jaw_z])
+    if frame.kind != "mask":
+        # the head bone runs up through the upper middle mean; it starts at the top of the neck,
+        # half way between the middle group's split and the jaw hinge (about the atlas), and the
+        # neck bone runs from below the lower middle mean up to it, passing through that mean
+        head_p[1] = min(0.5 * (y_split + jaw_p[1]), jaw_p[1] - HEAD_BELOW_JAW * h_face)
+        neck_p = lo_mean + (lo_mean - head_p)
+        neck_p[0] = 0.0
+        neck_p[1] = max(min(neck_p[1], head_p[1] - NECK_LENGTH * h_face), y_bot)
     under_jaw = (C[:, 1] < y_mouth) & (C[:, 2] > jaw_z)
     root_p = None
     if body.any():
