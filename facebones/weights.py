@@ -126,8 +126,9 @@ def diffusion_weights(V: np.ndarray, F: np.ndarray, seeds: list[np.ndarray], t: 
         S[np.asarray(idx, np.int64), j] = 1.0
     U = SurfaceDiffusion(V, F, t).solve(S)
     U = np.clip(U, 0.0, None)
-    # a vertex inside a seed patch belongs to its bone whatever the neighbours' heat
-    U[S > 0] = np.maximum(U[S > 0], U.max() if U.size else 1.0)
+    # Seeds are sources, not constraints: forcing seed vertices to weight 1 (tried first) left a
+    # one-edge step wherever two seed patches touch (face mask against the back of the head),
+    # which shows as a crease across the forehead when the brows move.
     tot = U.sum(1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         W = np.where(tot > 1e-300, U / tot, 0.0)
