@@ -39,7 +39,7 @@ def anchor_points(ex: float, ey: float, ym: float, nose_y: float, h: float) -> d
         "brow_outer": (1.25 * ex, ey + 0.10 * h),
         "lid_upper": (ex, ey + 0.025 * h),
         "lid_lower": (ex, ey - 0.03 * h),
-        "cheek": (1.1 * ex, ey - 0.3 * (ey - ym)),  # the cheek below the orbit
+        "cheek": (1.45 * ex, nose_y),  # the malar eminence: lateral to the pupil, level with the nose
         "nose": (0.3 * ex, nose_y + 0.04 * h),
         "corner": (0.8 * ex, ym),  # mouth width ≈ 0.8 × the distance between the pupils
         "lip_upper": (0.0, ym + 0.035 * h),
