@@ -16,8 +16,12 @@ the frame is detected:
    against a smooth skull, crown or neck). Tried and dropped: the area of a thin cap at
    each extreme ("the nose is pointy") picked the back of Suzanne's head; "faces are
    taller than deep" fails on the robot head.
-3. **Up** is the remaining in-plane axis; its sign follows the positive input axis (files
-   are rarely upside down) unless an open neck boundary says otherwise.
+3. **Up** is the remaining in-plane axis. Its sign: the crown is a dome (width grows like a
+   square root from the apex) while a neck cut or shoulders are wide at once; when the two
+   ends differ clearly the dome is up. A face mask has no crown: there the side of the nose
+   tip where the profile stays forward (the bridge) is up. Otherwise the positive input axis
+   (files are rarely upside down) unless an open neck boundary says otherwise. (The nose cue
+   misreads Suzanne's brow as a nose, so closed heads do not use it.)
 
 ``--up`` / ``--forward`` override any of it. Timings (ICT head, 26.7k vertices): 4k surface
 samples, 3 axis candidates + 24 refinements, ≈ 40 ms.
@@ -36,6 +40,10 @@ AXES = {"x": 0, "y": 1, "z": 2}
 N_SAMPLES = 4000
 N_ROUGH_SAMPLES = 20000
 DEPTH_MAP_RES = 40
+DOME_NEAR, DOME_FAR = 0.02, 0.12  # slabs (share of the height) for the crown test
+DOME_MARGIN = 0.3  # the two ends' width ratios must differ this much to decide up by the crown
+BRIDGE_SPAN = 0.12  # profile window either side of the nose tip, share of the height
+BRIDGE_MARGIN = 0.02  # share of the depth by which the bridge side must stay more forward
 OPEN_SHELL = 0.25  # |mean normal| along the depth axis above which the mesh is a one-sided shell (mask)
 BUST_RATIO = 1.6  # shoulders at least this much wider than the head
 SYMMETRY_REFINE_DEG = (8.0, 4.0, 2.0, 1.0)
@@ -196,6 +204,61 @@ def _boundary_centroid(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray | None,
     return (mid * L[:, None]).sum(0) / L.sum(), float(L.sum())
 
 
+def _dome_end(P: np.ndarray, up: np.ndarray, x: np.ndarray) -> int | None:
+    """+1 if the crown (a dome) is at the +up end, −1 if at the −up end, None if unclear.
+
+    Near a dome the width grows like a square root from the apex, so the width ``DOME_NEAR``
+    from the end over the width ``DOME_FAR`` from it is small (a sphere: 0.41); at a neck cut
+    or shoulders the width is already there (ratio near 1).
+    """
+    h = P @ up
+    w = P @ x
+    lo, hi = h.min(), h.max()
+    H = hi - lo
+    if H <= 0:
+        return None
+
+    def ratio(end, sign):
+        near = sign * (end - h) <= DOME_NEAR * H
+        far = sign * (end - h) <= DOME_FAR * H
+        if near.sum() < 5 or far.sum() < 5:
+            return None
+        return np.ptp(w[near]) / max(np.ptp(w[far]), 1e-30)
+
+    top, bottom = ratio(hi, 1.0), ratio(lo, -1.0)
+    if top is None or bottom is None or abs(top - bottom) < DOME_MARGIN:
+        return None
+    return 1 if top < bottom else -1
+
+
+def _nose_bridge_side(P: np.ndarray, up: np.ndarray, fw: np.ndarray, x: np.ndarray) -> int | None:
+    """+1 if the nose bridge (the profile staying forward) is on the +up side of the nose tip.
+
+    On the mid-plane the profile falls away steeply below the nose tip (to the upper lip) and
+    slowly above it (bridge, brow): the side whose profile stays nearer the tip is up. None
+    when the two sides differ by less than ``BRIDGE_MARGIN`` of the depth.
+    """
+    u, f, w = P @ up, P @ fw, P @ x
+    mid = np.abs(w - np.median(w)) < 0.05 * np.ptp(w)
+    if mid.sum() < 20:
+        return None
+    u, f = u[mid], f[mid]
+    tip = int(np.argmax(f))
+    H, D = np.ptp(u), np.ptp(f)
+    if H <= 0 or D <= 0:
+        return None
+    edges = np.linspace(-BRIDGE_SPAN * H, BRIDGE_SPAN * H, 9)
+    prof = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        m = (u - u[tip] >= a) & (u - u[tip] < b)
+        prof.append(f[m].max() if m.any() else np.nan)
+    prof = np.asarray(prof)
+    below, above = np.nanmean(prof[:4]), np.nanmean(prof[4:])
+    if not np.isfinite(below) or not np.isfinite(above) or abs(above - below) < BRIDGE_MARGIN * D:
+        return None
+    return 1 if above > below else -1
+
+
 def _orthonormal(x: np.ndarray, up: np.ndarray) -> np.ndarray:
     up = up - (up @ x) * x
     up /= np.linalg.norm(up)
@@ -280,8 +343,18 @@ def detect_frame(
         a = int(np.argmax(np.abs(up_v)))
         if up_v[a] < 0:
             up_v = -up_v
+        dome = _dome_end(P, up_v, x)
+        shell = info.get("forward_from", "").startswith("normals")  # a face mask: no crown, use the nose
         bc, blen = _boundary_centroid(V, F)
-        if bc is not None:
+        if dome is not None and not shell:
+            if dome < 0:
+                up_v = -up_v
+            info["up_from"] = "crown (dome) against neck or shoulders"
+        elif shell and (nose := _nose_bridge_side(P, up_v, fw_v, x)) is not None:
+            if nose < 0:
+                up_v = -up_v
+            info["up_from"] = "nose bridge above the tip"
+        elif bc is not None:
             c = 0.5 * (lo + hi)
             off_up = (bc - c) @ up_v
             off_fw = (bc - c) @ fw_v
