@@ -7,8 +7,11 @@ ORDER = ["stages", "grouping", "emotions", "quality"]
 
 
 def main():
-    parts = ["# Benchmark results\n", "Tables written by the scripts in bench/; rerun a script, then "
-             "`.venv/bin/python bench/collect.py`.\n"]
+    parts = [
+        "# Benchmark results\n",
+        "Tables written by the scripts in bench/; rerun a script, then "
+        "`.venv/bin/python bench/collect.py`.\n",
+    ]
     files = sorted(HERE.glob("RESULTS_*.md"), key=lambda p: (ORDER + [p.stem[8:]]).index(p.stem[8:]))
     for f in files:
         text = f.read_text().replace("\n# ", "\n## ")

@@ -61,7 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rig", help="rig a head mesh into a skinned GLB")
     p.add_argument("input", help="head mesh: OBJ, PLY, STL, OFF, GLB/glTF")
-    p.add_argument("-o", "--output", required=True, help="output .glb")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="output .glb; .usda/.usdc/.usd (UsdSkel); .fbx (needs Blender: scripts/setup_blender.sh)",
+    )
     _add_rig_options(p)
     d = sub.add_parser("demo", help="rig the built-in demo head (ICT-FaceKit neutral, MIT)")
     d.add_argument("-o", "--output-dir", default="demo_out", help="output folder (default demo_out)")
@@ -77,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--bones", metavar="OUT.png", help="depth groups coloured and bones drawn, front and side"
     )
     rp.add_argument("--compare", action="store_true", help="with --bones: sparse and dense side by side")
+    v = sub.add_parser("view", help="show a rig in a local three.js page (loopback only, offline)")
+    from .view import add_view_arguments
+
+    add_view_arguments(v)
     gp = sub.add_parser("groups", help="depth grouping: merge heights and group sizes")
     gp.add_argument("input")
     gp.add_argument("-k", "--groups", type=int, default=DEPTH_GROUPS, help="number of groups to show")
@@ -137,9 +146,15 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
     from .export import build_glb
     from .io import write_bytes, write_text
     from .pipeline import STAGES, rig
+    from .usd import USD_EXTENSIONS
 
-    if out_path.suffix.lower() != ".glb":
-        raise FacebonesError(f"{out_path}: the output must end in .glb")
+    suffix = out_path.suffix.lower()
+    if suffix not in (".glb", ".fbx") and suffix not in USD_EXTENSIONS:
+        raise FacebonesError(f"{out_path}: the output must end in .glb, .fbx, .usda, .usdc or .usd")
+    if suffix == ".fbx":
+        from .blender import blender_python
+
+        blender_python()  # fail before rigging when Blender is missing
     custom = None
     if getattr(args, "expressions", None):
         from .expressions import parse_expressions
@@ -192,32 +207,47 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
                 raise
             print(f"facebones: warning: {mesh.source}: {exc}", file=sys.stderr)
             clips = ()
-    data = build_glb(
-        r.V,
-        r.parts,
-        r.joint_names,
-        r.joint_parents,
-        r.joint_positions,
-        r.joints,
-        r.weights,
-        clips,
-        extras={
-            "facebones": {
-                "version": __version__,
-                "kind": rep["kind"],
-                "bones": rep["bones"]["total"],
-                "frame": rep["frame"],
-                "settings": {
-                    "facial_bones": rep["bones"]["facial"],
-                    "seed": args.seed,
-                    "runs": args.runs,
-                    "up": args.up,
-                    "forward": args.forward,
-                },
-            }
-        },
-    )
-    write_bytes(out_path, data)
+    if suffix in USD_EXTENSIONS:
+        from .usd import write_usd
+
+        write_usd(r, out_path, clips)
+    else:
+        data = build_glb(
+            r.V,
+            r.parts,
+            r.joint_names,
+            r.joint_parents,
+            r.joint_positions,
+            r.joints,
+            r.weights,
+            clips,
+            extras={
+                "facebones": {
+                    "version": __version__,
+                    "kind": rep["kind"],
+                    "bones": rep["bones"]["total"],
+                    "frame": rep["frame"],
+                    "settings": {
+                        "facial_bones": rep["bones"]["facial"],
+                        "seed": args.seed,
+                        "runs": args.runs,
+                        "up": args.up,
+                        "forward": args.forward,
+                    },
+                }
+            },
+        )
+        if suffix == ".fbx":
+            import tempfile
+
+            from .blender import write_fbx
+
+            with tempfile.TemporaryDirectory(prefix="facebones_") as tmp:
+                glb = Path(tmp) / "rig.glb"
+                write_bytes(glb, data)
+                write_fbx(glb, out_path)
+        else:
+            write_bytes(out_path, data)
     if report_path:
         write_text(report_path, json.dumps(rep, indent=2))
     t2 = time.perf_counter()
@@ -343,6 +373,10 @@ def main(argv=None) -> int:
             return _run_rig(args, mesh, out / "demo_head.glb", args.report or str(out / "demo_head.json"))
         if args.command == "groups":
             return _cmd_groups(args)
+        if args.command == "view":
+            from .view import main_view
+
+            return main_view(args)
         if args.command == "render":
             return _cmd_render(args)
     except FacebonesError as exc:

@@ -26,8 +26,8 @@ does not depend on the bone centres in these linear models (only the parametrisa
 tiny Tikhonov term, does); the centres make the returned transforms meaningful as bone motions.
 Bones with no weight get the identity.
 
-Notes: ICT head (26,719 vertices, 66 bones, 4 influences, 53 shapes), this 2-core machine:
-about 0.3 s (rigid) to 0.6 s (affine) for all 53 shapes.
+Notes: ICT head (26,719 vertices, 19–69 bones, 4 influences, 53 shapes), this shared 2-core
+machine: 0.2–1.1 s (rigid) to 0.3–2.4 s (affine) for all 53 shapes.
 
 Weight metrics
 --------------

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Sets up everything facebones and its tests need, from a fresh clone: a Python venv with the
-# package (editable) and its dev tools, and the npm packages in tools/ (Khronos glTF-Validator).
+# package (editable) and its dev tools, and the npm packages in tools/ (Khronos glTF-Validator,
+# three.js, playwright-core). With --tests also Blender (bpy, .venv-blender) and Debian chromium.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -20,4 +21,9 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e '.[dev]'
 (cd tools && npm ci --no-audit --no-fund --silent)
-echo "setup: ready (.venv, tools/node_modules)" >&2
+if [ "${1:-}" = "--tests" ]; then
+  # what the test suite needs beyond the package: Blender as a module (own venv) and Chromium
+  scripts/setup_blender.sh
+  scripts/setup_browser.sh
+fi
+echo "setup: ready (.venv, tools/node_modules${1:+, $1})" >&2

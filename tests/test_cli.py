@@ -147,7 +147,7 @@ def test_unwritable_output(tmp_path):
 
 def test_output_must_be_glb(tmp_path):
     one_error_line(
-        run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "x.fbx", "--quiet"), ".glb"
+        run("rig", corpus_file("suzanne/suzanne.obj"), "-o", tmp_path / "x.obj", "--quiet"), ".glb"
     )
 
 
@@ -212,3 +212,19 @@ def test_render_command(tmp_path):
     assert b.shape[1] == 4 * b.shape[0]  # sparse and dense, front and side each
     assert (b < 250).any(axis=2).mean() > 0.1  # not blank
     one_error_line(run("render", glb, "--gif", tmp_path / "x.gif", "--clip", "nope"), "nope")
+
+
+def test_fbx_output(tmp_path):
+    from facebones.blender import blender_python
+    from facebones.errors import FacebonesError
+
+    out = tmp_path / "t.fbx"
+    try:
+        blender_python()
+    except FacebonesError:
+        one_error_line(run("rig", corpus_file("suzanne/suzanne.obj"), "-o", out, "--quiet"), "setup_blender")
+        assert not out.exists()
+        return
+    res = run("rig", corpus_file("suzanne/suzanne.obj"), "-o", out, "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert out.stat().st_size > 10_000 and out.read_bytes()[:18] == b"Kaydara FBX Binary"

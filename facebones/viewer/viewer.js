@@ -8,7 +8,7 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
 const EMOTIONS = ['happiness', 'anger', 'sadness', 'fear', 'disgust', 'surprise'];
-const isAU = (name) => /^AU/i.test(name);
+const isAU = (name) => /^AU/.test(name); // action-unit clips: AU12, AU26, ...
 const $ = (id) => document.getElementById(id);
 
 const api = {
@@ -321,24 +321,75 @@ function boneWorld(bones, name) {
   return b ? b.getWorldPosition(new THREE.Vector3()) : null;
 }
 
+function meanOf(bones) {
+  const c = new THREE.Vector3();
+  for (const b of bones) c.add(b.getWorldPosition(new THREE.Vector3()));
+  return bones.length ? c.divideScalar(bones.length) : null;
+}
+
+function faceNormal(bones) {
+  // Smallest principal axis of the facial bones (they spread over the face's width and height).
+  const pts = bones.map((b) => b.getWorldPosition(new THREE.Vector3()));
+  const c = meanOf(bones);
+  const C = [0, 0, 0, 0, 0, 0, 0, 0, 0];
+  for (const p of pts) {
+    const d = [p.x - c.x, p.y - c.y, p.z - c.z];
+    for (let i = 0; i < 3; i++) for (let j = 0; j < 3; j++) C[3 * i + j] += d[i] * d[j];
+  }
+  // inverse power iteration on C + eps I converges to the smallest eigenvector
+  const M = new THREE.Matrix3().fromArray(C).transpose();
+  const tr = C[0] + C[4] + C[8];
+  M.elements[0] += 1e-9 * tr; M.elements[4] += 1e-9 * tr; M.elements[8] += 1e-9 * tr;
+  if (Math.abs(M.determinant()) < 1e-30) return null;
+  const inv = M.clone().invert();
+  let v = new THREE.Vector3(0.31, 0.42, 0.85);
+  for (let k = 0; k < 60; k++) v = v.applyMatrix3(inv).normalize();
+  return v;
+}
+
 function headFrame(bones, center) {
-  // Up = neck → head; forward = head → centroid of the facial bones (or eyes); else +Y / +Z.
+  // forward: normal of the facial bones' spread, pointing away from the head joint;
+  // up: neck → head made perpendicular to forward (the neck line lies in the mid-plane), else
+  // forward × left with left = mean of the *_L bones − mean of the *_R bones (x left, y up, z forward).
+  // Without facial bones: up = neck → head, forward = head → eyes; finally +Y / +Z.
   const neck = boneWorld(bones, 'neck');
   const head = boneWorld(bones, 'head');
-  let up = new THREE.Vector3(0, 1, 0);
-  if (neck && head && head.distanceTo(neck) > 1e-9) up = head.clone().sub(neck).normalize();
-  const front = bones.filter((b) => /^(face_|eye_)/.test(b.name));
+  const face = bones.filter((b) => /^face_/.test(b.name));
+  const Ls = bones.filter((b) => /_L$/.test(b.name));
+  const Rs = bones.filter((b) => /_R$/.test(b.name));
+  let neckUp = null;
+  if (neck && head && head.distanceTo(neck) > 1e-9) neckUp = head.clone().sub(neck).normalize();
+  const c = meanOf(face.length ? face : bones.filter((b) => /^eye_/.test(b.name)));
+  const fwd = face.length >= 4 ? faceNormal(face) : null;
+  if (fwd) {
+    if (fwd.dot(c.clone().sub(head || center)) < 0) fwd.negate();
+    let up = null;
+    if (neckUp && Math.abs(neckUp.dot(fwd)) < 0.9) up = neckUp.clone().addScaledVector(fwd, -neckUp.dot(fwd));
+    else if (Ls.length && Rs.length) up = new THREE.Vector3().crossVectors(fwd, meanOf(Ls).sub(meanOf(Rs)));
+    if (up && up.length() > 1e-9) return { up: up.normalize(), forward: fwd };
+  }
+  const up = neckUp || new THREE.Vector3(0, 1, 0);
   let forward = new THREE.Vector3(0, 0, 1);
-  if (front.length) {
-    const c = new THREE.Vector3();
-    for (const b of front) c.add(b.getWorldPosition(new THREE.Vector3()));
-    c.divideScalar(front.length);
-    const f = c.sub(head || center);
+  if (c) {
+    const f = c.clone().sub(head || center);
     f.addScaledVector(up, -f.dot(up));
     if (f.length() > 1e-9) forward = f.normalize();
   }
   if (Math.abs(forward.dot(up)) > 0.99) forward = new THREE.Vector3(1, 0, 0).cross(up).normalize();
   return { up, forward };
+}
+
+function storedFrame(userData) {
+  // The head frame facebones found, as written to the GLB (scene extras: facebones.frame).
+  const fr = userData && userData.facebones && userData.facebones.frame;
+  if (!fr || !Array.isArray(fr.y_up) || !Array.isArray(fr.z_forward)) return null;
+  const up = new THREE.Vector3().fromArray(fr.y_up.map(Number));
+  const forward = new THREE.Vector3().fromArray(fr.z_forward.map(Number));
+  if (!(up.length() > 1e-9) || !(forward.length() > 1e-9)) return null;
+  up.normalize();
+  forward.addScaledVector(up, -forward.dot(up));
+  if (!(forward.length() > 1e-6)) return null;
+  return { up, forward: forward.normalize() };
 }
 
 let home = null;
@@ -452,7 +503,7 @@ new GLTFLoader().load(
       const box = new THREE.Box3().setFromObject(root);
       const center = box.getCenter(new THREE.Vector3());
       const radius = Math.max(box.getBoundingSphere(new THREE.Sphere()).radius, 1e-6);
-      home = { center, radius, ...headFrame(bones, center) };
+      home = { center, radius, ...(storedFrame(gltf.scene.userData) || headFrame(bones, center)) };
       const jaw = bones.find((b) => b.name === 'jaw');
       jawPoints = jaw ? jaw.children.filter((c) => c.isBone).map((c) => c.getWorldPosition(new THREE.Vector3())) : [];
       frameView();

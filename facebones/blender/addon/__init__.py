@@ -1,13 +1,13 @@
 """facebones rig: a Blender add-on that rigs the selected head mesh in place.
 
 View3D > Sidebar (N) > facebones > "Rig face". The selected mesh object is written to a temporary
-OBJ (its local coordinates, every vertex in order), rigged by the facebones CLI in a subprocess
-(in the Python set in the add-on preferences, ``$FACEBONES_PYTHON``, Blender's own Python if it has
-facebones, or a ``facebones`` on PATH), and the resulting GLB is brought back: Blender's glTF
-importer builds the armature and one action per clip (happiness, anger, sadness, fear, disgust,
-surprise, blink, jaw_open, showcase), the imported mesh is discarded, and the selected object gets
-one vertex group per joint (weights read straight from the GLB, vertex i = vertex i), an
-Armature modifier and the armature as parent. Its world placement does not change.
+OBJ (every vertex in order, with the object's rotation and scale applied) and rigged by the
+facebones CLI in a subprocess (in the Python set in the add-on preferences, ``$FACEBONES_PYTHON``,
+Blender's own Python if it has facebones, or a ``facebones`` on PATH). The resulting GLB is brought
+back: Blender's glTF importer builds the armature and one action per clip (happiness, anger,
+sadness, fear, disgust, surprise, blink, jaw_open, showcase), the imported mesh is discarded, and
+the selected object gets one vertex group per joint (weights read straight from the GLB, vertex i
+is vertex i), an Armature modifier and the armature as parent. Its world placement does not change.
 
 Installs as a Blender 4.2+ extension (``blender_manifest.toml``) or as a legacy add-on (``bl_info``).
 """
@@ -69,23 +69,27 @@ class FacebonesSettings(bpy.types.PropertyGroup):
     density: bpy.props.EnumProperty(name="Density", items=DENSITY_ITEMS, default="sparse")
     seed: bpy.props.IntProperty(name="Seed", description="k-means seed", default=0, min=0)
     orientation: bpy.props.EnumProperty(name="Orientation", items=ORIENTATION_ITEMS, default="AUTO")
+    bones: bpy.props.IntProperty(
+        name="Bones", description="Number of facial bones; 0: from the density", default=0, min=0, max=200
+    )
 
 
 def _mesh_arrays(me):
-    n = len(me.vertices)
-    V = np.empty(n * 3, np.float64)
-    me.vertices.foreach_get("co", V)
-    totals = np.empty(len(me.polygons), np.int64)
-    me.polygons.foreach_get("loop_total", totals)
-    loops = np.empty(len(me.loops), np.int64)
-    me.loops.foreach_get("vertex_index", loops)
-    starts = np.empty(len(me.polygons), np.int64)
-    me.polygons.foreach_get("loop_start", starts)
+    """Vertices (n, 3), polygon sizes, polygon vertex indices (flat) and material indices of a mesh."""
+
+    def get(coll, attr, size, dtype):
+        out = np.empty(size, dtype)  # Blender's own item types, so foreach_get copies in one go
+        coll.foreach_get(attr, out)
+        return out.astype(np.float64 if dtype == np.float32 else np.int64)
+
+    V = get(me.vertices, "co", len(me.vertices) * 3, np.float32).reshape(-1, 3)
+    totals = get(me.polygons, "loop_total", len(me.polygons), np.int32)
+    starts = get(me.polygons, "loop_start", len(me.polygons), np.int32)
+    loops = get(me.loops, "vertex_index", len(me.loops), np.int32)
     if len(starts) and not np.array_equal(starts, np.concatenate([[0], np.cumsum(totals)[:-1]])):
         loops = np.concatenate([loops[s : s + t] for s, t in zip(starts, totals, strict=True)])
-    mats = np.empty(len(me.polygons), np.int64)
-    me.polygons.foreach_get("material_index", mats)
-    return V.reshape(n, 3), totals, loops, mats
+    mats = get(me.polygons, "material_index", len(me.polygons), np.int32)
+    return V, totals, loops, mats
 
 
 def _remove_new(before_objects, before_data):
@@ -135,7 +139,9 @@ def _drop_armature(old):
             bpy.data.actions.remove(a)
 
 
-def rig_object(context, obj, density: str, seed: int, python: str = "", orientation: str = "AUTO"):
+def rig_object(
+    context, obj, density: str, seed: int, python: str = "", orientation: str = "AUTO", bones: int = 0
+):
     """Rig ``obj`` (a mesh object) in place; returns the new armature object. Raises core.RigError.
 
     The head goes to facebones as the scene shows it: local vertices times the rotation and scale
@@ -159,7 +165,7 @@ def rig_object(context, obj, density: str, seed: int, python: str = "", orientat
         src = os.path.join(tmp, "head.obj")
         glb = os.path.join(tmp, "rig.glb")
         core.write_obj(src, Vy, totals, loop_verts, mats if len(names) > 1 else None, names)
-        core.run_rig(cmd, src, glb, density, seed, axes)
+        core.run_rig(cmd, src, glb, density, seed, axes, bones, where=obj.name)
         joint_names, joints, weights = core.read_skin(glb)
         clip_names = core.read_clip_names(glb)
         if len(joints) != len(me.vertices):
@@ -196,6 +202,7 @@ def rig_object(context, obj, density: str, seed: int, python: str = "", orientat
     arm[RIG_TAG + "_density"] = density
     arm[RIG_TAG + "_seed"] = int(seed)
     arm[RIG_TAG + "_orientation"] = orientation
+    arm[RIG_TAG + "_bones"] = int(bones)
     new_actions = [a for a in bpy.data.actions if a not in before_data["actions"]]
     arm[RIG_TAG + "_actions"] = [a.name for a in new_actions]
     # The importer leaves the first clip active (and every clip in a muted NLA track): clear it and
@@ -280,6 +287,9 @@ class FACEBONES_OT_rig_face(bpy.types.Operator):
     density: bpy.props.EnumProperty(name="Density", items=DENSITY_ITEMS, default="sparse")
     seed: bpy.props.IntProperty(name="Seed", default=0, min=0)
     orientation: bpy.props.EnumProperty(name="Orientation", items=ORIENTATION_ITEMS, default="AUTO")
+    bones: bpy.props.IntProperty(
+        name="Bones", description="Number of facial bones; 0: from the density", default=0, min=0, max=200
+    )
 
     @classmethod
     def poll(cls, context):
@@ -294,6 +304,8 @@ class FACEBONES_OT_rig_face(bpy.types.Operator):
                 self.seed = settings.seed
             if not self.properties.is_property_set("orientation"):
                 self.orientation = settings.orientation
+            if not self.properties.is_property_set("bones"):
+                self.bones = settings.bones
         obj = context.active_object
         if obj is None or obj.type != "MESH":
             self.report({"ERROR"}, "facebones: error: select a mesh object (the head) first")
@@ -301,7 +313,13 @@ class FACEBONES_OT_rig_face(bpy.types.Operator):
         prefs = _prefs(context)
         try:
             arm = rig_object(
-                context, obj, self.density, self.seed, prefs.python if prefs else "", self.orientation
+                context,
+                obj,
+                self.density,
+                self.seed,
+                prefs.python if prefs else "",
+                self.orientation,
+                self.bones,
             )
         except core.RigError as exc:
             self.report({"ERROR"}, str(exc))
@@ -326,6 +344,7 @@ class FACEBONES_PT_panel(bpy.types.Panel):
         settings = context.scene.facebones
         layout.prop(settings, "density")
         layout.prop(settings, "seed")
+        layout.prop(settings, "bones")
         layout.prop(settings, "orientation")
         obj = context.active_object
         row = layout.row()
@@ -334,6 +353,7 @@ class FACEBONES_PT_panel(bpy.types.Panel):
         op.density = settings.density
         op.seed = settings.seed
         op.orientation = settings.orientation
+        op.bones = settings.bones
         if obj is not None and obj.type != "MESH":
             layout.label(text="Select the head mesh", icon="INFO")
 

@@ -97,12 +97,24 @@ def error_line(stderr: str, stdout: str = "") -> str:
     return ("facebones: error: " + lines[-1]) if lines else "facebones: error: the rig failed with no message"
 
 
-def run_rig(cmd: list[str], obj_path: str, glb_path: str, density: str, seed: int, axes=None) -> None:
+def run_rig(
+    cmd: list[str],
+    obj_path: str,
+    glb_path: str,
+    density: str,
+    seed: int,
+    axes=None,
+    bones: int = 0,
+    where: str | None = None,
+) -> None:
     """Run ``facebones rig OBJ -o GLB``; raise :class:`RigError` with facebones' own error line.
 
-    ``axes`` = (up, forward) such as ("y", "z") overrides facebones' orientation detection.
+    ``axes`` = (up, forward) such as ("y", "z") overrides facebones' orientation detection;
+    ``bones`` > 0 asks for that many facial bones instead of ``density``; ``where`` (the object's
+    name) replaces the temporary OBJ's path in messages.
     """
-    args = [*cmd, "rig", obj_path, "-o", glb_path, "--quiet", "--density", density, "--seed", str(int(seed))]
+    size = ["--bones", str(int(bones))] if bones and bones > 0 else ["--density", density]
+    args = [*cmd, "rig", obj_path, "-o", glb_path, "--quiet", *size, "--seed", str(int(seed))]
     if axes:
         args += ["--up", axes[0], "--forward", axes[1]]
     try:
@@ -122,6 +134,8 @@ def run_rig(cmd: list[str], obj_path: str, glb_path: str, density: str, seed: in
         msg = error_line(proc.stderr, proc.stdout)
         if "No module named facebones" in proc.stderr:
             msg = f"facebones: error: {cmd[0]} has no facebones package; {NEEDS_FACEBONES}"
+        if where:
+            msg = msg.replace(obj_path, where).replace("use --bones", "set Bones")
         raise RigError(msg)
     if not os.path.isfile(glb_path):
         raise RigError("facebones: error: the rig wrote no GLB")

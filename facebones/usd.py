@@ -1,0 +1,533 @@
+"""UsdSkel export and import of a facebones rig (``usd-core``, imported lazily).
+
+:func:`write_usd` writes one stage (``.usda`` text, ``.usdc`` or ``.usd`` binary crate)::
+
+    /Rig                  SkelRoot (default prim), SkelBindingAPI → skel:skeleton = /Rig/Skeleton
+      Skeleton            Skeleton: joints (paths "neck", "neck/head", …), bindTransforms (world),
+                          restTransforms (local), skel:animationSource → one of the animations
+      Head                Mesh: points (every input vertex, in input order, float32),
+                          faceVertexCounts / faceVertexIndices (the parts' triangles, in part order),
+                          normals, SkelBindingAPI: primvars:skel:jointIndices / jointWeights
+                          (vertex interpolation, elementSize 4), skel:geomBindTransform = identity
+        <part>            GeomSubset (familyName "part", elementType face) per input part
+      Animations/<clip>   SkelAnimation per clip: joints, translations, rotations, scales per key
+
+Matrices follow USD's row-vector convention in the file; :func:`read_usd` returns them in the
+column-vector convention of :mod:`facebones.gltf_read` (translation in the last column). Key times
+are written at ``timeCodesPerSecond`` (30) time codes; :func:`read_usd` returns seconds.
+The points are the input's, unchanged; ``upAxis`` and ``metersPerUnit`` describe them (given,
+or guessed from the rig: see :func:`write_usd`). Names that are not USD identifiers are made
+valid; the originals are kept in ``customData`` (``facebones:…``) and returned by :func:`read_usd`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FacebonesError
+
+__all__ = ["write_usd", "read_usd", "USD_EXTENSIONS", "TIME_CODES_PER_SECOND"]
+
+USD_EXTENSIONS = (".usda", ".usdc", ".usd")
+TIME_CODES_PER_SECOND = 30.0
+_NAME_KEY = "facebones:name"
+
+
+def _pxr():
+    try:
+        from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise FacebonesError(
+            "USD output needs usd-core: .venv/bin/pip install usd-core (or rerun scripts/setup.sh)"
+        ) from None
+    return Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+
+
+# ----------------------------------------------------------------------------- input
+
+
+def _get(src, key, default=None):
+    if isinstance(src, Mapping):
+        return src.get(key, default)
+    return getattr(src, key, default)
+
+
+def _clips_as_dicts(clips, b: int, rest_local: np.ndarray) -> list[tuple[str, dict]]:
+    """Clips (a list of :class:`facebones.export.Clip` or read_glb's name → dict) as
+    ``(name, {times, joints, rotations, translations, scales})`` with every path filled."""
+    if clips is None:
+        return []
+    items = list(clips.items()) if isinstance(clips, Mapping) else [(c.name, c) for c in clips]
+    out = []
+    for name, c in items:
+        times = np.asarray(_get(c, "times"), dtype=np.float64)
+        joints = np.asarray(_get(c, "joints"), dtype=np.int64)
+        t, j = len(times), len(joints)
+        if times.ndim != 1 or t < 1 or joints.ndim != 1 or j < 1:
+            raise FacebonesError(f"clip {name!r}: needs key times (t,) and joint indices (j,)")
+        if joints.min() < 0 or joints.max() >= b or len(set(joints.tolist())) != j:
+            raise FacebonesError(f"clip {name!r}: joint indices must be unique and in 0..{b - 1}")
+        if np.any(np.diff(times) <= 0):
+            raise FacebonesError(f"clip {name!r}: key times must increase")
+        rot = _get(c, "rotations")
+        tr = _get(c, "translations")
+        sc = _get(c, "scales")
+        rot = np.tile([0.0, 0.0, 0.0, 1.0], (t, j, 1)) if rot is None else np.asarray(rot, np.float64)
+        tr = np.broadcast_to(rest_local[joints], (t, j, 3)) if tr is None else np.asarray(tr, np.float64)
+        sc = np.ones((t, j, 3)) if sc is None else np.asarray(sc, np.float64)
+        for arr, w, what in ((rot, 4, "rotations"), (tr, 3, "translations"), (sc, 3, "scales")):
+            if arr.shape != (t, j, w):
+                raise FacebonesError(f"clip {name!r}: {what} must have shape {(t, j, w)}, got {arr.shape}")
+        rot = rot / np.linalg.norm(rot, axis=2, keepdims=True)
+        clip = {"times": times, "joints": joints, "rotations": rot, "translations": tr, "scales": sc}
+        out.append((str(name), clip))
+    return out
+
+
+def _topological_order(parents: np.ndarray) -> np.ndarray:
+    """Joint order with parents before children (stable); raises on cycles."""
+    b = len(parents)
+    done = np.zeros(b, bool)
+    order: list[int] = []
+    while len(order) < b:
+        progressed = False
+        for i in range(b):
+            if not done[i] and (parents[i] < 0 or done[parents[i]]):
+                done[i] = True
+                order.append(i)
+                progressed = True
+        if not progressed:
+            raise FacebonesError("joint_parents contain a cycle")
+    return np.asarray(order, dtype=np.int64)
+
+
+def _unique_identifiers(names: Sequence[str], Tf) -> list[str]:
+    seen: set[str] = set()
+    out = []
+    for n in names:
+        base = Tf.MakeValidIdentifier(str(n)) or "_"
+        cand, k = base, 1
+        while cand in seen:
+            cand = f"{base}_{k}"
+            k += 1
+        seen.add(cand)
+        out.append(cand)
+    return out
+
+
+_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+
+
+def _frame_info(rig) -> dict:
+    """The head frame as a dict: a Rig's ``frame`` (R rows, info), else a GLB's
+    ``extras["facebones"]["frame"]`` (``y_up``, ``z_forward``, ``units_guess``), else {}."""
+    frame = _get(rig, "frame")
+    if frame is not None and getattr(frame, "R", None) is not None:
+        R = np.asarray(frame.R, dtype=np.float64)
+        return {**getattr(frame, "info", {}), "y_up": R[1].tolist(), "z_forward": R[2].tolist()}
+    extras = _get(rig, "extras") or {}
+    fb = extras.get("facebones") if isinstance(extras, Mapping) else None
+    fr = fb.get("frame") if isinstance(fb, Mapping) else None
+    return dict(fr) if isinstance(fr, Mapping) else {}
+
+
+def _guess_units(rig, V: np.ndarray) -> float:
+    """metersPerUnit: the rig's own unit guess (face height 0.1–0.6 → m, 10–60 → cm, 100–600 → mm),
+    else the same rule on the bounding box height; 0.01 (USD's fallback) when nothing fits."""
+    guess = _frame_info(rig).get("units_guess")
+    if guess is None:
+        h = float(np.ptp(V, axis=0).max())
+        for lo, hi, name in ((0.1, 0.6, "m"), (10, 60, "cm"), (100, 600, "mm")):
+            if lo <= h <= hi:
+                guess = name
+    return _UNITS.get(guess, 0.01)
+
+
+def _guess_up(rig, names: list, P: np.ndarray) -> str:
+    """Stage up axis: "Z" when the head's up (the rig's frame, else neck → head) is closest to ±Z."""
+    up = _frame_info(rig).get("y_up")
+    if up is None and "neck" in names and "head" in names:
+        up = P[names.index("head")] - P[names.index("neck")]
+    up = None if up is None else np.asarray(up, dtype=np.float64)
+    if up is None or up.shape != (3,) or not np.any(up):
+        return "Y"
+    return "Z" if np.argmax(np.abs(up)) == 2 else "Y"
+
+
+def _mat_usd(M: np.ndarray, Gf):
+    """A column-vector 4x4 (translation in the last column) as a row-vector Gf.Matrix4d."""
+    return Gf.Matrix4d(*np.asarray(M, dtype=np.float64).T.reshape(-1).tolist())
+
+
+def _mats_usd(Ms: np.ndarray, Vt):
+    return Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(np.asarray(Ms, np.float64).transpose(0, 2, 1)))
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def write_usd(
+    rig,
+    path,
+    clips=None,
+    *,
+    up_axis: str | None = None,
+    meters_per_unit: float | None = None,
+    bind_clip: str | None = None,
+) -> Path:
+    """Write a UsdSkel rig.
+
+    Parameters
+    ----------
+    rig : facebones.pipeline.Rig or dict
+        Anything with ``V``, ``parts``, ``joint_names``, ``joint_parents``, ``joint_positions``,
+        ``joints`` and ``weights`` (a :class:`~facebones.pipeline.Rig`, or the dict of
+        :func:`facebones.gltf_read.read_glb`, whose ``inverse_bind_matrices``,
+        ``rest_local_translations``, ``normals`` and ``clips`` are used when present).
+    path : str or path-like
+        Output ``.usda`` (text), ``.usdc`` or ``.usd`` (binary). Written atomically: a temporary
+        file with the same extension in the same folder, then :func:`os.replace`.
+    clips : list of facebones.export.Clip or dict, optional
+        Animation clips (e.g. :func:`facebones.expressions.build_clips`); default: ``rig["clips"]``
+        for a dict, none for a Rig.
+    up_axis : {"Y", "Z"}, optional
+        Stage ``upAxis`` (the points are never changed); default: the axis closest to the head's
+        up direction (the rig's frame, else neck → head), "Y" unless that is ±Z.
+    meters_per_unit : float, optional
+        Stage ``metersPerUnit``; default: the rig's unit guess (m, cm, mm from the head height),
+        0.01 (USD's own fallback) when the size fits none.
+    bind_clip : str, optional
+        The clip bound as the skeleton's ``skel:animationSource``; default ``showcase`` if
+        present, else the first clip.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt = _pxr()
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in USD_EXTENSIONS:
+        raise FacebonesError(f"{path}: a USD output must end in {', '.join(USD_EXTENSIONS)}")
+    if up_axis not in (None, "Y", "Z"):
+        raise FacebonesError(f"up_axis must be 'Y' or 'Z', got {up_axis!r}")
+    if meters_per_unit is not None and not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
+        raise FacebonesError(f"meters_per_unit must be a positive number, got {meters_per_unit!r}")
+
+    V = np.asarray(_get(rig, "V"), dtype=np.float32)
+    parts = list(_get(rig, "parts") or [])
+    names = [str(n) for n in _get(rig, "joint_names")]
+    parents = np.asarray(_get(rig, "joint_parents"), dtype=np.int64)
+    P = np.asarray(_get(rig, "joint_positions"), dtype=np.float64)
+    J = np.asarray(_get(rig, "joints"), dtype=np.int64)
+    W = np.asarray(_get(rig, "weights"), dtype=np.float32)
+    n, b = len(V), len(names)
+    if V.ndim != 2 or V.shape[1] != 3 or n == 0:
+        raise FacebonesError(f"V must have shape (n, 3) with n > 0, got {V.shape}")
+    if not np.all(np.isfinite(V)):
+        raise FacebonesError("V contains NaN or infinity")
+    if b == 0 or parents.shape != (b,) or P.shape != (b, 3):
+        raise FacebonesError(f"joint_parents (b,) and joint_positions (b, 3) must match {b} joint names")
+    if np.any((parents < -1) | (parents >= b)):
+        raise FacebonesError("joint_parents must be -1 or a joint index")
+    if J.ndim != 2 or J.shape[0] != n or W.shape != J.shape:
+        raise FacebonesError(f"joints and weights must both have shape ({n}, k), got {J.shape} and {W.shape}")
+    if J.size and (J.min() < 0 or J.max() >= b):
+        raise FacebonesError(f"joint indices must be in 0..{b - 1}")
+    k = J.shape[1]
+    if k < 4:  # UsdSkel has no fixed width, but keep 4 (glTF's) so every consumer agrees
+        J = np.concatenate([J, np.zeros((n, 4 - k), np.int64)], axis=1)
+        W = np.concatenate([W, np.zeros((n, 4 - k), np.float32)], axis=1)
+        k = 4
+    F_all, counts, subsets = [], [], []
+    start = 0
+    for pname, F in parts:
+        F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+        if F.size and (F.min() < 0 or F.max() >= n):
+            raise FacebonesError(f"part {pname!r}: face indices out of range 0..{n - 1}")
+        if len(F) == 0:
+            continue
+        F_all.append(F)
+        subsets.append((str(pname), np.arange(start, start + len(F))))
+        start += len(F)
+    if not F_all:
+        raise FacebonesError("the rig has no faces")
+    F_cat = np.concatenate(F_all)
+    counts = np.full(len(F_cat), 3, dtype=np.int32)
+
+    # skeleton transforms (column-vector convention here, converted when written)
+    has = parents >= 0
+    ibm = _get(rig, "inverse_bind_matrices")
+    if ibm is not None:
+        bind = np.linalg.inv(np.asarray(ibm, dtype=np.float64))
+    else:
+        bind = np.tile(np.eye(4), (b, 1, 1))
+        bind[:, :3, 3] = P
+    rest_t = _get(rig, "rest_local_translations")
+    if rest_t is None:
+        rest_t = P.copy()
+        rest_t[has] = P[has] - P[parents[has]]
+    rest_t = np.asarray(rest_t, dtype=np.float64)
+    rest = np.tile(np.eye(4), (b, 1, 1))
+    rest[:, :3, 3] = rest_t
+
+    order = _topological_order(parents)  # UsdSkel needs parents before children
+    reordered = not np.array_equal(order, np.arange(b))
+    ids = _unique_identifiers(names, Tf)
+    paths: list[str] = [""] * b
+    for i in order:
+        paths[i] = ids[i] if parents[i] < 0 else f"{paths[parents[i]]}/{ids[i]}"
+
+    clip_list = _clips_as_dicts(_get(rig, "clips") if clips is None else clips, b, rest_t)
+    if bind_clip is not None and bind_clip not in [c for c, _ in clip_list]:
+        raise FacebonesError(f"bind_clip {bind_clip!r} is not one of the clips")
+
+    normals = _get(rig, "normals")
+    if normals is None:
+        from .export import vertex_normals
+
+        normals = vertex_normals(V, F_cat)
+    normals = np.asarray(normals, dtype=np.float32)
+
+    # --- the stage
+    stage = Usd.Stage.CreateInMemory(f"rig{ext}")
+    up_axis = up_axis or _guess_up(rig, names, P)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis == "Y" else UsdGeom.Tokens.z)
+    mpu = float(meters_per_unit) if meters_per_unit is not None else _guess_units(rig, V)
+    UsdGeom.SetStageMetersPerUnit(stage, mpu)
+    stage.SetTimeCodesPerSecond(TIME_CODES_PER_SECOND)
+    stage.SetFramesPerSecond(TIME_CODES_PER_SECOND)
+    root = UsdSkel.Root.Define(stage, "/Rig")
+    stage.SetDefaultPrim(root.GetPrim())
+    from . import __version__
+
+    root.GetPrim().SetCustomDataByKey("facebones:version", __version__)
+    stage.GetRootLayer().documentation = "facebones rig (UsdSkel)"
+
+    skel = UsdSkel.Skeleton.Define(stage, "/Rig/Skeleton")
+    skel.CreateJointsAttr(Vt.TokenArray([paths[i] for i in order]))
+    skel.CreateJointNamesAttr(Vt.TokenArray([ids[i] for i in order]))
+    skel.CreateBindTransformsAttr(_mats_usd(bind[order], Vt))
+    skel.CreateRestTransformsAttr(_mats_usd(rest[order], Vt))
+    skel.GetPrim().SetCustomDataByKey("facebones:jointNames", Vt.StringArray([names[i] for i in order]))
+    UsdSkel.BindingAPI.Apply(root.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
+
+    mesh = UsdGeom.Mesh.Define(stage, "/Rig/Head")
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(V)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(F_cat.reshape(-1).astype(np.int32)))
+    mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(normals)))
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*V.min(0).tolist()), Gf.Vec3f(*V.max(0).tolist())]))
+    for (pname, faces), sid in zip(subsets, _unique_identifiers([s for s, _ in subsets], Tf), strict=True):
+        sub = UsdGeom.Subset.CreateGeomSubset(
+            mesh, sid, UsdGeom.Tokens.face, Vt.IntArray.FromNumpy(faces.astype(np.int32)), "part"
+        )
+        sub.GetPrim().SetCustomDataByKey(_NAME_KEY, pname)
+    UsdGeom.Subset.SetFamilyType(mesh, "part", UsdGeom.Tokens.partition)
+
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
+    if reordered:  # the influences index the input order; tell UsdSkel which joints that is
+        binding.CreateJointsAttr(Vt.TokenArray(paths))
+    ji = binding.CreateJointIndicesPrimvar(False, k)
+    ji.Set(Vt.IntArray.FromNumpy(J.reshape(-1).astype(np.int32)))
+    jw = binding.CreateJointWeightsPrimvar(False, k)
+    jw.Set(Vt.FloatArray.FromNumpy(W.reshape(-1)))
+
+    if clip_list:
+        UsdGeom.Scope.Define(stage, "/Rig/Animations")
+        anim_ids = _unique_identifiers([c for c, _ in clip_list], Tf)
+        bound = bind_clip or ("showcase" if "showcase" in [c for c, _ in clip_list] else clip_list[0][0])
+        for (cname, c), aid in zip(clip_list, anim_ids, strict=True):
+            anim = UsdSkel.Animation.Define(stage, f"/Rig/Animations/{aid}")
+            anim.GetPrim().SetCustomDataByKey(_NAME_KEY, cname)
+            anim.CreateJointsAttr(Vt.TokenArray([paths[j] for j in c["joints"]]))
+            ta, ra, sa = anim.CreateTranslationsAttr(), anim.CreateRotationsAttr(), anim.CreateScalesAttr()
+            for ti, t in enumerate(c["times"]):
+                code = Usd.TimeCode(float(t) * TIME_CODES_PER_SECOND)
+                quats = [
+                    Gf.Quatf(float(w), float(x), float(y), float(z)) for x, y, z, w in c["rotations"][ti]
+                ]
+                ta.Set(Vt.Vec3fArray.FromNumpy(c["translations"][ti].astype(np.float32)), code)
+                ra.Set(Vt.QuatfArray(quats), code)
+                sa.Set(Vt.Vec3hArray([Gf.Vec3h(*s) for s in c["scales"][ti].tolist()]), code)
+            if cname == bound:
+                skel_binding = UsdSkel.BindingAPI.Apply(skel.GetPrim())
+                skel_binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+                stage.SetStartTimeCode(float(c["times"][0]) * TIME_CODES_PER_SECOND)
+                stage.SetEndTimeCode(float(c["times"][-1]) * TIME_CODES_PER_SECOND)
+        root.GetPrim().SetCustomDataByKey("facebones:clips", Vt.StringArray([c for c, _ in clip_list]))
+
+    _export_atomic(stage, path)
+    return path
+
+
+def _export_atomic(stage, path: Path) -> None:
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FacebonesError(f"{path}: the output folder {folder} does not exist; create it first")
+    if path.is_dir():
+        raise FacebonesError(f"{path}: is a folder; give an output file name")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=folder)
+    except OSError as exc:
+        raise FacebonesError(f"{path}: cannot write here ({exc.strerror}); choose another -o") from None
+    os.close(fd)
+    try:
+        if not stage.GetRootLayer().Export(tmp):
+            raise FacebonesError(f"{path}: USD could not write the file")
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def _rows_to_cols(arr) -> np.ndarray:
+    return np.asarray(arr, dtype=np.float64).reshape(-1, 4, 4).transpose(0, 2, 1).copy()
+
+
+def read_usd(path) -> dict:
+    """Read a rig written by :func:`write_usd` (or any stage with one skinned mesh).
+
+    Returns
+    -------
+    dict
+        ``joint_paths`` list of str; ``joint_names`` (original names, else the paths' leaf names);
+        ``joint_parents`` (b,) int64; ``bind_transforms`` / ``rest_transforms`` (b, 4, 4) float64
+        (column-vector convention); ``joint_positions`` (b, 3) bind translations; ``V`` (n, 3)
+        float32 points; ``normals`` (n, 3) or None; ``parts`` list of ``(name, F (m, 3) int64)``;
+        ``joints`` (n, k) int64 (skeleton joint order) and ``weights`` (n, k) float32;
+        ``clips`` name → {times (s), joints, rotations (t, j, 4) xyzw, translations, scales};
+        ``bound_clip``; ``up_axis``; ``meters_per_unit``; ``mesh_path``; ``skeleton_path``.
+    """
+    Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt = _pxr()
+    path = Path(path)
+    if not path.is_file():
+        raise FacebonesError(f"{path}: no such file")
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        raise FacebonesError(f"{path}: not a USD stage")
+    meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh) and p.HasAPI(UsdSkel.BindingAPI)]
+    if len(meshes) != 1:
+        raise FacebonesError(f"{path}: expected one skinned mesh, found {len(meshes)}")
+    mprim = meshes[0]
+    mesh = UsdGeom.Mesh(mprim)
+    binding = UsdSkel.BindingAPI(mprim)
+    skel = binding.GetInheritedSkeleton()
+    if not skel:
+        raise FacebonesError(f"{path}: the mesh is bound to no skeleton")
+    joints_tok = list(skel.GetJointsAttr().Get() or [])
+    b = len(joints_tok)
+    topo = UsdSkel.Topology(Vt.TokenArray(joints_tok))
+    ok, why = topo.Validate()
+    if not ok:
+        raise FacebonesError(f"{path}: invalid skeleton ({why})")
+    parents = np.asarray(topo.GetParentIndices(), dtype=np.int64)
+    orig = skel.GetPrim().GetCustomDataByKey("facebones:jointNames")
+    names = list(orig) if orig is not None and len(orig) == b else [str(Sdf.Path(j).name) for j in joints_tok]
+    bind = _rows_to_cols(skel.GetBindTransformsAttr().Get())
+    rest = _rows_to_cols(skel.GetRestTransformsAttr().Get())
+
+    V = np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float32).reshape(-1, 3)
+    nrm = mesh.GetNormalsAttr().Get()
+    normals = None if nrm is None else np.asarray(nrm, dtype=np.float32).reshape(-1, 3)
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(), dtype=np.int64)
+    idx = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
+    if counts.size and np.any(counts != 3):
+        raise FacebonesError(f"{path}: only triangle meshes are read")
+    F = idx.reshape(-1, 3)
+    subsets = UsdGeom.Subset.GetGeomSubsets(mesh, UsdGeom.Tokens.face, "part")
+    if subsets:
+        parts = []
+        for s in subsets:
+            pname = s.GetPrim().GetCustomDataByKey(_NAME_KEY) or s.GetPrim().GetName()
+            parts.append((str(pname), F[np.asarray(s.GetIndicesAttr().Get(), dtype=np.int64)]))
+    else:
+        parts = [(mprim.GetName(), F)]
+
+    ji = binding.GetJointIndicesPrimvar()
+    jw = binding.GetJointWeightsPrimvar()
+    k = ji.GetElementSize()
+    J = np.asarray(ji.Get(), dtype=np.int64).reshape(-1, k)
+    Wt = np.asarray(jw.Get(), dtype=np.float32).reshape(-1, k)
+    mesh_joints = binding.GetJointsAttr().Get()
+    if mesh_joints:  # the influences index the mesh's own joint order
+        where = {str(t): i for i, t in enumerate(joints_tok)}
+        remap = np.asarray([where[str(t)] for t in mesh_joints], dtype=np.int64)
+        J = remap[J]
+
+    clips: dict[str, dict] = {}
+    tcps = stage.GetTimeCodesPerSecond()
+    for prim in stage.Traverse():
+        if not prim.IsA(UsdSkel.Animation):
+            continue
+        anim = UsdSkel.Animation(prim)
+        cname = str(prim.GetCustomDataByKey(_NAME_KEY) or prim.GetName())
+        where = {str(t): i for i, t in enumerate(joints_tok)}
+        cj = np.asarray([where[str(t)] for t in anim.GetJointsAttr().Get()], dtype=np.int64)
+        codes = sorted(
+            set(anim.GetTranslationsAttr().GetTimeSamples())
+            | set(anim.GetRotationsAttr().GetTimeSamples())
+            | set(anim.GetScalesAttr().GetTimeSamples())
+        )
+        tr, rot, sc = [], [], []
+        for c in codes:
+            tr.append(np.asarray(anim.GetTranslationsAttr().Get(c), dtype=np.float64).reshape(-1, 3))
+            qs = anim.GetRotationsAttr().Get(c)
+            rot.append(np.asarray([[*q.GetImaginary(), q.GetReal()] for q in qs], dtype=np.float64))
+            sc.append(np.asarray(anim.GetScalesAttr().Get(c), dtype=np.float64).reshape(-1, 3))
+        clips[cname] = {
+            "times": np.asarray(codes, dtype=np.float64) / tcps,
+            "joints": cj,
+            "rotations": np.stack(rot) if rot else None,
+            "translations": np.stack(tr) if tr else None,
+            "scales": np.stack(sc) if sc else None,
+        }
+    src = UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel().GetTargets()
+    bound = None
+    if src:
+        p = stage.GetPrimAtPath(src[0])
+        bound = str(p.GetCustomDataByKey(_NAME_KEY) or p.GetName()) if p else None
+    mpu = (
+        UsdGeom.GetStageMetersPerUnit(stage)
+        if stage.HasAuthoredMetadata(UsdGeom.Tokens.metersPerUnit)
+        else None
+    )
+    return {
+        "joint_paths": [str(j) for j in joints_tok],
+        "joint_names": names,
+        "joint_parents": parents,
+        "bind_transforms": bind,
+        "rest_transforms": rest,
+        "joint_positions": bind[:, :3, 3].copy(),
+        "V": V,
+        "normals": normals,
+        "parts": parts,
+        "joints": J,
+        "weights": Wt,
+        "clips": clips,
+        "bound_clip": bound,
+        "up_axis": str(UsdGeom.GetStageUpAxis(stage)),
+        "meters_per_unit": mpu,
+        "mesh_path": str(mprim.GetPath()),
+        "skeleton_path": str(skel.GetPath()),
+    }

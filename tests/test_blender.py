@@ -1,0 +1,521 @@
+"""Blender round trips: corpus rigs import into Blender, FBX export, and the Blender add-on.
+
+Blender (bpy 5.0.1, Python 3.11, numpy < 2) runs from its own venv, ``.venv-blender``
+(``scripts/setup_blender.sh``), in subprocesses that print JSON; the tests that need it are
+skipped only when that venv is missing. Rigs are made once per module with the CLI.
+"""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import CORPUS, REPO
+
+from facebones.errors import FacebonesError
+from facebones.gltf_read import read_glb
+
+BLENDER_PY = Path(os.environ.get("FACEBONES_BLENDER_PYTHON") or REPO / ".venv-blender" / "bin" / "python")
+needs_blender = pytest.mark.skipif(
+    not BLENDER_PY.exists(),
+    reason=f"Blender venv missing ({BLENDER_PY}): run scripts/setup_blender.sh (installs bpy 5.0.1)",
+)
+CLIPS = {"happiness", "anger", "sadness", "fear", "disgust", "surprise", "blink", "jaw_open", "showcase"}
+HEADS = sorted(CORPUS.glob("*/*.obj"))
+ADDON_HEAD = "generic_neutral_mesh"  # ICT-FaceKit: 26k vertices, 12 materials (parts), eyes and teeth
+
+# Blender-side helpers shared by every script (run inside .venv-blender, never imported here).
+BL_COMMON = textwrap.dedent(
+    '''
+    import json
+    import sys
+
+    import bpy
+    import numpy as np
+
+
+    def emit(obj):
+        sys.stdout.write("FBJSON " + json.dumps(obj) + "\\n")
+        sys.stdout.flush()
+
+
+    def world(obj, P):
+        M = np.array(obj.matrix_world)
+        return P @ M[:3, :3].T + M[:3, 3]
+
+
+    def rest_world(obj):
+        P = np.empty(len(obj.data.vertices) * 3)
+        obj.data.vertices.foreach_get("co", P)
+        return world(obj, P.reshape(-1, 3))
+
+
+    def evaluated_world(obj):
+        dg = bpy.context.evaluated_depsgraph_get()
+        ev = obj.evaluated_get(dg)
+        m = ev.to_mesh()
+        P = np.empty(len(m.vertices) * 3)
+        m.vertices.foreach_get("co", P)
+        ev.to_mesh_clear()
+        return world(obj, P.reshape(-1, 3))
+
+
+    def reset_pose(arm):
+        for pb in arm.pose.bones:
+            pb.location = (0, 0, 0)
+            pb.rotation_quaternion = (1, 0, 0, 0)
+            pb.rotation_euler = (0, 0, 0)
+            pb.scale = (1, 1, 1)
+
+
+    def find_action(clip):
+        hits = [a for a in bpy.data.actions if a.name == clip or a.name.endswith("|" + clip)]
+        return hits[0] if len(hits) == 1 else None
+
+
+    def nearest(R, points, k=5):
+        return np.concatenate([np.argsort(((R - p) ** 2).sum(1))[:k] for p in points])
+
+
+    def jaw_metrics(arm, obj, up):
+        """Rest error, and how far chin / forehead vertices move at the jaw_open clip's apex."""
+        up = np.asarray(up, float) / np.linalg.norm(up)
+        ad = arm.animation_data or arm.animation_data_create()
+        for t in ad.nla_tracks:
+            t.mute = True
+        ad.action = None
+        reset_pose(arm)
+        bpy.context.scene.frame_set(0)
+        R = rest_world(obj)
+        size = float(np.linalg.norm(np.ptp(R, 0)))
+        rest_err = float(np.abs(evaluated_world(obj) - R).max())
+        act = find_action("jaw_open")
+        ad.action = act
+        if ad.action_slot is None and len(act.slots):
+            ad.action_slot = act.slots[0]
+        apex = int(round(sum(act.frame_range) / 2))
+        bpy.context.scene.frame_set(apex)
+        D = evaluated_world(obj) - R
+        Mw = arm.matrix_world
+        bones = arm.data.bones
+        parent = lambda b: b.parent.name if b.parent is not None else None  # noqa: E731
+        lower = [b for b in bones if parent(b) == "jaw"]
+        upper = [b for b in bones if parent(b) == "head" and b.name.startswith("face_")]
+        pos = lambda bs: np.array([tuple(Mw @ b.head_local) for b in bs])  # noqa: E731
+        top = pos(upper)[np.argsort(pos(upper) @ up)[-3:]]
+        chin = nearest(R, pos(lower))
+        brow = nearest(R, top)
+        ad.action = None
+        reset_pose(arm)
+        return {
+            "size": size,
+            "rest_err": rest_err,
+            "apex": apex,
+            "lower_bones": len(lower),
+            "chin_move": float(np.linalg.norm(D[chin], axis=1).mean()),
+            "chin_down": float(-(D[chin] @ up).mean()),
+            "forehead_move": float(np.linalg.norm(D[brow], axis=1).max()),
+        }
+
+
+    def weighted_groups(obj):
+        names = {g.index: g.name for g in obj.vertex_groups}
+        used = {g.group for v in obj.data.vertices for g in v.groups if g.weight > 0}
+        return sorted(names[i] for i in used)
+    '''
+)
+
+CHECK_GLB = textwrap.dedent(
+    """
+    for glb, up in json.loads(sys.argv[1]):
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        bpy.ops.import_scene.gltf(filepath=glb, disable_bone_shape=True)
+        arms = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+        meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+        arm, obj = arms[0], meshes[0]
+        emit({
+            "glb": glb,
+            "armatures": len(arms),
+            "meshes": len(meshes),
+            "bones": [b.name for b in arm.data.bones],
+            "groups": [g.name for g in obj.vertex_groups],
+            "weighted": weighted_groups(obj),
+            "modifiers": [(m.type, m.object.name if m.object else None) for m in obj.modifiers],
+            "arm_name": arm.name,
+            "actions": sorted(a.name for a in bpy.data.actions),
+            "jaw": jaw_metrics(arm, obj, up),
+        })
+    """
+)
+
+CHECK_FBX = textwrap.dedent(
+    """
+    fbx, up = sys.argv[1], json.loads(sys.argv[2])
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.fbx(filepath=fbx)
+    arms = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+    arm, obj = arms[0], meshes[0]
+    emit({
+        "armatures": len(arms),
+        "bones": [b.name for b in arm.data.bones],
+        "vertices": len(obj.data.vertices),
+        "weighted": weighted_groups(obj),
+        "actions": sorted(a.name for a in bpy.data.actions),
+        "jaw": jaw_metrics(arm, obj, up),
+    })
+    """
+)
+
+CHECK_ADDON = textwrap.dedent(
+    """
+    zip_path, obj_path, fb_python, mode = sys.argv[1:5]
+    up = json.loads(sys.argv[5])
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    if mode == "legacy":
+        bpy.ops.preferences.addon_install(filepath=zip_path)
+        bpy.ops.preferences.addon_enable(module="facebones_rig")
+        module = "facebones_rig"
+    else:
+        bpy.ops.extensions.package_install_files(
+            filepath=zip_path, repo="user_default", enable_on_install=True
+        )
+        module = "bl_ext.user_default.facebones_rig"
+    out = {
+        "enabled": module in bpy.context.preferences.addons,
+        "operator": hasattr(bpy.types, "FACEBONES_OT_rig_face"),
+        "panel": hasattr(bpy.types, "FACEBONES_PT_panel"),
+    }
+    if mode == "legacy":
+        emit(out)
+        raise SystemExit(0)
+
+    def try_rig(**kw):
+        try:
+            return {"result": sorted(bpy.ops.facebones.rig_face(**kw))}
+        except RuntimeError as exc:
+            return {"error": str(exc).strip()}
+
+    # facebones is found through the add-on preference (FACEBONES_PYTHON is not set)
+    prefs = bpy.context.preferences.addons[module].preferences
+    bpy.ops.wm.obj_import(filepath=obj_path)
+    obj = bpy.context.active_object
+    obj.location = (0.5, -2.0, 3.0)  # placed, scaled: the rig must land on the head as the scene shows it
+    obj.scale = (2.0, 2.0, 2.0)
+    bpy.context.view_layer.update()
+    W0 = np.array(obj.matrix_world)
+    R0 = rest_world(obj)
+    prefs.python = "/nonexistent/python"
+    out["bad_python"] = try_rig()
+    prefs.python = fb_python
+    bpy.context.scene.facebones.seed = 3  # the panel's settings reach the operator
+    n_objects = len(bpy.data.objects)
+    out["rig"] = try_rig()
+    arm = obj.parent
+    out["arm"] = None
+    if arm is not None:
+        out["arm"] = {"name": arm.name, "type": arm.type, "tag": bool(arm.get("facebones_rig"))}
+    if arm is not None and arm.type == "ARMATURE":
+        out["objects_added"] = len(bpy.data.objects) - n_objects
+        out["seed"] = arm.get("facebones_rig_seed")
+        out["density"] = arm.get("facebones_rig_density")
+        out["bones"] = [b.name for b in arm.data.bones]
+        out["groups"] = [g.name for g in obj.vertex_groups]
+        out["weighted"] = weighted_groups(obj)
+        tot = np.zeros(len(obj.data.vertices))
+        for v in obj.data.vertices:
+            tot[v.index] = sum(g.weight for g in v.groups)
+        out["weight_sum"] = [float(tot.min()), float(tot.max())]
+        out["modifiers"] = [(m.type, m.object.name if m.object else None) for m in obj.modifiers]
+        out["actions"] = sorted(a.name for a in bpy.data.actions)
+        out["world_change"] = float(np.abs(np.array(obj.matrix_world) - W0).max())
+        ad = arm.animation_data
+        out["active_action"] = ad.action.name if ad and ad.action else None
+        out["rest_vs_input"] = float(np.abs(evaluated_world(obj) - R0).max())
+        out["jaw"] = jaw_metrics(arm, obj, up)
+        out["meshes"] = len(bpy.data.meshes)
+
+        # rig again, telling facebones the scene's axes: the old rig is replaced, not stacked
+        bpy.context.view_layer.objects.active = obj
+        out["rerig"] = try_rig(orientation="SCENE")
+        arm = obj.parent
+        out["rerig_info"] = {
+            "arm": arm.name,
+            "orientation": arm.get("facebones_rig_orientation"),
+            "armatures": sum(o.type == "ARMATURE" for o in bpy.data.objects),
+            "armature_data": len(bpy.data.armatures),
+            "modifiers": [(m.type, m.object.name if m.object else None) for m in obj.modifiers],
+            "groups": sorted(g.name for g in obj.vertex_groups),
+            "bones": sorted(b.name for b in arm.data.bones),
+            "actions": sorted(a.name for a in bpy.data.actions),
+            "world_change": float(np.abs(np.array(obj.matrix_world) - W0).max()),
+            "rest_vs_input": float(np.abs(evaluated_world(obj) - R0).max()),
+            "jaw": jaw_metrics(arm, obj, up),
+        }
+
+    # failure cases: a single triangle, a mesh without faces, a non-mesh object
+    n_objects = len(bpy.data.objects)
+    me = bpy.data.meshes.new("tri")
+    me.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [(0, 1, 2)])
+    tri = bpy.data.objects.new("tri", me)
+    bpy.context.scene.collection.objects.link(tri)
+    bpy.context.view_layer.objects.active = tri
+    out["tri"] = try_rig()
+    out["tri_groups"] = len(tri.vertex_groups)
+    me2 = bpy.data.meshes.new("pts")
+    me2.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [])
+    pts = bpy.data.objects.new("pts", me2)
+    bpy.context.scene.collection.objects.link(pts)
+    bpy.context.view_layer.objects.active = pts
+    out["no_faces"] = try_rig()
+    empty = bpy.data.objects.new("empty", None)
+    bpy.context.scene.collection.objects.link(empty)
+    bpy.context.view_layer.objects.active = empty
+    out["not_mesh"] = try_rig()
+    out["objects_after_failures"] = len(bpy.data.objects) - n_objects
+    emit(out)
+    """
+)
+
+
+def run_blender(script: str, *args: str, env: dict | None = None, timeout: float = 300) -> list:
+    """Run a script with Blender's Python; return the JSON objects it emitted."""
+    import tempfile
+
+    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as fh:
+        fh.write(BL_COMMON + "\n" + script)
+    try:
+        full_env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+        full_env.update(env or {})
+        proc = subprocess.run(
+            [str(BLENDER_PY), fh.name, *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=full_env,
+            stdin=subprocess.DEVNULL,
+        )
+    finally:
+        os.unlink(fh.name)
+    if proc.returncode != 0:
+        pytest.fail(
+            f"Blender script failed ({proc.returncode}):\n{proc.stderr[-3000:]}\n{proc.stdout[-2000:]}"
+        )
+    return [json.loads(ln[7:]) for ln in proc.stdout.splitlines() if ln.startswith("FBJSON ")]
+
+
+def blender_up(report: dict) -> list:
+    """The head's up axis in Blender coordinates (the glTF and OBJ importers map (x, y, z) to (x, -z, y))."""
+    x, y, z = report["frame"]["y_up"]
+    return [x, -z, y]
+
+
+@pytest.fixture(scope="module")
+def rigs(tmp_path_factory):
+    """Every corpus head rigged once by the CLI: name → {obj, glb, report, joints, weighted}."""
+    if not HEADS:
+        pytest.skip(f"no corpus heads in {CORPUS} (set FACEBONES_CORPUS)")
+    out = tmp_path_factory.mktemp("blender_rigs")
+    rigs = {}
+    for src in HEADS:
+        glb, rep = out / f"{src.stem}.glb", out / f"{src.stem}.json"
+        cmd = [sys.executable, "-m", "facebones.cli", "rig", str(src), "-o", str(glb), "--quiet"]
+        proc = subprocess.run([*cmd, "--report", str(rep)], capture_output=True, text=True, cwd=REPO)
+        assert proc.returncode == 0, proc.stderr
+        g = read_glb(glb.read_bytes())
+        names = g["joint_names"]
+        weighted = {names[j] for j, w in zip(g["joints"].ravel(), g["weights"].ravel(), strict=True) if w > 0}
+        rigs[src.stem] = {
+            "obj": src,
+            "glb": glb,
+            "report": json.loads(rep.read_text()),
+            "joints": names,
+            "weighted": weighted,
+            "clips": set(g["clips"]),
+        }
+    return rigs
+
+
+def assert_jaw(jaw: dict, what: str) -> None:
+    s = jaw["size"]
+    assert jaw["lower_bones"] > 0, what
+    assert jaw["rest_err"] < 1e-4 * s, (what, jaw)
+    assert jaw["chin_move"] > 0.01 * s, (what, jaw)  # the jaw drop moves the chin and lower lip
+    assert jaw["chin_down"] > 0.005 * s, (what, jaw)  # ... downwards
+    assert jaw["forehead_move"] < 1e-3 * s, (what, jaw)  # ... and leaves the forehead alone
+
+
+@needs_blender
+def test_corpus_rigs_import_into_blender(rigs):
+    todo = [[str(r["glb"]), blender_up(r["report"])] for r in rigs.values()]
+    res = {Path(d["glb"]).stem: d for d in run_blender(CHECK_GLB, json.dumps(todo))}
+    assert set(res) == set(rigs)
+    for name, r in rigs.items():
+        d = res[name]
+        assert (d["armatures"], d["meshes"]) == (1, 1), name
+        assert set(d["bones"]) == set(r["joints"]), name  # every joint, names kept
+        assert len(d["bones"]) == len(r["joints"]), name
+        assert set(d["groups"]) >= r["weighted"], name  # a vertex group for every weighted joint
+        assert set(d["weighted"]) == r["weighted"], name
+        assert d["modifiers"] == [["ARMATURE", d["arm_name"]]], name
+        assert r["clips"] == CLIPS, name
+        assert set(d["actions"]) == CLIPS, name  # Blender names each action after its glTF animation
+        assert_jaw(d["jaw"], name)
+
+
+@needs_blender
+def test_fbx_export_reimports(rigs, tmp_path):
+    from facebones.blender import write_fbx
+
+    r = rigs.get("suzanne") or next(iter(rigs.values()))
+    dst = tmp_path / "head.fbx"
+    info = write_fbx(r["glb"], dst)
+    assert dst.stat().st_size > 10_000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["head.fbx"]  # temp file renamed, nothing left
+    assert set(info["bones"]) == set(r["joints"]) and set(info["actions"]) == CLIPS
+    (d,) = run_blender(CHECK_FBX, str(dst), json.dumps(blender_up(r["report"])))
+    assert d["armatures"] == 1
+    assert sorted(d["bones"]) == sorted(r["joints"])  # no leaf bones, same names
+    assert d["vertices"] == r["report"]["vertices"]
+    assert set(d["weighted"]) == r["weighted"]
+    # FBX takes come back as "<armature>|<take>" actions, one per clip
+    assert sorted(a.rsplit("|", 1)[-1] for a in d["actions"]) == sorted(CLIPS)
+    assert_jaw(d["jaw"], "fbx")
+
+
+@needs_blender
+def test_fbx_export_errors(rigs, tmp_path):
+    from facebones.blender import write_fbx
+
+    r = next(iter(rigs.values()))
+    with pytest.raises(FacebonesError, match="must end in .fbx"):
+        write_fbx(r["glb"], tmp_path / "x.glb")
+    with pytest.raises(FacebonesError, match="does not exist"):
+        write_fbx(r["glb"], tmp_path / "no" / "x.fbx")
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(b"not a glb")
+    with pytest.raises(FacebonesError, match="FBX export failed in Blender"):
+        write_fbx(bad, tmp_path / "bad.fbx")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.glb"]
+
+
+def test_fbx_without_blender_says_how_to_install(tmp_path, monkeypatch):
+    from facebones.blender import fbx
+
+    glb = tmp_path / "a.glb"
+    glb.write_bytes(b"glTF")
+    monkeypatch.delenv("FACEBONES_BLENDER_PYTHON", raising=False)
+    monkeypatch.setattr(fbx, "BLENDER_VENV", tmp_path / "missing-venv")
+    msg = "FBX export needs Blender: run scripts/setup_blender.sh (installs bpy 5.0.1 in .venv-blender)"
+    with pytest.raises(FacebonesError) as ei:
+        fbx.write_fbx(glb, tmp_path / "a.fbx")
+    assert str(ei.value) == msg
+    monkeypatch.setenv("FACEBONES_BLENDER_PYTHON", str(tmp_path / "nope"))
+    with pytest.raises(FacebonesError, match="setup_blender.sh"):
+        fbx.write_fbx(glb, tmp_path / "a.fbx")
+    assert not (tmp_path / "a.fbx").exists()
+
+
+def _addon_core():
+    spec = importlib.util.spec_from_file_location(
+        "facebones_addon_core", REPO / "facebones" / "blender" / "addon" / "core.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_addon_core_obj_and_skin(suzanne, tmp_path, monkeypatch):
+    """The add-on's bpy-free half: OBJ writing keeps vertex order, the GLB skin reader matches facebones'."""
+    from facebones.export import build_glb
+    from facebones.expressions import build_clips
+    from facebones.io import load_mesh
+    from facebones.pipeline import rig
+
+    core = _addon_core()
+    r = rig(suzanne.V, suzanne.parts)
+    data = build_glb(
+        r.V, r.parts, r.joint_names, r.joint_parents, r.joint_positions, r.joints, r.weights, build_clips(r)
+    )
+    glb = tmp_path / "s.glb"
+    glb.write_bytes(data)
+    names, joints, weights = core.read_skin(str(glb))
+    assert sorted(core.read_clip_names(str(glb))) == sorted(CLIPS)
+    g = read_glb(data)
+    assert names == g["joint_names"]
+    np.testing.assert_array_equal(joints, g["joints"])
+    np.testing.assert_array_equal(weights, g["weights"])
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [5, 5, 5]], float)
+    p = tmp_path / "q.obj"
+    core.write_obj(str(p), V, [4, 3], [0, 1, 2, 3, 0, 2, 4], [0, 1], ["skin", "eye"])
+    m = load_mesh(p)
+    np.testing.assert_array_equal(m.V, V)
+    assert [n for n, _ in m.parts] == ["skin", "eye"]
+    assert m.parts[0][1].tolist() == [[0, 1, 2], [0, 2, 3]]
+    assert core.error_line("noise\nfacebones: error: bad mesh\n") == "facebones: error: bad mesh"
+    monkeypatch.setenv("FACEBONES_PYTHON", str(tmp_path / "nope"))
+    with pytest.raises(core.RigError, match="FACEBONES_PYTHON"):
+        core.facebones_command("")
+    assert core.facebones_command(sys.executable) == [sys.executable, "-m", "facebones.cli"]
+
+
+def test_addon_versions_match_the_package():
+    import re
+
+    import facebones
+
+    manifest = (REPO / "facebones" / "blender" / "addon" / "blender_manifest.toml").read_text()
+    assert re.search(r'^version = "([^"]+)"', manifest, re.M).group(1) == facebones.__version__
+    init = (REPO / "facebones" / "blender" / "addon" / "__init__.py").read_text()
+    bl = re.search(r'"version": \((\d+), (\d+), (\d+)\)', init).groups()
+    assert ".".join(bl) == facebones.__version__
+
+
+@needs_blender
+def test_addon_installs_and_rigs_in_place(rigs, tmp_path):
+    zip_path = tmp_path / "facebones_blender_addon.zip"
+    subprocess.run(["bash", str(REPO / "scripts" / "build_addon.sh"), str(zip_path)], check=True, cwd=REPO)
+    r = rigs.get(ADDON_HEAD) or next(iter(rigs.values()))
+    env = {"BLENDER_USER_RESOURCES": str(tmp_path / "blender_user")}  # keep ~/.config/blender untouched
+    args = [str(zip_path), str(r["obj"]), sys.executable]
+    up = json.dumps(blender_up(r["report"]))
+    (leg,) = run_blender(CHECK_ADDON, *args, "legacy", up, env={**env, "FACEBONES_PYTHON": ""})
+    assert leg == {"enabled": True, "operator": True, "panel": True}
+    env["BLENDER_USER_RESOURCES"] = str(tmp_path / "blender_user_ext")
+    (d,) = run_blender(CHECK_ADDON, *args, "extension", up, env={**env, "FACEBONES_PYTHON": ""})
+    assert d["enabled"] and d["operator"] and d["panel"]
+    assert d["bad_python"]["error"].startswith("Error: facebones: error:"), d["bad_python"]
+    assert d["rig"] == {"result": ["FINISHED"]}, d["rig"]
+    assert d["arm"]["type"] == "ARMATURE" and d["arm"]["tag"]
+    assert d["objects_added"] == 1  # the armature; the imported mesh was discarded
+    assert d["meshes"] == 1
+    assert (d["seed"], d["density"]) == (3, "sparse")
+    assert len(d["bones"]) == len(set(d["bones"])) == len(r["joints"])
+    assert set(d["groups"]) == set(d["bones"])  # one vertex group per joint
+    assert set(d["weighted"]) >= {"head", "jaw"} and len(d["weighted"]) > 0.8 * len(d["bones"])
+    assert abs(d["weight_sum"][0] - 1) < 1e-3 and abs(d["weight_sum"][1] - 1) < 1e-3
+    assert d["modifiers"] == [["ARMATURE", d["arm"]["name"]]]
+    assert set(d["actions"]) == CLIPS and d["active_action"] is None
+    assert d["world_change"] < 1e-6  # rigged in place
+    size = d["jaw"]["size"]
+    assert d["rest_vs_input"] < 1e-4 * size
+    assert_jaw(d["jaw"], "add-on")
+    assert d["rerig"] == {"result": ["FINISHED"]}, d["rerig"]
+    rr = d["rerig_info"]
+    assert rr["arm"] == d["arm"]["name"] and rr["orientation"] == "SCENE"
+    assert rr["armatures"] == rr["armature_data"] == 1
+    assert rr["modifiers"] == [["ARMATURE", rr["arm"]]]
+    assert rr["groups"] == rr["bones"] and set(rr["actions"]) == CLIPS
+    assert rr["world_change"] < 1e-6 and rr["rest_vs_input"] < 1e-4 * size
+    assert_jaw(rr["jaw"], "add-on, rigged again")
+    for case in ("tri", "no_faces", "not_mesh"):
+        assert "error" in d[case] and "facebones: error:" in d[case]["error"], (case, d[case])
+    assert d["tri"]["error"].startswith("Error: facebones: error: tri: "), d[
+        "tri"
+    ]  # the object, not a temp path
+    assert d["tri_groups"] == 0 and d["objects_after_failures"] == 3  # nothing added on failure

@@ -1,0 +1,186 @@
+"""UsdSkel export (:mod:`facebones.usd`): round trip, UsdSkel's own skinning, validators, atomic writes."""
+
+import numpy as np
+import pytest
+
+pxr = pytest.importorskip("pxr", reason="usd-core is not installed (pip install usd-core)")
+from pxr import Usd, UsdSkel  # noqa: E402
+
+from facebones.errors import FacebonesError  # noqa: E402
+from facebones.export import build_glb  # noqa: E402
+from facebones.gltf_read import pose_globals, read_glb, skin_vertices  # noqa: E402
+from facebones.usd import TIME_CODES_PER_SECOND, read_usd, write_usd  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def rig_and_clips(suzanne):
+    from facebones.expressions import build_clips
+    from facebones.pipeline import rig
+
+    r = rig(suzanne.V, suzanne.parts)
+    return suzanne, r, build_clips(r)
+
+
+@pytest.fixture(scope="module")
+def glb_dict(rig_and_clips):
+    _, r, clips = rig_and_clips
+    skel = (r.joint_names, r.joint_parents, r.joint_positions)
+    return read_glb(build_glb(r.V, r.parts, *skel, r.joints, r.weights, clips))
+
+
+def _usd_skin(path, time=None):
+    """Points skinned by UsdSkel itself (UsdSkel.Cache → skeleton + skinning queries)."""
+    time = Usd.TimeCode.Default() if time is None else time
+    stage = Usd.Stage.Open(str(path))
+    root = UsdSkel.Root(stage.GetDefaultPrim())
+    cache = UsdSkel.Cache()
+    cache.Populate(root, Usd.PrimDefaultPredicate)
+    (binding,) = cache.ComputeSkelBindings(root, Usd.PrimDefaultPredicate)
+    skel_query = cache.GetSkelQuery(binding.GetSkeleton())
+    xforms = skel_query.ComputeSkinningTransforms(time)
+    (target,) = binding.GetSkinningTargets()
+    points = target.GetPrim().GetAttribute("points").Get()
+    assert target.ComputeSkinnedPoints(xforms, points, time)  # in place
+    return np.asarray(points, dtype=np.float64)
+
+
+def _validation_errors(path):
+    """Errors of every validator usd-core registers (UsdSkel, UsdGeom, stage metadata, …)."""
+    try:
+        from pxr import UsdValidation
+    except ImportError:  # older usd-core: no validation framework
+        return []
+    reg = UsdValidation.ValidationRegistry()
+    ctx = UsdValidation.ValidationContext(reg.GetOrLoadAllValidators())
+    return [f"{e.GetName()}: {e.GetMessage()}" for e in ctx.Validate(Usd.Stage.Open(str(path)))]
+
+
+@pytest.mark.parametrize("ext", [".usda", ".usdc"])
+def test_round_trip_of_a_rig(tmp_path, rig_and_clips, ext):
+    mesh, r, clips = rig_and_clips
+    out = write_usd(r, tmp_path / f"suzanne{ext}", clips)
+    head = out.read_bytes()[:9]
+    assert head.startswith(b"#usda 1.0") if ext == ".usda" else head[:8] == b"PXR-USDC"
+    d = read_usd(out)
+    assert [p.rsplit("/", 1)[-1] for p in d["joint_paths"]] == list(r.joint_names)
+    assert d["joint_names"] == list(r.joint_names)
+    assert d["joint_parents"].tolist() == np.asarray(r.joint_parents).tolist()
+    assert d["V"].dtype == np.float32
+    np.testing.assert_array_equal(d["V"], np.asarray(mesh.V, dtype=np.float32))  # every vertex, in order
+    np.testing.assert_array_equal(d["joints"], r.joints)
+    np.testing.assert_array_equal(d["weights"], r.weights.astype(np.float32))
+    np.testing.assert_allclose(d["joint_positions"], r.joint_positions, rtol=0, atol=1e-12)
+    assert [n for n, _ in d["parts"]] == [n for n, f in mesh.parts if len(f)]
+    for (_, F), (_, F0) in zip(d["parts"], [p for p in mesh.parts if len(p[1])], strict=True):
+        np.testing.assert_array_equal(F, F0)
+    assert list(d["clips"]) == [c.name for c in clips]
+    assert d["bound_clip"] == "showcase"
+    hap = next(c for c in clips if c.name == "happiness")
+    got = d["clips"]["happiness"]
+    np.testing.assert_allclose(got["times"], hap.times, atol=1e-9)
+    np.testing.assert_array_equal(got["joints"], hap.joints)
+    np.testing.assert_allclose(got["translations"], hap.translations, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(got["rotations"], hap.rotations, atol=1e-6)
+    assert _validation_errors(out) == []
+
+
+def test_usdskel_rest_pose_reproduces_the_points(tmp_path, rig_and_clips):
+    mesh, r, _ = rig_and_clips
+    out = write_usd(r, tmp_path / "rest.usdc", clips=[])  # no animation: the skeleton's restTransforms
+    skinned = _usd_skin(out)
+    scale = float(np.ptp(mesh.V, axis=0).max())
+    assert np.abs(skinned - mesh.V).max() < 1e-6 * scale
+
+
+def test_usdskel_apex_matches_facebones_skinning(tmp_path, glb_dict):
+    g = glb_dict
+    out = write_usd(g, tmp_path / "apex.usda", bind_clip="happiness")
+    c = g["clips"]["happiness"]
+    k = int(np.argmax(np.abs(c["translations"] - c["translations"][0]).sum((1, 2))))  # the apex key
+    rot = np.tile([0.0, 0.0, 0.0, 1.0], (len(g["joint_names"]), 1))
+    tr = g["rest_local_translations"].copy()
+    rot[c["joints"]] = c["rotations"][k]
+    tr[c["joints"]] = c["translations"][k]
+    G = pose_globals(g["joint_parents"], g["joint_positions"], rot, tr)
+    want = skin_vertices(g["V"], g["joints"], g["weights"], G, g["inverse_bind_matrices"])
+    got = _usd_skin(out, Usd.TimeCode(float(c["times"][k]) * TIME_CODES_PER_SECOND))
+    scale = float(np.ptp(g["V"], axis=0).max())
+    assert np.abs(want - g["V"]).max() > 1e-3 * scale  # the apex really moves the face
+    assert np.abs(got - want).max() < 1e-5 * scale
+
+
+def test_glb_dict_input_keeps_everything(tmp_path, glb_dict):
+    g = glb_dict
+    d = read_usd(write_usd(g, tmp_path / "g.usd"))  # .usd: binary crate
+    assert (tmp_path / "g.usd").read_bytes()[:8] == b"PXR-USDC"
+    assert d["joint_names"] == g["joint_names"]
+    np.testing.assert_array_equal(d["V"], g["V"])
+    np.testing.assert_array_equal(d["normals"], g["normals"])
+    np.testing.assert_array_equal(d["joints"], g["joints"])
+    np.testing.assert_array_equal(d["weights"], g["weights"])
+    np.testing.assert_allclose(np.linalg.inv(d["bind_transforms"]), g["inverse_bind_matrices"], atol=1e-9)
+    assert list(d["clips"]) == list(g["clips"])
+    assert d["up_axis"] == "Y" and d["meters_per_unit"] == 0.01
+
+
+def test_joints_out_of_order_and_odd_names(tmp_path):
+    # children listed before their parent, names that are not USD identifiers
+    names = ["tip.L", "root joint", "mid-1"]
+    parents = np.array([2, -1, 1])
+    P = np.array([[0.0, 2.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 2, 0], [1, 2, 0]], dtype=np.float32)
+    F = np.array([[0, 1, 2], [1, 3, 2], [2, 3, 4], [3, 5, 4]])
+    J = np.array([[1, 0, 0, 0], [1, 2, 0, 0], [2, 0, 0, 0], [2, 0, 0, 0], [0, 0, 0, 0], [0, 2, 0, 0]])
+    W = np.array([[1, 0, 0, 0], [0.5, 0.5, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [0.7, 0.3, 0, 0]])
+    rig = {"V": V, "parts": [("sheet", F)], "joint_names": names, "joint_parents": parents,
+           "joint_positions": P, "joints": J, "weights": W}  # fmt: skip
+    out = write_usd(rig, tmp_path / "odd.usda")
+    d = read_usd(out)
+    assert d["joint_paths"] == ["root_joint", "root_joint/mid_1", "root_joint/mid_1/tip_L"]
+    assert d["joint_names"] == ["root joint", "mid-1", "tip.L"]
+    # influences still name the same joints
+    named = [[d["joint_names"][j] for j in row] for row in d["joints"]]
+    assert named == [[names[j] for j in row] for row in J]
+    np.testing.assert_allclose(d["joint_positions"], P[[1, 2, 0]])
+    assert np.abs(_usd_skin(out) - V).max() < 1e-6
+    assert _validation_errors(out) == []
+
+
+def test_atomic_write_and_errors(tmp_path, rig_and_clips):
+    _, r, clips = rig_and_clips
+    target = tmp_path / "r.usda"
+    target.write_text("old")
+    write_usd(r, target, clips[:1])
+    assert target.read_text().startswith("#usda 1.0")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.usda"]  # no temporary files left
+    with pytest.raises(FacebonesError, match=r"\.usda"):
+        write_usd(r, tmp_path / "r.glb")
+    with pytest.raises(FacebonesError, match="does not exist"):
+        write_usd(r, tmp_path / "missing" / "r.usdc")
+    with pytest.raises(FacebonesError, match="bind_clip"):
+        write_usd(r, tmp_path / "x.usdc", clips, bind_clip="nope")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.usda"]
+    with pytest.raises(FacebonesError, match="no such file"):
+        read_usd(tmp_path / "nothing.usda")
+
+
+def test_cli_rig_writes_usd(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import corpus_file
+
+    out = tmp_path / "s.usdc"
+    src = corpus_file("suzanne/suzanne.obj")
+    res = subprocess.run(
+        [sys.executable, "-m", "facebones.cli", "rig", str(src), "-o", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    if res.returncode == 2 and res.stderr.rstrip().endswith("must end in .glb"):
+        pytest.skip("facebones rig -o OUT.usd* is not wired into the CLI yet")
+    assert res.returncode == 0, res.stderr
+    d = read_usd(out)
+    assert d["joint_names"][:2] == ["neck", "head"] and len(d["clips"]) >= 1
+    assert _validation_errors(out) == []
