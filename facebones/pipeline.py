@@ -41,6 +41,7 @@ MOUTH_RANGE = (0.2, 0.6)  # the mouth slit lies this share of the way from the n
 MOUTH_BINS = 30
 FACE_EVIDENCE = 1.4  # below this roughness contrast (a sphere 1.18, a capsule 1.25, ICT 1.57) no face
 CHIN_DROP = 0.3  # the neck starts where the profile is this share of the head depth behind the nose
+MOUTH_SEED_DIST = 0.03  # skin this close (share of the face height) to teeth/gums follows them
 HEAD_BELOW_JAW = 0.15  # the head joint sits at least this share of the face height below the jaw hinge
 NECK_LENGTH = 0.25  # the neck bone is at least this share of the face height long (when the mesh allows)
 STAGES = ("frame", "parts", "grouping", "placement", "skeleton", "weights")
@@ -376,9 +377,7 @@ def rig(
     mouth_parts = np.flatnonzero(role == tp.MOUTH)
     mouth_upper = np.zeros(len(U), bool)
     if len(mouth_parts) >= 2 and len(np.unique(U[mouth_parts, 1])) >= 2:
-        ml = DepthGrouping(n_clusters=2).fit(U[mouth_parts, 1]).labels_
-        y_mouth = _split_height(U[mouth_parts, 1], ml)
-        mouth_upper[mouth_parts[ml == 1]] = True
+        mouth_upper, y_mouth = _split_mouth_parts(U, pa.comp, mouth_parts)
     else:
         y_mouth = float(nose[1] - MOUTH_FROM_NOSE * (nose[1] - y_chin))
     y_slit = _mouth_slit(U[fit_idx], nose, y_chin, width)  # outer skin only: no mouth interior
@@ -452,6 +451,12 @@ def rig(
         neck_seed = np.union1d(neck_seed, front[U[front, 1] < y_neck])
     seeds[sk.index("neck")] = neck_seed
     seeds[sk.index("head")] = np.union1d(np.flatnonzero(depth_w == 0), np.flatnonzero(mid_w == 1))
+    if len(mouth_parts):
+        # the inside of the mouth: skin next to the lower teeth and gums follows the jaw,
+        # skin next to the upper ones the head
+        near_lo, near_up = _skin_near(U, skin, mouth_parts, mouth_upper, MOUTH_SEED_DIST * h_face)
+        seeds[sk.index("jaw")] = near_lo
+        seeds[sk.index("head")] = np.union1d(seeds[sk.index("head")], near_up)
     labels_face = _nearest_centre(U[face_idx], C)
     for j in range(k):
         seeds[fidx[j]] = _seed_patch(labels_face, face_idx, C[j], U, Fw, j)
@@ -576,6 +581,60 @@ def _face_evidence(frame: Frame) -> float:
         return float("inf")  # axes given by the user
     lo = min(r)
     return float(max(r) / lo) if lo > 0 else (float("inf") if max(r) > 0 else 1.0)
+
+
+def _split_mouth_parts(U: np.ndarray, comp: np.ndarray, mouth: np.ndarray) -> tuple[np.ndarray, float]:
+    """Upper (head) or lower (jaw) for every mouth-part vertex, and the height between them.
+
+    Separate pieces (each tooth, often) go whole to one side, by average-linkage grouping of
+    their centroid heights into two: a per-vertex height cut would hand the crowns of the
+    upper teeth, which overlap the lower ones in height, to the jaw. A piece that spans both
+    groups (gums and tongue in one mesh) is split vertex by vertex, each vertex taking the side
+    of the nearest vertex of the single-side pieces.
+    """
+    upper = np.zeros(len(U), bool)
+    ids = np.unique(comp[mouth])
+    cy = np.array([U[mouth[comp[mouth] == c], 1].mean() for c in ids])
+    if len(ids) >= 2 and len(np.unique(cy)) >= 2:
+        g = DepthGrouping(n_clusters=2).fit(cy).labels_
+        y_split = _split_height(cy, g)
+        side = dict(zip(ids, g == 1, strict=True))
+        span = []
+        for c in ids:
+            yc = U[mouth[comp[mouth] == c], 1]
+            frac = float(np.mean(yc > y_split))
+            if 0.2 < frac < 0.8 and len(yc) > 0.25 * len(mouth):
+                span.append(c)
+        for c in ids:
+            upper[mouth[comp[mouth] == c]] = side[c]
+        solid = mouth[~np.isin(comp[mouth], span)]
+        if span and len(solid):
+            from scipy.spatial import cKDTree
+
+            mixed = mouth[np.isin(comp[mouth], span)]
+            _, nn = cKDTree(U[solid]).query(U[mixed])
+            upper[mixed] = upper[solid[nn]]
+        return upper, float(y_split)
+    g = DepthGrouping(n_clusters=2).fit(U[mouth, 1]).labels_
+    upper[mouth[g == 1]] = True
+    return upper, _split_height(U[mouth, 1], g)
+
+
+def _skin_near(U: np.ndarray, skin: np.ndarray, mouth: np.ndarray, upper: np.ndarray, dist: float):
+    """Skin vertices within ``dist`` of the lower and of the upper mouth parts."""
+    from scipy.spatial import cKDTree
+
+    out = []
+    for sel in (~upper[mouth], upper[mouth]):
+        pts = U[mouth[sel]]
+        if len(pts) == 0:
+            out.append(np.zeros(0, np.int64))
+            continue
+        d, _ = cKDTree(pts).query(U[skin], distance_upper_bound=dist)
+        out.append(skin[np.isfinite(d)])
+    lo, up = out
+    both = np.intersect1d(lo, up)
+    return np.setdiff1d(lo, both), np.setdiff1d(up, both)
 
 
 def _welded_part_labels(parts: list, rep: np.ndarray, n: int, u: int) -> np.ndarray:
