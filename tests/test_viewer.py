@@ -249,3 +249,5 @@ def test_no_console_errors(page_check):
     assert result["consoleErrors"] == []
     assert result["pageErrors"] == []
     assert result["viewerErrors"] == []
+    # a request the browser cancelled itself is tolerated only if the rig still loaded
+    assert result["ready"] is True

@@ -114,7 +114,13 @@ async function main() {
       else if (msg.type() === 'warning') result.consoleWarnings.push(msg.text());
     });
     page.on('pageerror', (err) => result.pageErrors.push(String(err && err.message ? err.message : err)));
-    page.on('requestfailed', (req) => result.consoleErrors.push(`request failed: ${req.url()} ${req.failure()?.errorText}`));
+    page.on('requestfailed', (req) => {
+      const why = req.failure()?.errorText || '';
+      // net::ERR_ABORTED is the browser cancelling a request itself (seen once for a duplicate
+      // /rig.glb fetch while the rig loaded fine); kept apart so real failures still count
+      if (why.includes('ERR_ABORTED')) (result.abortedRequests = result.abortedRequests || []).push(req.url());
+      else result.consoleErrors.push(`request failed: ${req.url()} ${why}`);
+    });
     page.on('response', (res) => {
       if (res.status() >= 400) result.consoleErrors.push(`HTTP ${res.status()} ${res.url()}`);
     });
