@@ -142,6 +142,17 @@ def _summary(rep: dict, out: str, load_s: float, write_s: float) -> str:
     return "\n".join(lines)
 
 
+def _read_json(path: str, what: str):
+    """A JSON option file, with one-line errors."""
+    src = Path(path)
+    try:
+        return json.loads(src.read_text())
+    except FileNotFoundError:
+        raise FacebonesError(f"{src}: no such {what} file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FacebonesError(f"{src}: not valid JSON ({exc})") from None
+
+
 def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
     from .export import build_glb
     from .io import write_bytes, write_text
@@ -159,23 +170,8 @@ def _run_rig(args, mesh, out_path: Path, report_path: str | None) -> int:
     if getattr(args, "expressions", None):
         from .expressions import parse_expressions
 
-        src = Path(args.expressions)
-        try:
-            doc = json.loads(src.read_text())
-        except FileNotFoundError:
-            raise FacebonesError(f"{src}: no such expressions file") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise FacebonesError(f"{src}: not valid JSON ({exc})") from None
-        custom = parse_expressions(doc, str(src))
-    lms = None
-    if getattr(args, "landmarks", None):
-        src = Path(args.landmarks)
-        try:
-            lms = json.loads(src.read_text())
-        except FileNotFoundError:
-            raise FacebonesError(f"{src}: no such landmarks file") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise FacebonesError(f"{src}: not valid JSON ({exc})") from None
+        custom = parse_expressions(_read_json(args.expressions, "expressions"), str(args.expressions))
+    lms = _read_json(args.landmarks, "landmarks") if getattr(args, "landmarks", None) else None
     t0 = time.perf_counter()
     prog = _Progress(args.quiet, STAGES)
     try:
