@@ -26,16 +26,20 @@ import numpy as np
 from scipy.cluster.vq import vq
 from scipy.spatial import cKDTree
 
-from .constants import DEFAULT_SEED, KMEANS_MAX_ITER, KMEANS_RUNS
+from .constants import DEFAULT_SEED, KMEANS_MAX_ITER, KMEANS_RUNS, KMEANS_TOL
 from .errors import FacebonesError
 
 DENSITY_NEIGHBOURS = 8  # density ∝ 1 / r_8^d, r_8 = distance to the 8th nearest neighbour
 
 
 def lloyd(
-    X: np.ndarray, init: np.ndarray, max_iter: int = KMEANS_MAX_ITER, sample_weight: np.ndarray | None = None
+    X: np.ndarray,
+    init: np.ndarray,
+    max_iter: int = KMEANS_MAX_ITER,
+    sample_weight: np.ndarray | None = None,
+    tol: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Lloyd's iterations from ``init`` until no vertex changes group.
+    """Lloyd's iterations from ``init`` until no vertex changes group (or at most ``tol`` of them).
 
     Parameters
     ----------
@@ -44,6 +48,10 @@ def lloyd(
     max_iter : int
     sample_weight : (n,) float, optional
         Weights of the points (the centroid is the weighted mean).
+    tol : float
+        Stop when at most this share of the points changed group in an iteration (0: the paper's
+        "no point is moving to another group anymore"). The centroids returned are always the
+        means of the groups returned.
 
     Returns
     -------
@@ -57,8 +65,13 @@ def lloyd(
     n_iter = 0
     for n_iter in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         new, dist = vq(X, C, check_finite=False)
-        if labels is not None and np.array_equal(new, labels):
-            break
+        if labels is not None:
+            changed = int(np.count_nonzero(new != labels))
+            if changed == 0:
+                break
+            last = changed <= tol * len(X)
+        else:
+            last = False
         labels = new
         wts = np.ones(len(X)) if sample_weight is None else sample_weight
         counts = np.bincount(labels, weights=wts, minlength=k)
@@ -70,6 +83,8 @@ def lloyd(
         if empty.any():  # re-seed an empty group at the vertex farthest from its centroid
             far = np.argsort(-dist)[: int(empty.sum())]
             C[empty] = X[far]
+        elif last:
+            break
     return C, labels, n_iter
 
 
@@ -113,6 +128,8 @@ class FaceKMeans:
     max_iter : int
     random_state : int
         Seed; the result is deterministic for a given seed.
+    tol : float
+        Share of points allowed to change group in the last iteration (0 = exact convergence).
 
     Attributes
     ----------
@@ -134,7 +151,9 @@ class FaceKMeans:
         n_init: int = KMEANS_RUNS,
         max_iter: int = KMEANS_MAX_ITER,
         random_state: int = DEFAULT_SEED,
+        tol: float = KMEANS_TOL,
     ):
+        self.tol = tol
         self.n_clusters = n_clusters
         self.n_init = n_init
         self.max_iter = max_iter
@@ -175,7 +194,7 @@ class FaceKMeans:
         inertias = []
         for _ in range(self.n_init):
             init = dense_seeds(X, k, rng, density if sample_weight is None else density * sample_weight)
-            C, labels, n_iter = lloyd(X, init, self.max_iter, sample_weight)
+            C, labels, n_iter = lloyd(X, init, self.max_iter, sample_weight, self.tol)
             err = ((X - C[labels]) ** 2).sum(1)
             E = float(err.sum() if sample_weight is None else (sample_weight * err).sum())
             inertias.append(E)
