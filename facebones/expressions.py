@@ -29,6 +29,7 @@ EMOTIONS = ("happiness", "anger", "sadness", "fear", "disgust", "surprise")
 CLIP_TIMES = (0.0, 0.4, 1.1, 1.5)  # rest → apex → hold → rest
 JAW_DROP_DEG = 10.0  # AU26 at intensity 1 (jaw drop; a wider opening is AU27)
 LIPS_PART_DEG = 4.0  # AU25 at intensity 1
+FIT_RIDGE = 1e-3  # ridge of the bone fit, relative to the mean diagonal of WᵀW
 LID_RAISE = 0.35  # AU5: upper lid raised by this share of its closing angle
 LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
 
@@ -52,12 +53,18 @@ AU_FIELDS: dict[str, list] = {
     "16": [("lip_lower", "M", 0.025, (0, -1, 0.1))],
     "17": [("chin", "M", 0.02, (0, 1, 0.3))],
     "20": [("corner", "LR", 0.04, (1, -0.2, -0.2))],
+    # AU23/24: the lips narrow and meet; the lower lip, pushed by the chin, does most of the moving
+    # (in AU24 the chin boss bulges forward and up), the upper lip comes down a little
     "23": [
-        ("lip_upper", "M", 0.008, (0, -1, 0)),
-        ("lip_lower", "M", 0.008, (0, 1, 0)),
+        ("lip_lower", "M", 0.012, (0, 1, -0.3)),
+        ("lip_upper", "M", 0.005, (0, -1, -0.3)),
         ("corner", "LR", 0.01, (-1, 0, 0)),
     ],
-    "24": [("lip_upper", "M", 0.012, (0, -1, 0)), ("lip_lower", "M", 0.012, (0, 1, 0))],
+    "24": [
+        ("lip_lower", "M", 0.015, (0, 1, 0.4)),
+        ("chin", "M", 0.01, (0, 0.6, 0.5)),
+        ("lip_upper", "M", 0.004, (0, -1, 0)),
+    ],
     "25": [],
     "26": [],
     "45": [("lid_upper", "LR", 0.03, (0, -1, 0)), ("lid_lower", "LR", 0.01, (0, 1, 0))],
@@ -96,8 +103,40 @@ def lid_angles(rig, aus: dict) -> dict:
     return out
 
 
+def au_field(rig, aus: dict, P: np.ndarray) -> np.ndarray:
+    """The AU displacement field (n, 3), head frame, at points P (n, 3) in the head frame.
+
+    Each anchor contributes A · h · exp(−‖p_xy − a‖² / 2σ²) · u; a mirrored anchor only moves
+    its own side (x of the same sign), so the field is symmetric when the AUs are.
+    """
+    anchors, h, sigma = face_anchors(rig)
+    out = np.zeros((len(P), 3))
+    has_lids = bool(rig.landmarks.get("lids"))
+    for au, w in aus.items():
+        if has_lids and au in ("5", "45"):
+            continue  # the lid bones do it
+        for anchor, side, amp, d in AU_FIELDS[au]:
+            ax, ay = anchors[anchor]
+            d = np.asarray(d, float)
+            for sgn in (1.0, -1.0) if side == "LR" else (0.0,):
+                r2 = (P[:, 0] - sgn * ax) ** 2 + (P[:, 1] - ay) ** 2
+                g = np.exp(-r2 / (2 * sigma**2))
+                if sgn:
+                    g = g * (np.sign(P[:, 0]) == sgn)
+                out += float(w) * amp * h * g[:, None] * (d * np.array([sgn if sgn else 1.0, 1.0, 1.0]))
+    return out
+
+
 def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     """Bone translations (b, 3) in the head frame and the jaw angle (radians) for AU weights.
+
+    The AU field is defined on the face surface (:func:`au_field` at the face-mask vertices);
+    the facial bones' translations t are its least-squares fit through the rig's own weights,
+
+        min_t Σ_v ‖Σ_j w_vj t_j − d(v)‖² + λ ‖t‖²,
+
+    so each AU is realised as well as the bones allow (a first version moved each bone by the
+    field at the bone itself, which lost what fell between bones: mean emotion cosine 0.72).
 
     Parameters
     ----------
@@ -106,32 +145,29 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
         ``{au: intensity}`` with AU keys from :data:`AUS` (strings) and intensities in [0, 1].
     """
     sk = rig.skeleton
-    anchors, h, sigma = face_anchors(rig)
-    pos = sk.positions
     fac = np.flatnonzero(sk.facial)
     off = np.zeros((len(sk.names), 3))
-    jaw = 0.0
-    has_lids = bool(rig.landmarks.get("lids"))
-    for au, w in aus.items():
-        w = float(w)
-        if has_lids and au in ("5", "45"):
-            continue  # the lid bones do it
-        if au == "26":
-            jaw += np.radians(JAW_DROP_DEG) * w
-        elif au == "25":
-            jaw += np.radians(LIPS_PART_DEG) * w
-        for anchor, side, amp, d in AU_FIELDS[au]:
-            ax, ay = anchors[anchor]
-            d = np.asarray(d, float)
-            signs = (1.0, -1.0) if side == "LR" else (0.0,)
-            for sgn in signs:
-                centre = np.array([sgn * ax, ay])
-                r2 = ((pos[fac, :2] - centre) ** 2).sum(1)
-                g = np.exp(-r2 / (2 * sigma**2))
-                if sgn:  # a mirrored field only moves bones on its own side
-                    g = g * (np.sign(pos[fac, 0]) == sgn)
-                dd = d * np.array([sgn if sgn else 1.0, 1.0, 1.0])
-                off[fac] += w * amp * h * g[:, None] * dd
+    jaw = float(
+        np.radians(JAW_DROP_DEG) * float(aus.get("26", 0.0))
+        + np.radians(LIPS_PART_DEG) * float(aus.get("25", 0.0))
+    )
+    face = np.flatnonzero(rig.facial_group >= 0)
+    if len(face) == 0 or len(fac) == 0:
+        return off, jaw
+    P = rig.frame.to_frame(rig.V[face])
+    T = au_field(rig, aus, P)
+    if not T.any():
+        return off, jaw
+    Wf = np.zeros((len(face), len(sk.names)))
+    np.add.at(
+        Wf,
+        (np.repeat(np.arange(len(face)), rig.joints.shape[1]), rig.joints[face].ravel()),
+        rig.weights[face].ravel(),
+    )
+    A = Wf[:, fac]
+    G = A.T @ A
+    G[np.diag_indices_from(G)] += FIT_RIDGE * np.trace(G) / len(fac)
+    off[fac] = np.linalg.solve(G, A.T @ T)
     return off, jaw
 
 
