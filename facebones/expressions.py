@@ -41,7 +41,8 @@ LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
 AU_FIELDS: dict[str, list] = {
     "1": [("brow_inner", "LR", 0.035, (0, 1, 0))],
     "2": [("brow_outer", "LR", 0.035, (0, 1, 0))],
-    "4": [("brow_inner", "LR", 0.03, (-0.6, -1, 0)), ("brow_outer", "LR", 0.015, (0, -1, 0))],
+    # AU4: the whole brow is lowered and drawn together (corrugator, depressor supercilii)
+    "4": [("brow_inner", "LR", 0.025, (-0.6, -1, 0.3)), ("brow_outer", "LR", 0.025, (-0.5, -1, 0.3))],
     "5": [("lid_upper", "LR", 0.012, (0, 1, 0))],
     # FACS AU6 (orbicularis oculi, orbital part): lifts the skin below the eye, narrows the eye from below
     "6": [("cheek", "LR", 0.025, (0, 1, 0.3)), ("lid_lower", "LR", 0.008, (0, 1, 0))],
@@ -50,7 +51,8 @@ AU_FIELDS: dict[str, list] = {
     "10": [("lip_upper", "M", 0.03, (0, 1, 0.2))],
     "12": [("corner", "LR", 0.04, (0.6, 1, -0.4))],
     "15": [("corner", "LR", 0.02, (0.1, -1, 0))],
-    "16": [("lip_lower", "M", 0.025, (0, -1, 0.1))],
+    # AU16: the lower lip is pulled down and laterally, either side of the mid-line
+    "16": [("lip_lower_side", "LR", 0.025, (0.3, -1, 0.0))],
     "17": [("chin", "M", 0.02, (0, 1, 0.3))],
     "20": [("corner", "LR", 0.04, (1, -0.2, -0.2))],
     # AU23/24: the lips narrow and meet; the lower lip, pushed by the chin, does most of the moving

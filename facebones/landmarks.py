@@ -40,10 +40,11 @@ def anchor_points(ex: float, ey: float, ym: float, nose_y: float, h: float) -> d
         "lid_upper": (ex, ey + 0.025 * h),
         "lid_lower": (ex, ey - 0.03 * h),
         "cheek": (1.45 * ex, nose_y),  # the malar eminence: lateral to the pupil, level with the nose
-        "nose": (0.3 * ex, nose_y + 0.04 * h),
+        "nose": (0.6 * ex, nose_y - 0.05 * h),  # the nose wing (ala), where AU9 lifts the skin
         "corner": (0.8 * ex, ym),  # mouth width ≈ 0.8 × the distance between the pupils
         "lip_upper": (0.0, ym + 0.035 * h),
         "lip_lower": (0.0, ym - 0.045 * h),
+        "lip_lower_side": (0.4 * ex, ym - 0.045 * h),
         "chin": (0.0, ym - 0.16 * h),
     }
 
