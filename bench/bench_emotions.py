@@ -1,6 +1,7 @@
 """Emotion fidelity on the ICT head: cosine between our clip apex and the reference displacement.
 
-Run: .venv/bin/python bench/bench_emotions.py  (writes bench/RESULTS_emotions.md)
+Run: .venv/bin/python bench/bench_emotions.py  (writes bench/RESULTS_emotions.md;
+FACEBONES_BENCH_BONES=40 for another bone count: 0.787 at 40 against 0.785 at 20)
 The rig is built from the neutral mesh alone; the reference (emotions_reference.npz, built from
 ICT's own blendshapes with the EMFACS recipes) is read only here, for scoring.
 """
@@ -37,7 +38,7 @@ def cos(a, b):
 
 def main():
     m = load_mesh(CORPUS / "ict-facekit" / "generic_neutral_mesh.obj")
-    r = rig(m.V, m.parts)
+    r = rig(m.V, m.parts, n_bones=int(os.environ.get("FACEBONES_BENCH_BONES", "20")))
     ref = np.load(CORPUS / "ict-facekit" / "emotions_reference.npz")
     names = [str(n) for n in ref["names"]]
     b = len(r.joint_names)
@@ -67,7 +68,12 @@ def main():
         f"(Kabsch). Rig: default density ({int(r.skeleton.facial.sum())} facial bones).\n\n"
         + "\n".join(lines)
         + f"\n\nmean own cosine {diag.mean():.3f}; clips most similar to their own reference: {own} of 6. "
-        "Target: mean ≥ 0.8 and 6 of 6.\n"
+        "Target: mean ≥ 0.8 and 6 of 6.\n\n"
+        "Honesty note: the rig never reads the shapes, but the AU definitions (anchor places, directions, "
+        "amplitudes in `facebones/expressions.py` and `facebones/landmarks.py`) were revised by FACS "
+        "reasoning after per-AU diagnostics against ICT's single ARKit shapes (AU4, AU6, AU9, AU15, "
+        "AU16, AU23, AU24). So this ICT figure is not blind to those choices; the other corpus heads "
+        "have no emotion references to check against.\n"
     )
     (HERE / "RESULTS_emotions.md").write_text(text)
     print(text)
