@@ -19,6 +19,7 @@ LID_OUTER = 1.75  # no lid weight beyond this many radii
 MID_LINE = 0.4  # |x − c_x| < MID_LINE · r: the skin used to find the opening
 MIN_GAP_DEG = 2.0
 MIN_OPEN_DEG = 8.0  # a narrower opening means something covers the eye: look again without shells
+OPENING_SIZE = (0.06, 0.3)  # an eye opening spans this share of the face width
 SHELL = 1.13  # skin closer than this many radii to the centre may be a shell on the eyeball
 
 
@@ -81,3 +82,66 @@ def lid_weights(P: np.ndarray, centre: np.ndarray, r: float, phi_mid: float) -> 
     phi = np.arctan2(d[:, 1], d[:, 2])
     upper = phi >= phi_mid
     return np.where(upper, w, 0.0), np.where(~upper, w, 0.0)
+
+
+def eye_openings(U: np.ndarray, F: np.ndarray, skin: np.ndarray, y_min: float, width: float) -> dict:
+    """Eye openings of a head without eyeball parts: a mirrored pair of holes in the skin.
+
+    Boundary loops (edges used by one face) of the skin above ``y_min`` (the mouth), off the
+    mid-plane, between ``OPENING_SIZE`` of the face width across, whose mirror images match;
+    the eye centre sits half the opening's width behind the opening's centroid, with that half
+    width as its radius (an eyeball fills its opening).
+
+    Parameters
+    ----------
+    U : (u, 3) float
+        Welded positions, head frame.
+    F : (m, 3) int
+        Welded faces of the skin.
+    skin : (u,) bool
+    y_min : float
+    width : float
+        Face width.
+
+    Returns
+    -------
+    dict
+        ``{"L": (centre (3,), radius), "R": ...}``, empty when no pair is found.
+    """
+    if len(F) == 0:
+        return {}
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(E, axis=0, return_counts=True)
+    b = uniq[counts == 1]
+    if len(b) == 0:
+        return {}
+    from .topology import components
+
+    lab = components(len(U), b[:, [0, 1, 1]])
+    loops = []
+    for c in np.unique(lab[b[:, 0]]):
+        vid = np.unique(b[lab[b[:, 0]] == c])
+        P = U[vid]
+        across = float(np.ptp(P[:, 0]))
+        m = P.mean(0)
+        if (
+            m[1] > y_min
+            and abs(m[0]) > 0.1 * width
+            and OPENING_SIZE[0] * width < across < OPENING_SIZE[1] * width
+        ):
+            loops.append((m, 0.5 * across))
+    out: dict = {}
+    best = None
+    for i, (m1, r1) in enumerate(loops):
+        for m2, r2 in loops[i + 1 :]:
+            if m1[0] * m2[0] >= 0:
+                continue
+            mirror = np.linalg.norm(m1 * [-1, 1, 1] - m2) / width
+            front = 0.5 * (m1[2] + m2[2])
+            if mirror < 0.08 and abs(r1 - r2) < 0.3 * max(r1, r2) and (best is None or front > best[0]):
+                best = (front, (m1, r1), (m2, r2))  # the frontmost pair: the openings, not a socket behind
+    if best is None:
+        return {}
+    for m, r in best[1:]:
+        out["L" if m[0] > 0 else "R"] = (m - np.array([0.0, 0.0, r]), r)
+    return out

@@ -24,7 +24,7 @@ from .constants import (
     WELD_TOL,
 )
 from .errors import FacebonesError
-from .eyelids import lid_opening, lid_weights
+from .eyelids import eye_openings, lid_opening, lid_weights
 from .frame import Frame, detect_frame
 from .grouping import DepthGrouping
 from .landmarks import ANCHOR_SIGMA, EYE_FROM_NOSE, EYE_SPACING_SHARE, anchor_points, mobility
@@ -427,8 +427,13 @@ def rig(
         root_p[0] = 0.0
     lids = {}
     part_w = _welded_part_labels(parts, pa.rep, len(V), len(U))
-    for side, c in eyes.items():
-        rad = pa.eye_radii[side]
+    lid_eyes = {sd: (eyes[sd], pa.eye_radii[sd]) for sd in eyes}
+    if not lid_eyes:  # no eyeball parts: eye openings (holes in the skin) can still have lids
+        skin_mask_ = role == tp.SKIN
+        lid_eyes = eye_openings(
+            U, Fw[skin_mask_[Fw].all(1)], skin_mask_, float(y_mouth), float(np.ptp(U[face_idx, 0]))
+        )
+    for side, (c, rad) in lid_eyes.items():
         # the lids are measured on the input part that holds most skin around the eye (not lashes)
         around = skin[np.linalg.norm(U[skin] - c, axis=1) < 1.75 * rad]
         lid_skin = S
@@ -438,7 +443,17 @@ def rig(
         op = lid_opening(lid_skin, c, rad)
         if op is not None:
             lids[side] = op
-    sk, fidx = build_skeleton(neck_p, head_p, jaw_p, eyes, C, under_jaw, width, root=root_p, lids=tuple(lids))
+    sk, fidx = build_skeleton(
+        neck_p,
+        head_p,
+        jaw_p,
+        eyes,
+        C,
+        under_jaw,
+        width,
+        root=root_p,
+        lids={sd: lid_eyes[sd][0] for sd in lids},
+    )
 
     stage("weights")
     b = len(sk.names)
@@ -477,7 +492,7 @@ def rig(
         W[mouth_parts, sk.index("head")] = mouth_upper[mouth_parts]
         W[mouth_parts, sk.index("jaw")] = ~mouth_upper[mouth_parts]
     for side, (phi_u, phi_l) in lids.items():
-        wu, wl = lid_weights(U[skin], eyes[side], pa.eye_radii[side], 0.5 * (phi_u + phi_l))
+        wu, wl = lid_weights(U[skin], lid_eyes[side][0], lid_eyes[side][1], 0.5 * (phi_u + phi_l))
         keep = (1.0 - wu - wl)[:, None]
         W[skin] *= keep
         W[skin, sk.index(f"lid_upper_{side}")] += wu

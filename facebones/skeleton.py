@@ -57,7 +57,7 @@ def build_skeleton(
     under_jaw: np.ndarray,
     width: float,
     root: np.ndarray | None = None,
-    lids: tuple = (),
+    lids: dict | None = None,
 ) -> tuple[Skeleton, np.ndarray]:
     """Assemble the skeleton.
 
@@ -75,9 +75,9 @@ def build_skeleton(
         Head width, for the mid-plane tolerance.
     root : (3,) float, optional
         Root joint (busts).
-    lids : tuple of str
-        Sides (``"L"``, ``"R"``) that get ``lid_upper_<side>`` and ``lid_lower_<side>`` joints,
-        pivoting at the eye centre.
+    lids : dict, optional
+        ``{side: (3,) pivot}``: sides that get ``lid_upper_<side>`` and ``lid_lower_<side>``
+        joints, pivoting at the eye centre (an eyeball's, or one estimated behind an opening).
 
     Returns
     -------
@@ -102,9 +102,9 @@ def build_skeleton(
         if side in eyes:
             add(f"eye_{side}", i_head, eyes[side])
     for side in ("L", "R"):
-        if side in lids:
-            add(f"lid_upper_{side}", i_head, eyes[side])
-            add(f"lid_lower_{side}", i_head, eyes[side])
+        if side in (lids or {}):
+            add(f"lid_upper_{side}", i_head, lids[side])
+            add(f"lid_lower_{side}", i_head, lids[side])
     # stable names: top to bottom, then right to left
     order = np.lexsort((facial[:, 0], -facial[:, 1]))
     facial_index = np.zeros(len(facial), np.int64)

@@ -154,3 +154,18 @@ def test_blink_closes_the_lids(ict_rig):
         assert phi[u] - phi[l] > 10  # open at rest
         assert abs(psi[u] - psi[l]) < 1.5  # closed at the apex: the margins meet
         assert psi[u] >= psi[l] - 1.5  # and do not cross
+
+
+def test_lids_on_eye_openings_without_eyeballs(suzanne):
+    """Suzanne (low) has eye holes but no eyeball parts: lid bones pivot behind the openings."""
+    r = rig(suzanne.V, suzanne.parts, n_bones=12)
+    assert {"lid_upper_L", "lid_lower_R"} <= set(r.joint_names)
+    assert "eye_L" not in r.joint_names  # no eyeball to bind
+    L, R = (r.skeleton.positions[r.joint_names.index(f"lid_upper_{s}")] for s in "LR")
+    assert L[0] > 0 > R[0] and abs(L[0] + R[0]) < 0.02 * r.frame.size  # a mirrored pair
+    rot, tr = pose_arrays(r, {"45": 1.0})
+    D = np.linalg.norm(_displacement(r, rot, tr), axis=1)
+    P = r.frame.to_frame(r.V)
+    near_eye = np.linalg.norm(P - L, axis=1) < 0.1 * r.frame.size
+    far = P[:, 1] < r.landmarks["mouth_height"]
+    assert D[near_eye].max() > 10 * max(D[far].max(), 1e-9)
