@@ -10,6 +10,7 @@ DEFAULT_DENSITY = "sparse"
 DEFAULT_SEED = 0
 KMEANS_RUNS = 8  # several runs, lowest squared error kept
 KMEANS_MAX_ITER = 300
+KMEANS_MAX_POINTS = 20000  # larger face masks: runs on a subsample, the best refined on all
 KMEANS_TOL = 1e-4  # Lloyd stops when at most this share of the vertices changed group
 MOBILITY_GAIN = 4.0  # extra k-means weight near lips, lids and brows (0 = the paper's k-means)
 

@@ -110,13 +110,11 @@ def eye_openings(U: np.ndarray, F: np.ndarray, skin: np.ndarray, y_min: float, w
     """
     if len(F) == 0:
         return {}
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(E, axis=0, return_counts=True)
-    b = uniq[counts == 1]
+    from .topology import boundary_edges, components
+
+    b = boundary_edges(F)
     if len(b) == 0:
         return {}
-    from .topology import components
-
     lab = components(len(U), b[:, [0, 1, 1]])
     loops = []
     for c in np.unique(lab[b[:, 0]]):

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import FacebonesError
+from .topology import boundary_edges
 
 AXES = {"x": 0, "y": 1, "z": 2}
 N_SAMPLES = 4000
@@ -192,9 +193,7 @@ def _boundary_centroid(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray | None,
     """Centroid and total length of the open boundary (edges used by one face)."""
     if len(F) == 0:
         return None, 0.0
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(E, axis=0, return_counts=True)
-    b = uniq[counts == 1]
+    b = boundary_edges(F)
     if len(b) == 0:
         return None, 0.0
     L = np.linalg.norm(V[b[:, 0]] - V[b[:, 1]], axis=1)

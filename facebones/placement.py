@@ -26,7 +26,7 @@ import numpy as np
 from scipy.cluster.vq import vq
 from scipy.spatial import cKDTree
 
-from .constants import DEFAULT_SEED, KMEANS_MAX_ITER, KMEANS_RUNS, KMEANS_TOL
+from .constants import DEFAULT_SEED, KMEANS_MAX_ITER, KMEANS_MAX_POINTS, KMEANS_RUNS, KMEANS_TOL
 from .errors import FacebonesError
 
 DENSITY_NEIGHBOURS = 8  # density ∝ 1 / r_8^d, r_8 = distance to the 8th nearest neighbour
@@ -130,6 +130,9 @@ class FaceKMeans:
         Seed; the result is deterministic for a given seed.
     tol : float
         Share of points allowed to change group in the last iteration (0 = exact convergence).
+    max_points : int
+        With more points than this, the runs use a random subsample of this size (their E scaled
+        to all points) and the best run is refined by Lloyd iterations on every point.
 
     Attributes
     ----------
@@ -140,6 +143,8 @@ class FaceKMeans:
     run_inertias_ : (n_init,) float
         E of every run.
     n_iter_ : int
+    subsample_ : int or None
+        Size of the subsample the runs used (None: all points).
     init_ : (k, 3) float
         Initial centroids of the kept run (``lloyd(X, init_)`` reproduces it; so does scikit-learn's
         ``KMeans(init=init_, n_init=1, algorithm="lloyd", tol=0)``).
@@ -152,8 +157,10 @@ class FaceKMeans:
         max_iter: int = KMEANS_MAX_ITER,
         random_state: int = DEFAULT_SEED,
         tol: float = KMEANS_TOL,
+        max_points: int = KMEANS_MAX_POINTS,
     ):
         self.tol = tol
+        self.max_points = max_points
         self.n_clusters = n_clusters
         self.n_init = n_init
         self.max_iter = max_iter
@@ -187,6 +194,14 @@ class FaceKMeans:
                     f"got shape {sample_weight.shape}"
                 )
         rng = np.random.default_rng(self.random_state)
+        full_X, full_w = X, sample_weight
+        self.subsample_ = None
+        if len(X) > self.max_points:  # runs on a subsample, the best one refined on every point
+            sub = np.sort(rng.choice(len(X), size=self.max_points, replace=False))
+            X = X[sub]
+            sample_weight = None if sample_weight is None else sample_weight[sub]
+            self.subsample_ = len(sub)
+        scale = len(full_X) / len(X)
         ext = float(np.ptp(X, axis=0).max()) or 1.0
         dist, _ = cKDTree(X).query(X, k=min(DENSITY_NEIGHBOURS + 1, len(X)))
         density = 1.0 / (dist[:, -1] + 1e-12 * ext) ** X.shape[1]
@@ -196,11 +211,16 @@ class FaceKMeans:
             init = dense_seeds(X, k, rng, density if sample_weight is None else density * sample_weight)
             C, labels, n_iter = lloyd(X, init, self.max_iter, sample_weight, self.tol)
             err = ((X - C[labels]) ** 2).sum(1)
-            E = float(err.sum() if sample_weight is None else (sample_weight * err).sum())
+            E = scale * float(err.sum() if sample_weight is None else (sample_weight * err).sum())
             inertias.append(E)
             if best is None or E < best[0]:
                 best = (E, C, labels, n_iter, init)
         E, C, labels, n_iter, init = best
+        if self.subsample_ is not None:
+            C, labels, more = lloyd(full_X, C, self.max_iter, full_w, self.tol)
+            err = ((full_X - C[labels]) ** 2).sum(1)
+            E = float(err.sum() if full_w is None else (full_w * err).sum())
+            n_iter += more
         self.cluster_centers_ = C
         self.labels_ = labels.astype(np.int64)
         self.inertia_ = E

@@ -19,6 +19,21 @@ EYE_FIT_RMS = 0.06  # sphere-fit RMS residual over radius below which a part is 
 SKIN_AREA_SHARE = 0.08  # a component with at least this share of the largest one's area is skin
 
 
+def boundary_edges(F: np.ndarray) -> np.ndarray:
+    """Edges (k, 2) used by exactly one face (the open boundary), vertex pairs sorted.
+
+    Edges are encoded as one int64 (i · n + j) so a 1-D ``np.unique`` does the counting
+    (``np.unique(axis=0)`` on pairs took 0.4 s for a 106k-vertex head; this 0.05 s).
+    """
+    if len(F) == 0:
+        return np.zeros((0, 2), np.int64)
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64), axis=1)
+    n = int(E.max()) + 1
+    code, counts = np.unique(E[:, 0] * n + E[:, 1], return_counts=True)
+    one = code[counts == 1]
+    return np.stack([one // n, one % n], axis=1)
+
+
 def weld(V: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Merge positions closer than ``tol`` (grid rounding) for computation only.
 
@@ -35,8 +50,14 @@ def weld(V: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
         One position per welded vertex (the first input vertex's).
     """
     key = np.round(np.asarray(V) / max(tol, 1e-300)).astype(np.int64)
-    _, first, rep = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    rep = rep.ravel()
+    order = np.lexsort(key.T[::-1])  # sort rows (x, then y, then z): 1-D work, no unique(axis=0)
+    ks = key[order]
+    new = np.ones(len(ks), bool)
+    new[1:] = (ks[1:] != ks[:-1]).any(1)
+    group = np.cumsum(new) - 1
+    rep = np.empty(len(V), np.int64)
+    rep[order] = group
+    first = order[new]  # lexsort is stable: the lowest input index of each welded vertex
     return rep, np.asarray(V)[first]
 
 

@@ -194,3 +194,14 @@ def test_bad_arguments(suzanne):
         rig(suzanne.V, suzanne.parts, n_bones=100000)
     with pytest.raises(FacebonesError, match="up"):
         rig(suzanne.V, suzanne.parts, up="w")
+
+
+def test_kmeans_subsample_for_large_inputs_is_refined_on_all_points():
+    rng = np.random.default_rng(3)
+    X = np.concatenate([rng.normal(c, 0.4, (3000, 3)) for c in rng.uniform(-6, 6, (8, 3))])
+    km = FaceKMeans(n_clusters=8, n_init=4, random_state=1, max_points=2000).fit(X)
+    assert km.subsample_ == 2000 and len(km.labels_) == len(X)
+    full = FaceKMeans(n_clusters=8, n_init=4, random_state=1).fit(X)
+    assert km.inertia_ <= 1.01 * full.inertia_  # as good as running on every point
+    E = ((X - km.cluster_centers_[km.labels_]) ** 2).sum()
+    assert km.inertia_ == pytest.approx(E)  # E is measured on all points
