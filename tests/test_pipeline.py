@@ -205,3 +205,32 @@ def test_kmeans_subsample_for_large_inputs_is_refined_on_all_points():
     assert km.inertia_ <= 1.01 * full.inertia_  # as good as running on every point
     E = ((X - km.cluster_centers_[km.labels_]) ** 2).sum()
     assert km.inertia_ == pytest.approx(E)  # E is measured on all points
+
+
+ROTATIONS = {
+    "z-up, face -y": np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]]),
+    "lying, face up": np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]]),
+    "upside down": np.diag([1.0, -1.0, -1.0]),
+    "axes permuted": np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0.0]]),
+}
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "ict-facekit/generic_neutral_mesh.obj",
+        "mediapipe-canonical/canonical_face_model.obj",
+        "suzanne/suzanneHi.obj",
+        "lee-perry-smith/LeePerrySmith.obj",
+    ],
+)
+@pytest.mark.parametrize("rot", sorted(ROTATIONS))
+def test_frame_survives_rotations(rel, rot):
+    from facebones.frame import detect_frame
+    from facebones.io import load_mesh
+
+    m = load_mesh(corpus_file(rel))
+    base = detect_frame(m.V, m.F).R
+    Rm = ROTATIONS[rot]
+    fr = detect_frame(m.V @ Rm.T, m.F)
+    np.testing.assert_allclose(fr.R @ Rm, base, atol=1e-3)
