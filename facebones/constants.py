@@ -18,7 +18,6 @@ MOBILITY_GAIN = 4.0  # extra k-means weight near lips, lids and brows (0 = the p
 MAX_INFLUENCES = 4  # engines take 4 influences
 
 # --- tolerances ---
-WEIGHT_SUM_TOL = 1e-6  # |sum_j w_ij - 1| after normalisation
 WEIGHT_CLIP = 1e-6  # weights below this are dropped before renormalising
 SIDE_TOL = 0.02  # |x| / head width below which a joint is on the mid-plane (_M)
 WELD_TOL = 1e-6  # relative to the head size: positions closer than this are one surface point

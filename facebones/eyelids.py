@@ -84,7 +84,7 @@ def lid_weights(P: np.ndarray, centre: np.ndarray, r: float, phi_mid: float) -> 
     return np.where(upper, w, 0.0), np.where(~upper, w, 0.0)
 
 
-def eye_openings(U: np.ndarray, F: np.ndarray, skin: np.ndarray, y_min: float, width: float) -> dict:
+def eye_openings(U: np.ndarray, F: np.ndarray, y_min: float, width: float) -> dict:
     """Eye openings of a head without eyeball parts: a mirrored pair of holes in the skin.
 
     Boundary loops (edges used by one face) of the skin above ``y_min`` (the mouth), off the
@@ -98,7 +98,6 @@ def eye_openings(U: np.ndarray, F: np.ndarray, skin: np.ndarray, y_min: float, w
         Welded positions, head frame.
     F : (m, 3) int
         Welded faces of the skin.
-    skin : (u,) bool
     y_min : float
     width : float
         Face width.

@@ -189,18 +189,18 @@ def _mean_normal(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return n.sum(0) / area if area > 0 else np.zeros(3)
 
 
-def _boundary_centroid(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """Centroid and total length of the open boundary (edges used by one face)."""
+def _boundary_centroid(V: np.ndarray, F: np.ndarray) -> np.ndarray | None:
+    """Length-weighted centroid of the open boundary (edges used by one face), None if closed."""
     if len(F) == 0:
-        return None, 0.0
+        return None
     b = boundary_edges(F)
     if len(b) == 0:
-        return None, 0.0
+        return None
     L = np.linalg.norm(V[b[:, 0]] - V[b[:, 1]], axis=1)
     mid = 0.5 * (V[b[:, 0]] + V[b[:, 1]])
     if L.sum() <= 0:
-        return None, 0.0
-    return (mid * L[:, None]).sum(0) / L.sum(), float(L.sum())
+        return None
+    return (mid * L[:, None]).sum(0) / L.sum()
 
 
 def _dome_end(P: np.ndarray, up: np.ndarray, x: np.ndarray) -> int | None:
@@ -256,13 +256,6 @@ def _nose_bridge_side(P: np.ndarray, up: np.ndarray, fw: np.ndarray, x: np.ndarr
     if not np.isfinite(below) or not np.isfinite(above) or abs(above - below) < BRIDGE_MARGIN * D:
         return None
     return 1 if above > below else -1
-
-
-def _orthonormal(x: np.ndarray, up: np.ndarray) -> np.ndarray:
-    up = up - (up @ x) * x
-    up /= np.linalg.norm(up)
-    z = np.cross(x, up)
-    return np.stack([x, up, z])
 
 
 def detect_frame(
@@ -344,7 +337,7 @@ def detect_frame(
             up_v = -up_v
         dome = _dome_end(P, up_v, x)
         shell = info.get("forward_from", "").startswith("normals")  # a face mask: no crown, use the nose
-        bc, blen = _boundary_centroid(V, F)
+        bc = _boundary_centroid(V, F)
         if dome is not None and not shell:
             if dome < 0:
                 up_v = -up_v

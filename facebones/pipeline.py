@@ -311,7 +311,9 @@ def rig(
     stage("parts")
     pa = tp.classify_parts(P, F, frame.size, WELD_TOL * frame.size)
     U, Fw, role = pa.U, pa.Fw, pa.role
-    skin = np.flatnonzero(role == tp.SKIN)
+    skin_mask = role == tp.SKIN
+    skin = np.flatnonzero(skin_mask)
+    Fs = Fw[skin_mask[Fw].all(1)]  # faces of the skin: eye openings and the weight diffusion
     if len(skin) == 0:
         raise FacebonesError(f"{where}: no surface large enough to be a face was found")
     S = U[skin]
@@ -429,10 +431,7 @@ def rig(
     part_w = _welded_part_labels(parts, pa.rep, len(V), len(U))
     lid_eyes = {sd: (eyes[sd], pa.eye_radii[sd]) for sd in eyes}
     if not lid_eyes:  # no eyeball parts: eye openings (holes in the skin) can still have lids
-        skin_mask_ = role == tp.SKIN
-        lid_eyes = eye_openings(
-            U, Fw[skin_mask_[Fw].all(1)], skin_mask_, float(y_mouth), float(np.ptp(U[face_idx, 0]))
-        )
+        lid_eyes = eye_openings(U, Fs, float(y_mouth), float(np.ptp(U[face_idx, 0])))
     for side, (c, rad) in lid_eyes.items():
         # the lids are measured on the input part that holds most skin around the eye (not lashes)
         around = skin[np.linalg.norm(U[skin] - c, axis=1) < 1.75 * rad]
@@ -476,8 +475,6 @@ def rig(
     for j in range(k):
         seeds[fidx[j]] = _seed_patch(labels_face, face_idx, C[j], U, Fw, j)
     spacing = _bone_spacing(C)
-    skin_mask = role == tp.SKIN
-    Fs = Fw[skin_mask[Fw].all(1)]
     W = diffusion_weights(U, Fs, seeds, (DIFFUSION_SPREAD * spacing) ** 2)
     reached = skin_mask & (W.sum(1) > 0)
     other = ~(skin_mask | (role == tp.EYE_L) | (role == tp.EYE_R) | (role == tp.MOUTH))
@@ -506,6 +503,7 @@ def rig(
     face_group = np.full(len(U), -1, np.int64)
     face_group[face_idx] = labels_face
     timings[stage.current] = time.perf_counter() - clock[0]
+    evidence = _face_evidence(frame)
     landmarks = {
         "nose_tip": frame.from_frame(nose[None])[0],
         "mouth_height": y_mouth,
@@ -517,8 +515,8 @@ def rig(
         "jaw_hinge": frame.from_frame(jaw_p[None])[0],
         "eyes_found": sorted(eyes),
         "landmarks_given": sorted(given),
-        "face_found": bool(given) or _face_evidence(frame) >= FACE_EVIDENCE,
-        "face_evidence": round(_face_evidence(frame), 4),
+        "face_found": bool(given) or evidence >= FACE_EVIDENCE,
+        "face_evidence": round(evidence, 4),
         "lids": {
             side: {
                 "upper_margin_deg": float(np.degrees(u)),

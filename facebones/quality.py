@@ -351,6 +351,15 @@ def side_bones(
     return np.flatnonzero(used & (ma >= mb)), np.flatnonzero(used & (mb > ma))
 
 
+def _two_regions(W, upper_idx, lower_idx, what: str):
+    """Weights as float and two non-empty vertex index sets as int arrays."""
+    upper_idx = np.asarray(upper_idx, np.int64)
+    lower_idx = np.asarray(lower_idx, np.int64)
+    if len(upper_idx) == 0 or len(lower_idx) == 0:
+        raise ValueError(f"{what} need at least one vertex")
+    return np.asarray(W, float), upper_idx, lower_idx
+
+
 def lip_bleed(
     W: np.ndarray,
     upper_idx: np.ndarray,
@@ -378,11 +387,7 @@ def lip_bleed(
     -------
     float in [0, 1]
     """
-    W = np.asarray(W, float)
-    upper_idx = np.asarray(upper_idx, np.int64)
-    lower_idx = np.asarray(lower_idx, np.int64)
-    if len(upper_idx) == 0 or len(lower_idx) == 0:
-        raise ValueError("both regions need at least one vertex")
+    W, upper_idx, lower_idx = _two_regions(W, upper_idx, lower_idx, "both regions")
     if bones_upper is None or bones_lower is None:
         bu, bl = side_bones(W, upper_idx, lower_idx)
         bones_upper = bu if bones_upper is None else bones_upper
@@ -411,11 +416,7 @@ def eyelid_separation(W: np.ndarray, upper_idx: np.ndarray, lower_idx: np.ndarra
     -------
     float in [0, 1]
     """
-    W = np.asarray(W, float)
-    upper_idx = np.asarray(upper_idx, np.int64)
-    lower_idx = np.asarray(lower_idx, np.int64)
-    if len(upper_idx) == 0 or len(lower_idx) == 0:
-        raise ValueError("both lids need at least one vertex")
+    W, upper_idx, lower_idx = _two_regions(W, upper_idx, lower_idx, "both lids")
     return float(0.5 * np.abs(W[upper_idx].mean(0) - W[lower_idx].mean(0)).sum())
 
 
