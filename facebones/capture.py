@@ -218,7 +218,7 @@ def read_capture(path: str | PathLike[str], *, fps: float | None = None) -> Capt
     """
     src = str(path)
     p = Path(path)
-    if fps is not None and not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+    if fps is not None and not _positive(fps):
         raise FacebonesError(f"fps must be a positive number of frames per second, got {fps!r}")
     if not p.is_file():
         raise FacebonesError(
@@ -267,15 +267,16 @@ def resample(capture: Capture, fps: float) -> Capture:
     >>> resample(cap, 4).column("jawOpen").tolist()
     [0.0, 0.25, 0.5, 0.75, 1.0]
     """
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+    if not _positive(fps):
         raise FacebonesError(f"resample: fps must be a positive number, got {fps!r}")
     t = capture.times
+    fps = float(fps)  # type: ignore[arg-type]
     n = int(math.floor(float(t[-1]) * fps + 1e-6)) + 1
-    new = np.arange(n, dtype=np.float64) / float(fps)
+    new = np.arange(n, dtype=np.float64) / fps
     weights = np.clip(_lerp(t, capture.weights, new), 0.0, 1.0)
     head = None if capture.head is None else _lerp_angles(t, capture.head, new)
     eyes = None if capture.eyes is None else _lerp_angles(t, capture.eyes, new)
-    return dataclasses.replace(capture, times=new, weights=weights, head=head, eyes=eyes, fps=float(fps))
+    return dataclasses.replace(capture, times=new, weights=weights, head=head, eyes=eyes, fps=fps)
 
 
 def smooth(weights: np.ndarray, times: np.ndarray, s: float) -> np.ndarray:
@@ -313,8 +314,9 @@ def smooth(weights: np.ndarray, times: np.ndarray, s: float) -> np.ndarray:
         raise FacebonesError(
             f"smooth: times must have shape (T,) and weights (T, ...), got {t.shape} and {w.shape}"
         )
-    if not (isinstance(s, (int, float)) and math.isfinite(s) and s >= 0):
+    if not (_positive(s) or _number(s) == 0):
         raise FacebonesError(f"smooth: s must be a number of seconds >= 0, got {s!r}")
+    s = float(s)  # type: ignore[arg-type]
     if s == 0 or len(t) < 2:
         return w.copy()
     flat = w.reshape(len(t), -1)
@@ -411,6 +413,11 @@ def _no_arkit(src: str, seen: Sequence[str], what: str) -> FacebonesError:
     )
 
 
+def _positive(value: object) -> bool:
+    x = _number(value)
+    return x is not None and x > 0
+
+
 def _number(value: object) -> float | None:
     try:
         x = float(value)  # type: ignore[arg-type]
@@ -442,7 +449,8 @@ def _read_csv(data: bytes, src: str, fps: float | None, path: Path) -> Capture:
                 rows.append((reader.line_num, row))
     except csv.Error as e:
         raise FacebonesError(f"{src}:{reader.line_num}: not valid CSV ({e}); fix that line") from None
-    assert header is not None  # the file is not blank
+    if header is None:
+        raise FacebonesError(f"{src}: no header row, only empty fields; record a take or pick another file")
 
     time_col, time_kind = None, None
     weight_cols: dict[int, int] = {}

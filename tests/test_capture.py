@@ -224,6 +224,19 @@ def test_empty_captures_are_errors(tmp_path, text, expect):
         read_capture(p)
 
 
+def test_blank_header_and_numpy_fps(tmp_path):
+    p = tmp_path / "blank.csv"
+    p.write_text(",,,\n , ,\n")
+    with pytest.raises(FacebonesError, match="no header row"):
+        read_capture(p)
+    p.write_text("jawOpen\n0.5\n0.6\n")
+    cap = read_capture(p, fps=np.int64(20))
+    assert cap.fps == 20.0 and resample(cap, np.float32(40)).times.tolist() == [0.0, 0.025, 0.05]
+    assert smooth(cap.weights, cap.times, np.int64(0)).shape == (2, 52)
+    with pytest.raises(FacebonesError, match="fps must be a positive number"):
+        read_capture(p, fps=float("nan"))
+
+
 def test_missing_file_is_an_error(tmp_path):
     with pytest.raises(FacebonesError, match="no such capture file"):
         read_capture(tmp_path / "nope.csv")
