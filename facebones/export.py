@@ -49,9 +49,24 @@ one keep the colour by name hint. Primitive extras may add ``"node"`` (the input
 name); ``mesh.extras["facebones_source_transforms"]`` holds the column-major node transforms
 load_mesh applied to a glTF input's positions when they are not the identity.
 
+Morph targets
+-------------
+``morphs`` (``(name, D)`` pairs, ``D`` the displacement of every input vertex) become one morph
+target each on *every* primitive: a ``POSITION`` accessor shared by all primitives (like the
+vertex attributes), through the same vertex map as the positions when ``assets`` split vertices.
+glTF applies morphs before skinning, so ``D`` is in bind space (the coordinates of ``V``).
+``mesh.weights`` are all 0 and the names are ``mesh.extras["targetNames"]`` (what three.js,
+Blender and Babylon read). A vertex *moves* when ``|d| > MORPH_MOVE_TOLERANCE`` times the
+bounding-box diagonal of ``V``; smaller displacements are written as exactly 0. A target where at
+most ``MORPH_SPARSE_SHARE`` of the vertices move is a *sparse* accessor (no base buffer view, so
+zeros, plus the moving vertices' indices and values); a target that moves nothing is an accessor
+with neither (all zeros); otherwise a dense one. Every target accessor has ``min`` / ``max`` (the
+spec requires them for ``POSITION``), taken over all its values, zeros included.
+
 Every attribute, index, matrix and animation array has its own buffer view, aligned to
 4 bytes, without ``byteStride`` (so nothing is interleaved and the validator's stride
-rules never apply). Vertex and index views carry their ``target``.
+rules never apply). Vertex and index views carry their ``target``; sparse index and value
+views carry none (the spec forbids it).
 """
 
 from __future__ import annotations
@@ -69,7 +84,16 @@ from facebones.constants import MAX_INFLUENCES, WEIGHT_CLIP
 from facebones.errors import FacebonesError
 from facebones.kinematics import rest_offsets
 
-__all__ = ["Clip", "build_glb", "normalize_influences", "vertex_normals", "part_colour"]
+__all__ = [
+    "Clip",
+    "build_glb",
+    "check_morphs",
+    "normalize_influences",
+    "vertex_normals",
+    "part_colour",
+    "MORPH_MOVE_TOLERANCE",
+    "MORPH_SPARSE_SHARE",
+]
 
 # glTF component types / targets (numeric constants from the spec).
 _FLOAT = 5126
@@ -94,6 +118,12 @@ _COLOUR_HINTS: tuple[tuple[tuple[str, ...], tuple[float, float, float, float], f
     (("eye", "sclera", "cornea"), (0.95, 0.95, 0.95, 1.0), 0.1),
 )
 _SKIN_ROUGHNESS = 0.6
+
+# A morph target moves a vertex when |d| exceeds this share of the bounding-box diagonal of V
+# (1e-6: 0.25 um on a 25 cm head, a few float32 steps of its coordinates); smaller |d| are written as 0.
+MORPH_MOVE_TOLERANCE = 1e-6
+# A morph target is stored sparse when at most this share of the vertices move ("most do not").
+MORPH_SPARSE_SHARE = 0.5
 
 # Texture sampler when the input gives none: linear filtering with mipmaps, repeat.
 _DEFAULT_SAMPLER = {"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}
@@ -312,6 +342,61 @@ def normalize_influences(
     return J, W32
 
 
+def check_morphs(morphs, V: np.ndarray) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Check morph targets and find the vertices each one moves.
+
+    Parameters
+    ----------
+    morphs : sequence of (str, numpy.ndarray of shape (n, 3)), or dict of str to such arrays
+        Target names (unique, non-empty) and the displacement of every vertex of ``V``.
+    V : numpy.ndarray, shape (n, 3)
+        The rest positions the displacements apply to (only their extent is used).
+
+    Returns
+    -------
+    list of (str, numpy.ndarray of shape (n, 3) float32, numpy.ndarray of shape (n,) bool)
+        Per target, in the given order: its name, the displacements with every row of
+        ``|d| <= MORPH_MOVE_TOLERANCE * diagonal(V)`` set to exactly 0, and which vertices move.
+
+    Raises
+    ------
+    FacebonesError
+        Not (name, array) pairs, a name that is not a non-empty str or repeats, an array of the
+        wrong shape, or NaN / infinity (also after conversion to float32).
+    """
+    V = np.asarray(V, dtype=np.float64)
+    n = V.shape[0]
+    items = list(morphs.items()) if isinstance(morphs, Mapping) else morphs
+    try:
+        items = [(name, D) for name, D in items]
+    except (TypeError, ValueError):
+        raise FacebonesError("morphs must be a sequence of (name, displacements) pairs") from None
+    diagonal = float(np.linalg.norm(np.ptp(V, axis=0))) if n else 0.0
+    tol = MORPH_MOVE_TOLERANCE * diagonal
+    seen: set[str] = set()
+    out = []
+    for i, (name, D) in enumerate(items):
+        if not isinstance(name, str) or not name:
+            raise FacebonesError(f"morph {i}: the name must be a non-empty str, got {name!r}")
+        if name in seen:
+            raise FacebonesError(f"morph names must be unique; {name!r} repeats")
+        seen.add(name)
+        try:
+            D = np.asarray(D, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise FacebonesError(f"morph {name!r}: displacements must be a numeric ({n}, 3) array") from None
+        if D.shape != (n, 3):
+            raise FacebonesError(f"morph {name!r}: displacements must have shape ({n}, 3), got {D.shape}")
+        with np.errstate(over="ignore"):
+            D32 = D.astype(np.float32)
+        if not np.all(np.isfinite(D32)):
+            raise FacebonesError(f"morph {name!r}: displacements contain NaN or infinity (or exceed float32)")
+        moves = np.linalg.norm(D, axis=1) > tol
+        D32[~moves] = 0.0
+        out.append((name, D32, moves))
+    return out
+
+
 # ----------------------------------------------------------------------------- internals
 
 
@@ -358,6 +443,31 @@ class _Blob:
         else:
             acc.min = None
             acc.max = None
+        self.gltf.accessors.append(acc)
+        return len(self.gltf.accessors) - 1
+
+    def morph(self, D32: np.ndarray, moves: np.ndarray) -> int:
+        """A morph-target POSITION accessor: dense, sparse or all zeros (see *Morph targets*)."""
+        count = int(D32.shape[0])
+        idx = np.flatnonzero(moves)
+        acc = gl.Accessor(byteOffset=None, componentType=_FLOAT, count=count, type="VEC3")
+        if idx.size > MORPH_SPARSE_SHARE * count:
+            acc.bufferView = self.view(np.ascontiguousarray(D32, dtype="<f4").tobytes(), _ARRAY_BUFFER)
+            acc.byteOffset = 0
+        elif idx.size:
+            itype, idt = (_USHORT, "<u2") if count <= 65536 else (_UINT, "<u4")
+            acc.sparse = gl.Sparse(
+                count=int(idx.size),
+                indices=gl.AccessorSparseIndices(
+                    bufferView=self.view(idx.astype(idt).tobytes()), byteOffset=0, componentType=itype
+                ),
+                values=gl.AccessorSparseValues(
+                    bufferView=self.view(np.ascontiguousarray(D32[idx], dtype="<f4").tobytes()), byteOffset=0
+                ),
+            )
+        # bounds over every value, the zeros of the vertices that do not move included
+        acc.min = [float(x) for x in D32.min(axis=0)]
+        acc.max = [float(x) for x in D32.max(axis=0)]
         self.gltf.accessors.append(acc)
         return len(self.gltf.accessors) - 1
 
@@ -664,6 +774,7 @@ def build_glb(
     name: str = "facebones_rig",
     extras: Mapping | None = None,
     assets=None,
+    morphs=(),
 ) -> bytes:
     """Write a skinned mesh, its skeleton and animation clips as one GLB file.
 
@@ -694,6 +805,11 @@ def build_glb(
         ``faces`` must match ``parts``). None (or assets with nothing to write) gives exactly the
         file written without it. Otherwise the vertices are the split vertices of ``assets``
         (see *Surface data* in the module docstring).
+    morphs : sequence of (str, numpy.ndarray of shape (n, 3)), optional
+        Morph targets: unique non-empty names and the displacement of every vertex of ``V``
+        (same coordinates and units, bind space), one target each on every primitive (see
+        *Morph targets* in the module docstring; checked by :func:`check_morphs`). None given
+        gives exactly the file written without them.
 
     Returns
     -------
@@ -703,7 +819,7 @@ def build_glb(
     Raises
     ------
     FacebonesError
-        On inconsistent shapes, bad indices, weight rows summing to 0, bad clips or
+        On inconsistent shapes, bad indices, weight rows summing to 0, bad clips, bad morphs or
         non-serialisable extras.
     """
     V32, kept = _check_mesh(V, parts)
@@ -721,6 +837,7 @@ def build_glb(
     if len(set(clip_names)) != len(clip_names):
         raise FacebonesError(f"clip names must be unique, got {clip_names}")
     extras_json = _json_extras(extras)
+    targets = check_morphs(morphs, V32)
 
     gltf = gl.GLTF2()
     gltf.asset = gl.Asset(generator=f"facebones {__version__}", version="2.0")
@@ -764,6 +881,14 @@ def build_glb(
             )
     else:
         mesh, mesh_extras = _surface_mesh(gltf, blob, name, V32, kept, J, W, b, assets, surface)
+    if targets:
+        # morph targets on the written vertices: the input's, or the split ones through the vertex map
+        vmap = slice(None) if surface is None else np.asarray(assets.vertex, dtype=np.int64)
+        accs = [blob.morph(D[vmap], moves[vmap]) for _, D, moves in targets]
+        for prim in mesh.primitives:
+            prim.targets = [gl.Attributes(POSITION=a) for a in accs]
+        mesh.weights = [0.0] * len(targets)
+        mesh_extras = {"targetNames": [t[0] for t in targets], **mesh_extras}
     gltf.meshes.append(mesh)
 
     # --- joint nodes, mesh node, optional common root

@@ -181,24 +181,39 @@ def skin_vertices(
 # ----------------------------------------------------------------------------- reading
 
 
+def _rows(gltf: gl.GLTF2, blob: bytes, view: int, offset: int, count: int, dtype, width: int) -> np.ndarray:
+    """``count`` rows of ``width`` values of ``dtype`` from a buffer view (honouring its byteStride)."""
+    bv = gltf.bufferViews[view]
+    start = (bv.byteOffset or 0) + (offset or 0)
+    elem = dtype.itemsize * width
+    stride = bv.byteStride or elem
+    if count == 0:
+        return np.zeros((0, width), dtype=dtype)
+    raw = np.frombuffer(blob, dtype=np.uint8, count=stride * (count - 1) + elem, offset=start)
+    rows = np.lib.stride_tricks.as_strided(raw, shape=(count, elem), strides=(stride, 1))
+    return np.ascontiguousarray(rows).view(dtype).reshape(count, width)
+
+
 def _accessor(gltf: gl.GLTF2, blob: bytes, index: int) -> np.ndarray:
     acc = gltf.accessors[index]
     width = _WIDTH[acc.type]
     dtype = np.dtype(_DTYPES[acc.componentType])
-    if acc.sparse is not None:
-        raise FacebonesError(f"accessor {index}: sparse accessors are not supported")
-    if acc.bufferView is None:
+    if acc.type in ("MAT2", "MAT3") and dtype.itemsize < 4:
+        raise FacebonesError(f"accessor {index}: padded small-int matrices are not supported")
+    if acc.bufferView is None:  # zeros, unless sparse values override them
         out = np.zeros((acc.count, width), dtype=dtype)
     else:
-        bv = gltf.bufferViews[acc.bufferView]
-        start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
-        elem = dtype.itemsize * width
-        stride = bv.byteStride or elem
-        if acc.type in ("MAT2", "MAT3") and dtype.itemsize < 4:
-            raise FacebonesError(f"accessor {index}: padded small-int matrices are not supported")
-        raw = np.frombuffer(blob, dtype=np.uint8, count=stride * (acc.count - 1) + elem, offset=start)
-        rows = np.lib.stride_tricks.as_strided(raw, shape=(acc.count, elem), strides=(stride, 1))
-        out = np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width)
+        out = _rows(gltf, blob, acc.bufferView, acc.byteOffset, acc.count, dtype, width)
+    sp = acc.sparse
+    if sp is not None and sp.count:
+        idx_dtype = np.dtype(_DTYPES[sp.indices.componentType])
+        idx = _rows(gltf, blob, sp.indices.bufferView, sp.indices.byteOffset, sp.count, idx_dtype, 1)[:, 0]
+        if idx.size and int(idx.max()) >= acc.count:
+            raise FacebonesError(f"accessor {index}: sparse indices exceed its {acc.count} elements")
+        out = out.copy()
+        out[idx.astype(np.int64)] = _rows(
+            gltf, blob, sp.values.bufferView, sp.values.byteOffset, sp.count, dtype, width
+        )
     if acc.normalized:
         out = np.maximum(out.astype(np.float64) / _NORM_DIV[acc.componentType], -1.0)
     return out[:, 0] if width == 1 else out
@@ -253,12 +268,18 @@ def read_glb(data: bytes) -> dict:
         ``part_materials`` material index per part; ``images`` list of dicts (``name``,
         ``mime_type``, ``data`` bytes of an embedded image or None, ``uri``); ``vertex_map``
         (n,) int64 input vertex of each vertex (``mesh.extras.facebones_vertex_map``) or None;
-        ``mesh_extras`` dict.
+        ``mesh_extras`` dict; ``morphs`` list of ``(name, D (n_in, 3) float32)``, the morph targets'
+        ``POSITION`` displacements in *input-vertex* order (through ``vertex_map`` when present, so
+        ``n_in = vertex_map.max() + 1``, the first written copy of each input vertex; else the
+        ``n`` written vertices), named by ``mesh.extras.targetNames`` (else ``target<i>``), in
+        target order; ``[]`` without targets. This is the ``morphs=`` input of
+        :func:`facebones.export.build_glb`.
 
     Raises
     ------
     FacebonesError
-        If the file is not GLB or lacks exactly one skinned mesh.
+        If the file is not GLB, lacks exactly one skinned mesh, or its primitives do not share
+        their vertex attributes and morph targets.
     """
     gltf, blob, raw = _load(data)
     mesh_nodes = [i for i, nd in enumerate(gltf.nodes) if nd.mesh is not None and nd.skin is not None]
@@ -273,6 +294,7 @@ def read_glb(data: bytes) -> dict:
     first = mesh.primitives[0].attributes
     _keys = ("POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0", "TEXCOORD_0", "TEXCOORD_1", "COLOR_0")
     key = tuple(getattr(first, s) for s in _keys)
+    targets = _target_positions(mesh.primitives[0])
     parts = []
     part_materials = []
     for k, prim in enumerate(mesh.primitives):
@@ -280,6 +302,8 @@ def read_glb(data: bytes) -> dict:
         part_materials.append(prim.material)
         if tuple(getattr(a, s) for s in _keys) != key:
             raise FacebonesError("primitives do not share their vertex attributes; not a facebones file")
+        if _target_positions(prim) != targets:
+            raise FacebonesError("primitives do not share their morph targets; not a facebones file")
         if prim.mode not in (None, gl.TRIANGLES):
             raise FacebonesError(f"primitive {k} is not a triangle list")
         F = _accessor(gltf, blob, prim.indices).astype(np.int64).reshape(-1, 3)
@@ -296,6 +320,8 @@ def read_glb(data: bytes) -> dict:
     materials, images = _materials(gltf, blob)
     mesh_extras = (raw.get("meshes") or [{}])[gltf.nodes[mesh_nodes[0]].mesh].get("extras") or {}
     vmap = mesh_extras.get("facebones_vertex_map")
+    vmap = None if vmap is None else np.asarray(vmap, dtype=np.int64)
+    morphs = _morphs(gltf, blob, targets, mesh_extras.get("targetNames"), vmap, len(V))
 
     # --- skeleton
     joint_nodes = list(skin.joints)
@@ -390,9 +416,40 @@ def read_glb(data: bytes) -> dict:
         "materials": materials,
         "part_materials": part_materials,
         "images": images,
-        "vertex_map": None if vmap is None else np.asarray(vmap, dtype=np.int64),
+        "vertex_map": vmap,
         "mesh_extras": mesh_extras,
+        "morphs": morphs,
     }
+
+
+def _target_positions(prim: gl.Primitive) -> list:
+    """The POSITION accessor (or None) of each morph target (pygltflib loads targets as dicts)."""
+    return [t.get("POSITION") if isinstance(t, dict) else t.POSITION for t in (prim.targets or [])]
+
+
+def _morphs(gltf: gl.GLTF2, blob: bytes, targets: list, names, vmap: np.ndarray | None, n: int) -> list:
+    """Morph targets as ``(name, D (n_in, 3) float32)`` in input-vertex order (see read_glb)."""
+    if not targets:
+        return []
+    if (
+        not isinstance(names, list)
+        or len(names) != len(targets)
+        or not all(isinstance(x, str) for x in names)
+    ):
+        names = [f"target{i}" for i in range(len(targets))]
+    out = []
+    for name, acc in zip(names, targets, strict=True):
+        if acc is None:  # a target without POSITION (e.g. NORMAL only): no displacement
+            D = np.zeros((n, 3), np.float32)
+        else:
+            D = _accessor(gltf, blob, acc).astype(np.float32)
+        if vmap is not None and len(vmap) == len(D) and len(D):
+            first = np.unique(vmap, return_index=True)[1]  # first written copy of each input vertex
+            full = np.zeros((int(vmap.max()) + 1, 3), np.float32)
+            full[vmap[first]] = D[first]
+            D = full
+        out.append((name, D))
+    return out
 
 
 def _materials(gltf: gl.GLTF2, blob: bytes) -> tuple[list[dict], list[dict]]:

@@ -12,6 +12,20 @@
         <part>            GeomSubset (familyName "part", elementType face) per input part
       Animations/<clip>   SkelAnimation per clip: joints, translations, rotations, scales per key
 
+With ``morphs`` (morph targets, as :func:`facebones.export.build_glb` takes them) the Head mesh also has
+
+      Head                skel:blendShapes (token[], one identifier per target, in order) and
+                          skel:blendShapeTargets → its BlendShape children
+        <target>          BlendShape: offsets (vector3f[], in the points' space and units) and, when at
+                          most ``MORPH_SPARSE_SHARE`` of the points move, pointIndices (the moving points;
+                          else one offset per point); the original name in ``customData``
+      Animations/<clip>   also blendShapes (the same tokens) and blendShapeWeights (all 0)
+
+A point moves as in the GLB (``|d| > MORPH_MOVE_TOLERANCE`` times the bounding-box diagonal).
+Normals are the input's when it has them (a read_glb dict's ``normals``, else the assets' normals:
+``vertex`` interpolation when every point has one normal, else ``faceVarying``, one per face corner;
+corners without one get the computed normal), else computed (area-weighted, per point).
+
 Matrices follow USD's row-vector convention in the file; :func:`read_usd` returns them in the
 column-vector convention of :mod:`facebones.gltf_read` (translation in the last column). Key times
 are written at ``timeCodesPerSecond`` (30) time codes; :func:`read_usd` returns seconds.
@@ -100,8 +114,8 @@ def _clips_as_dicts(clips, b: int, rest_local: np.ndarray) -> list[tuple[str, di
     return out
 
 
-def _unique_identifiers(names: Sequence[str], Tf) -> list[str]:
-    seen: set[str] = set()
+def _unique_identifiers(names: Sequence[str], Tf, taken=()) -> list[str]:
+    seen: set[str] = set(taken)
     out = []
     for n in names:
         base = Tf.MakeValidIdentifier(str(n)) or "_"
@@ -214,15 +228,20 @@ def _assets_from_glb(d: Mapping, parts: list, n: int):
     )
 
 
-def _surface(rig, assets, parts: list, n: int) -> dict | None:
-    """The assets to write (given, a Rig's ``mesh.assets``, or a GLB dict's), checked against the
-    parts like :func:`facebones.export.build_glb` does; None when there is nothing to write."""
-    from .export import _check_assets
-
+def _resolve_assets(rig, assets, parts: list, n: int):
+    """The assets to write: given, else a Rig's ``mesh.assets``, else a GLB dict's (or None)."""
     if assets is None:
         assets = _get(_get(rig, "mesh"), "assets")
     if assets is None and isinstance(rig, Mapping):
         assets = _assets_from_glb(rig, parts, n)
+    return assets
+
+
+def _surface(assets, parts: list, n: int) -> dict | None:
+    """The resolved assets checked against the parts like :func:`facebones.export.build_glb` does;
+    None when there is nothing USD would show."""
+    from .export import _check_assets
+
     kept = _check_assets(assets, parts, n)
     if kept is None or (
         assets.uv0 is None and assets.uv1 is None and all(m is None for m in assets.materials)
@@ -347,6 +366,82 @@ def _write_surface(stage, mesh, surface: dict, path: Path, n: int) -> list[tuple
     return list(files.values())
 
 
+# ----------------------------------------------------------------------------- normals, blend shapes
+
+# Split copies of one point whose normals differ by less than this (unit vectors) count as one normal.
+_SAME_NORMAL = 1e-6
+
+
+def _normals(rig, assets, parts: list, V: np.ndarray, F_cat: np.ndarray) -> tuple[np.ndarray, str]:
+    """The normals to write and their interpolation (``vertex``: (n, 3); ``faceVarying``: (3m, 3) in
+    the order of ``F_cat``'s corners): a read_glb dict's, else the input's (``assets.normals``, rows of
+    zeros filled with computed ones), else computed."""
+    from .export import _check_assets, _unit32, vertex_normals
+
+    given = _get(rig, "normals")
+    if given is not None:
+        return np.asarray(given, dtype=np.float32), "vertex"
+    computed = vertex_normals(V, F_cat)
+    n = len(V)
+    if (
+        assets is None
+        or getattr(assets, "normals", None) is None
+        or not getattr(assets, "has_surface", False)
+    ):
+        return computed, "vertex"
+    kept = _check_assets(assets, parts, n)
+    vmap = np.asarray(assets.vertex, dtype=np.int64)
+    N = np.asarray(assets.normals, dtype=np.float64)
+    ok = np.linalg.norm(N, axis=1) > 1e-6
+    split = computed[vmap].copy()
+    split[ok] = _unit32(N[ok])
+    first = np.unique(vmap, return_index=True)[1]  # every point has a split copy
+    per_point = computed.copy()
+    per_point[vmap[first]] = split[first]
+    if np.all(np.abs(split - per_point[vmap]) <= _SAME_NORMAL):
+        return per_point, "vertex"
+    corners = np.concatenate([np.asarray(G, dtype=np.int64).reshape(-1) for G, _, _ in kept])
+    return np.ascontiguousarray(split[corners]), "faceVarying"
+
+
+def _morph_list(rig, morphs, V: np.ndarray) -> list:
+    """Checked morph targets on the points (:func:`facebones.export.check_morphs`): given, else the
+    rig's own ``morphs`` (a read_glb dict's are in input order: mapped through its vertex_map)."""
+    from .export import check_morphs
+
+    if morphs is None:
+        morphs = _get(rig, "morphs") or ()
+        vmap = _get(rig, "vertex_map") if isinstance(rig, Mapping) else None
+        if vmap is not None and len(vmap) == len(V):
+            vmap = np.asarray(vmap, dtype=np.int64)
+            morphs = [(name, np.asarray(D)[vmap]) for name, D in morphs]
+    return check_morphs(morphs, V)
+
+
+def _write_blend_shapes(stage, mesh, binding, targets: list, Tf, Vt, UsdSkel) -> list[str]:
+    """BlendShape prims under the mesh and the mesh's skel:blendShapes / skel:blendShapeTargets;
+    returns the tokens (for the animations' ``blendShapes``)."""
+    from .export import MORPH_SPARSE_SHARE
+
+    n = len(mesh.GetPointsAttr().Get())
+    taken = {c.GetName() for c in mesh.GetPrim().GetChildren()}
+    tokens = _unique_identifiers([name for name, _, _ in targets], Tf, taken)
+    paths = []
+    for (name, D, moves), tok in zip(targets, tokens, strict=True):
+        shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(tok))
+        shape.GetPrim().SetCustomDataByKey(_NAME_KEY, name)
+        idx = np.flatnonzero(moves)
+        if idx.size <= MORPH_SPARSE_SHARE * n:
+            shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(D[idx], dtype=np.float32)))
+            shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(idx.astype(np.int32)))
+        else:
+            shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(D, dtype=np.float32)))
+        paths.append(shape.GetPath())
+    binding.CreateBlendShapesAttr(Vt.TokenArray(tokens))
+    binding.CreateBlendShapeTargetsRel().SetTargets(paths)
+    return tokens
+
+
 # ----------------------------------------------------------------------------- writing
 
 
@@ -359,6 +454,7 @@ def write_usd(
     meters_per_unit: float | None = None,
     bind_clip: str | None = None,
     assets=None,
+    morphs=None,
 ) -> Path:
     """Write a UsdSkel rig.
 
@@ -391,7 +487,13 @@ def write_usd(
         gets ``primvars:st`` (see the module docstring), and every part a bound ``UsdPreviewSurface``
         material; base-colour textures are written next to ``path`` as ``<stem>_<i>.<ext>``
         (atomically, before the stage; removed again if the stage cannot be written). Without
-        assets the file is exactly what it was before assets existed.
+        assets the file is exactly what it was before assets existed. When the assets carry the
+        input's normals, the mesh's normals are those (see the module docstring), not computed ones.
+    morphs : sequence of (str, numpy.ndarray of shape (n, 3)), optional
+        Morph targets (unique non-empty names, the displacement of every point, as
+        :func:`facebones.export.build_glb` takes them), written as UsdSkel BlendShapes (see the
+        module docstring). Default: the rig's own ``morphs`` if it has any (a read_glb dict's,
+        through its ``vertex_map``); ``()`` writes none.
 
     Returns
     -------
@@ -472,13 +574,10 @@ def write_usd(
     if bind_clip is not None and bind_clip not in [c for c, _ in clip_list]:
         raise FacebonesError(f"bind_clip {bind_clip!r} is not one of the clips")
 
-    normals = _get(rig, "normals")
-    if normals is None:
-        from .export import vertex_normals
-
-        normals = vertex_normals(V, F_cat)
-    normals = np.asarray(normals, dtype=np.float32)
-    surface = _surface(rig, assets, parts, n)
+    assets = _resolve_assets(rig, assets, parts, n)
+    normals, normals_interp = _normals(rig, assets, parts, V, F_cat)
+    surface = _surface(assets, parts, n)
+    targets = _morph_list(rig, morphs, V)
 
     # --- the stage
     stage = Usd.Stage.CreateInMemory(f"rig{ext}")
@@ -508,7 +607,9 @@ def write_usd(
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(F_cat.reshape(-1).astype(np.int32)))
     mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(normals)))
-    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    mesh.SetNormalsInterpolation(
+        UsdGeom.Tokens.vertex if normals_interp == "vertex" else UsdGeom.Tokens.faceVarying
+    )
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
     mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*V.min(0).tolist()), Gf.Vec3f(*V.max(0).tolist())]))
@@ -529,6 +630,7 @@ def write_usd(
     jw = binding.CreateJointWeightsPrimvar(False, k)
     jw.Set(Vt.FloatArray.FromNumpy(W.reshape(-1)))
     textures = _write_surface(stage, mesh, surface, path, n) if surface is not None else []
+    shape_tokens = _write_blend_shapes(stage, mesh, binding, targets, Tf, Vt, UsdSkel) if targets else []
 
     if clip_list:
         UsdGeom.Scope.Define(stage, "/Rig/Animations")
@@ -547,6 +649,9 @@ def write_usd(
                 ta.Set(Vt.Vec3fArray.FromNumpy(c["translations"][ti].astype(np.float32)), code)
                 ra.Set(Vt.QuatfArray(quats), code)
                 sa.Set(Vt.Vec3hArray([Gf.Vec3h(*s) for s in c["scales"][ti].tolist()]), code)
+            if shape_tokens:  # the clips move bones only: every blend shape stays at weight 0
+                anim.CreateBlendShapesAttr(Vt.TokenArray(shape_tokens))
+                anim.CreateBlendShapeWeightsAttr(Vt.FloatArray(len(shape_tokens)))
             if cname == bound:
                 skel_binding = UsdSkel.BindingAPI.Apply(skel.GetPrim())
                 skel_binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
@@ -589,7 +694,9 @@ def read_usd(path) -> dict:
         ``joint_paths`` list of str; ``joint_names`` (original names, else the paths' leaf names);
         ``joint_parents`` (b,) int64; ``bind_transforms`` / ``rest_transforms`` (b, 4, 4) float64
         (column-vector convention); ``joint_positions`` (b, 3) bind translations; ``V`` (n, 3)
-        float32 points; ``normals`` (n, 3) or None; ``parts`` list of ``(name, F (m, 3) int64)``;
+        float32 points; ``normals`` (n, 3) (``vertex`` interpolation) or (3m, 3) (``faceVarying``: per face
+        corner, in the order of ``parts``' triangles) or None, and ``normals_interpolation``;
+        ``parts`` list of ``(name, F (m, 3) int64)``;
         ``joints`` (n, k) int64 (skeleton joint order) and ``weights`` (n, k) float32;
         ``clips`` name → {times (s), joints, rotations (t, j, 4) xyzw, translations, scales};
         ``bound_clip``; ``up_axis``; ``meters_per_unit``; ``mesh_path``; ``skeleton_path``;
@@ -597,7 +704,10 @@ def read_usd(path) -> dict:
         glTF's convention: v runs down, as :func:`~facebones.gltf_read.read_glb`'s ``texcoord_0``)
         or None, and its ``uv_interpolation``; ``materials`` list of dicts (``name``, ``path``,
         ``base_color`` (4,), ``metallic``, ``roughness``, ``texture`` the resolved image file or
-        None, ``faces`` the face indices bound to it), empty when no material is bound.
+        None, ``faces`` the face indices bound to it), empty when no material is bound; ``morphs`` list
+        of ``(name, D (n, 3) float32)``, the mesh's blend shapes (``skel:blendShapeTargets``, in
+        ``skel:blendShapes`` order) as displacements of every point (zero where ``pointIndices`` leave
+        a point out), named by their original names (``customData``, else the token); ``[]`` without.
     """
     Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt = _pxr()
     path = Path(path)
@@ -644,7 +754,9 @@ def read_usd(path) -> dict:
     else:
         parts = [(mprim.GetName(), F)]
 
+    normals_interp = None if normals is None else str(mesh.GetNormalsInterpolation())
     uv, uv_interp = _read_st(mesh, idx, UsdGeom)
+    morphs = _read_blend_shapes(stage, binding, len(V), UsdSkel)
     materials = _read_materials(mesh, len(F))
 
     ji = binding.GetJointIndicesPrimvar()
@@ -704,6 +816,7 @@ def read_usd(path) -> dict:
         "joint_positions": bind[:, :3, 3].copy(),
         "V": V,
         "normals": normals,
+        "normals_interpolation": normals_interp,
         "parts": parts,
         "joints": J,
         "weights": Wt,
@@ -714,9 +827,38 @@ def read_usd(path) -> dict:
         "uv": uv,
         "uv_interpolation": uv_interp,
         "materials": materials,
+        "morphs": morphs,
         "mesh_path": str(mprim.GetPath()),
         "skeleton_path": str(skel.GetPath()),
     }
+
+
+def _read_blend_shapes(stage, binding, n: int, UsdSkel) -> list[tuple[str, np.ndarray]]:
+    tokens = list(binding.GetBlendShapesAttr().Get() or [])
+    targets = list(binding.GetBlendShapeTargetsRel().GetTargets())
+    if len(tokens) != len(targets):
+        raise FacebonesError(
+            f"{binding.GetPrim().GetPath()}: {len(tokens)} skel:blendShapes but {len(targets)} targets"
+        )
+    out = []
+    for tok, target in zip(tokens, targets, strict=True):
+        shape = UsdSkel.BlendShape(stage.GetPrimAtPath(target))
+        if not shape:
+            raise FacebonesError(f"{target}: skel:blendShapeTargets names no BlendShape")
+        offsets = np.asarray(shape.GetOffsetsAttr().Get() or [], dtype=np.float32).reshape(-1, 3)
+        indices = shape.GetPointIndicesAttr().Get()
+        D = np.zeros((n, 3), dtype=np.float32)
+        if indices is not None:
+            ok, why = shape.ValidatePointIndices(indices, n)
+            if not ok or len(indices) != len(offsets):
+                raise FacebonesError(f"{target}: bad pointIndices ({why or 'not one per offset'})")
+            D[np.asarray(indices, dtype=np.int64)] = offsets
+        elif len(offsets) == n:
+            D[:] = offsets
+        else:
+            raise FacebonesError(f"{target}: {len(offsets)} offsets for {n} points and no pointIndices")
+        out.append((str(shape.GetPrim().GetCustomDataByKey(_NAME_KEY) or tok), D))
+    return out
 
 
 def _read_st(mesh, idx: np.ndarray, UsdGeom) -> tuple[np.ndarray | None, str | None]:
