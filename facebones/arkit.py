@@ -47,3 +47,370 @@ def arkit_name(name: str) -> str | None:
 
 
 _LOWER = {n.lower(): n for n in ARKIT_NAMES}
+
+
+# ---------------------------------------------------------------- poses from a template face
+#
+# How a shape reaches a head the rig has never seen (no example shapes of that head are read):
+#
+# 1. Register ICT-FaceKit's face (the template, data/arkit_template.npz, built by
+#    scripts/build_arkit_template.py) onto the head: a similarity (Umeyama) on the landmarks
+#    both faces have — the face stage's twelve named points, and the detector's 468 when both
+#    faces have them, each set together with its mirror image so the warp is mirror-equivariant —
+#    then a thin-plate spline on what the similarity leaves.
+# 2. Transfer: each face vertex of the head takes the displacement of its nearest warped
+#    template vertices (inverse-distance mean of TRANSFER_K), searched only among template
+#    vertices on the same side of the mouth (following the jaw or not, on both rigs), so an upper
+#    lip never takes the lower lip's motion; the displacement is turned and scaled by the
+#    similarity (template units are half eye spacings).
+# 3. Fit: the bones' motion that best carries the head's skin along the transferred field,
+#
+#        min Σ_v ‖Σ_j w_vj t_j + s_v (ω × (p_v − h) + τ) − d(v)‖² + λ‖x‖²,
+#
+#    over facial-bone translations t_j, the jaw's rotation ω about its hinge h and translation τ
+#    (s_v: the vertex's weight on the jaw and its children), after the parts that are not skin
+#    motion are set by anatomy: eye-look shapes turn the eye bones (and the lids follow the gaze),
+#    blink / wide / squint turn the lid bones as the AUs 45 / 5 / 7 do. Only bones the field
+#    reaches move (``expressions.ACTIVE_SHARE``).
+#
+# A pose is stored per bone in its parent's space as a rotation vector and a translation offset,
+# so weighted shapes compose on the sphere: R_j = exp(Σ_k w_k ω_kj), t_j = rest_j + Σ_k w_k δ_kj.
+
+from dataclasses import dataclass  # noqa: E402
+from functools import lru_cache  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+TEMPLATE = Path(__file__).parent / "data" / "arkit_template.npz"
+TRANSFER_K = 4  # template vertices averaged per head vertex
+TPS_SMOOTHING = 1e-2  # thin-plate smoothing (template units²): landmarks are good to ~0.03 eye spacings
+#: Eye rotation at full weight of an eye-look shape (degrees): the span of everyday gaze shifts
+#: before the head joins in (about ±25-30°; the oculomotor range is ±45-50°).
+EYE_LOOK_DEG = {"Up": 25.0, "Down": 30.0, "In": 30.0, "Out": 30.0}
+#: Lid–globe synergy: the upper lid follows vertical gaze nearly one to one, the lower lid about
+#: 0.4 of it in down-gaze (Becker & Fuchs' lid-saccade measurements).
+LID_FOLLOW = {"upper": 0.9, "lower": 0.4}
+#: Shapes whose lids are set by the lid bones, as the matching action unit does (expressions.lid_angles).
+LID_AU = {"eyeBlink": "45", "eyeWide": "5", "eyeSquint": "7"}
+SIDES = {"Left": "L", "Right": "R"}
+
+
+@dataclass(frozen=True)
+class ArkitPoses:
+    """The 52 ARKit shapes as bone poses of one rig.
+
+    Attributes
+    ----------
+    names : tuple of str, length 52
+        ``ARKIT_NAMES``.
+    rotvec : (52, b, 3) float
+        Local rotation of each joint (rotation vector, radians, input coordinates) per shape.
+    offset : (52, b, 3) float
+        Local translation offset of each joint from its rest offset (input coordinates) per shape.
+    noop : tuple of str
+        Shapes the head cannot show (``tongueOut`` without a tongue bone; eye looks without eye
+        bones): zero poses.
+    """
+
+    names: tuple
+    rotvec: np.ndarray
+    offset: np.ndarray
+    noop: tuple = ()
+
+    def compose(self, weights: np.ndarray, rest_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Local rotations (..., b, 4) xyzw and translations (..., b, 3) for weights (..., 52).
+
+        Rotation vectors and offsets are summed per bone with the weights (the exponential map
+        keeps the rotation on the sphere); weights of 0 give the rest pose exactly.
+        """
+        from scipy.spatial.transform import Rotation
+
+        w = np.asarray(weights, float)
+        rv = np.einsum("...k,kbc->...bc", w, self.rotvec)
+        q = Rotation.from_rotvec(rv.reshape(-1, 3)).as_quat().reshape(rv.shape[:-1] + (4,))
+        return q, rest_local + np.einsum("...k,kbc->...bc", w, self.offset)
+
+    def to_json(self, joint_names) -> dict:
+        """``{"names", "joints", "rotvec", "offset", "noop"}`` with nonzero joints only (GLB extras)."""
+        moving = np.flatnonzero(np.abs(self.rotvec).sum((0, 2)) + np.abs(self.offset).sum((0, 2)) > 0)
+        return {
+            "names": list(self.names),
+            "joints": [joint_names[j] for j in moving],
+            "rotvec": np.round(self.rotvec[:, moving], 7).tolist(),
+            "offset": np.round(self.offset[:, moving], 8).tolist(),
+            "noop": list(self.noop),
+        }
+
+    @classmethod
+    def from_json(cls, data: dict, joint_names) -> ArkitPoses:
+        """Inverse of :meth:`to_json` for a skeleton with ``joint_names``."""
+        b = len(joint_names)
+        idx = [list(joint_names).index(n) for n in data["joints"]]
+        rv, off = np.zeros((len(data["names"]), b, 3)), np.zeros((len(data["names"]), b, 3))
+        if idx:
+            rv[:, idx] = np.asarray(data["rotvec"], float)
+            off[:, idx] = np.asarray(data["offset"], float)
+        return cls(tuple(data["names"]), rv, off, tuple(data.get("noop", ())))
+
+
+@lru_cache(maxsize=1)
+def load_template() -> dict:
+    """The template face (see ``scripts/build_arkit_template.py``), as float64 arrays."""
+    with np.load(TEMPLATE) as z:
+        return {k: (z[k].astype(np.float64) if z[k].dtype.kind == "f" else z[k]) for k in z.files}
+
+
+def _umeyama(X: np.ndarray, Y: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Similarity ``y ≈ s R x + t`` minimising Σ‖y − (sRx + t)‖² (Umeyama 1991); returns s, R, t."""
+    mx, my = X.mean(0), Y.mean(0)
+    Xc, Yc = X - mx, Y - my
+    U, S, Vt = np.linalg.svd(Yc.T @ Xc / len(X))
+    E = np.eye(3)
+    E[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = U @ E @ Vt
+    s = float(np.trace(np.diag(S) @ E) / (Xc**2).sum(1).mean())
+    return s, R, my - s * R @ mx
+
+
+_NAMED_MIRROR = {
+    "eye_outer_L": "eye_outer_R", "eye_inner_L": "eye_inner_R", "brow_L": "brow_R", "mouth_L": "mouth_R",
+}  # fmt: skip
+
+
+def _correspondences(rig, tpl: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Template and head landmarks, mirror-symmetrised.
+
+    Units: half eye spacings, nose tip at 0, head frame (the template's own for the template).
+    Each point is averaged with the mirror image of its partner (``(p_i + S p_m(i)) / 2``,
+    S = diag(−1, 1, 1)), so the set is its own mirror image and the warp fitted to it is
+    mirror-equivariant. Also returns the head's nose tip (head frame) and half eye spacing.
+    """
+    from .face.landmarks import LANDMARK_KEYS, _mirror_index
+
+    f, fr = rig.face.features, rig.frame
+    ex = float(f.ex)
+    nose_p = rig.face.points.get("nose_tip")
+    nose = fr.to_frame(nose_p.point[None])[0] if nose_p is not None and nose_p.point is not None else f.nose
+    mirror_of = {**_NAMED_MIRROR, **{v: k for k, v in _NAMED_MIRROR.items()}}
+    named = np.full((len(LANDMARK_KEYS), 3), np.nan)
+    for i, k in enumerate(LANDMARK_KEYS):
+        p = rig.face.points.get(k)
+        if p is not None and p.point is not None:
+            named[i] = (fr.to_frame(p.point[None])[0] - nose) / ex
+    m_named = np.array([LANDMARK_KEYS.index(mirror_of.get(k, k)) for k in LANDMARK_KEYS])
+    src, dst, mirror = [tpl["named"]], [named], [m_named]
+    if rig.face.detection is not None:
+        src.append(tpl["detector"])
+        dst.append((fr.to_frame(rig.face.detection.points) - nose) / ex)
+        mirror.append(_mirror_index() + len(LANDMARK_KEYS))
+    src, dst, mirror = np.vstack(src), np.vstack(dst), np.concatenate(mirror)
+    S = np.array([-1.0, 1.0, 1.0])
+    ok = np.isfinite(src).all(1) & np.isfinite(dst).all(1)
+    ok &= ok[mirror]
+    src, dst = (src + src[mirror] * S) / 2, (dst + dst[mirror] * S) / 2
+    return src[ok], dst[ok], nose, ex
+
+
+def _tps(X: np.ndarray, Y: np.ndarray, smoothing: float):
+    """Thin-plate spline f with f(X) ≈ Y (kernel r² log r plus an affine part, smoothing on the
+    kernel's diagonal: scipy's ``RBFInterpolator(kernel="thin_plate_spline")``), as a callable."""
+
+    from scipy.spatial.distance import cdist
+
+    def kernel(A, B):
+        r = cdist(A, B)
+        return r**2 * np.log(np.maximum(r, 1e-300))
+
+    n = len(X)
+    Pm = np.hstack([np.ones((n, 1)), X])
+    L = np.zeros((n + 4, n + 4))
+    L[:n, :n] = kernel(X, X) + smoothing * np.eye(n)
+    L[:n, n:], L[n:, :n] = Pm, Pm.T
+    coef = np.linalg.solve(L, np.vstack([Y, np.zeros((4, Y.shape[1]))]))
+
+    def f(Q):
+        return kernel(Q, X) @ coef[:n] + np.hstack([np.ones((len(Q), 1)), Q]) @ coef[n:]
+
+    return f
+
+
+def transfer(rig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The template's 52 shapes carried onto the rig's face vertices and its jaw.
+
+    Returns
+    -------
+    rows : (f,) int
+        The face vertices (``rig.facial_group >= 0``).
+    T : (52, f, 3) float
+        Displacement of each shape at each of them, head frame, mesh units.
+    jaw : (52, 2, 3) float
+        The jaw's motion in each shape: rotation vector (head frame) about the rig's jaw joint,
+        and the joint's shift (head frame, mesh units) — the template's lower-teeth motion
+        carried over, so the jaw moves only in the shapes where the mandible moves.
+    """
+    from scipy.spatial import cKDTree
+    from scipy.spatial.transform import Rotation
+
+    from .weights import lower_bones
+
+    tpl = load_template()
+    src, dst, nose, ex = _correspondences(rig, tpl)
+    s, R, t = _umeyama(src, dst)
+    sim = src @ R.T * s + t
+    tps = _tps(sim, dst - sim, TPS_SMOOTHING)
+
+    def warp(X):
+        Y = X @ R.T * s + t
+        return Y + tps(Y)
+
+    P = warp(tpl["P"])
+    rows = np.flatnonzero(rig.facial_group >= 0)
+    Q = (rig.frame.to_frame(rig.V[rows]) - nose) / ex
+    low = lower_bones(rig.skeleton)
+    W = _dense_weights(rig, rows)
+    q_lower = W[:, low].sum(1) > 0.5
+    D = tpl["D"] @ R.T * (s * ex)  # (52, t, 3) in head units
+    T = np.zeros((len(D), len(rows), 3))
+    for side in (False, True):
+        mine, theirs = q_lower == side, np.flatnonzero(tpl["lower"] == side)
+        if not mine.any() or not len(theirs):
+            continue
+        d, i = cKDTree(P[theirs]).query(Q[mine], k=TRANSFER_K)
+        w = 1.0 / (d + 1e-3)
+        w /= w.sum(1, keepdims=True)
+        T[:, mine] = np.einsum("fk,sfkc->sfc", w, D[:, theirs[i]])
+    jaw = np.zeros((len(D), 2, 3))
+    if "jaw" in rig.skeleton.names:
+        h_mapped = warp(tpl["hinge"][None])[0] * ex + nose
+        h_rig = rig.frame.to_frame(rig.joint_positions[rig.skeleton.index("jaw")][None])[0]
+        jaw[:, 0] = tpl["jaw"][:, :3] @ R.T
+        shift = tpl["jaw"][:, 3:] @ R.T * (s * ex)
+        # the same motion about the rig's joint: R(x − h_m) + h_m + τ = R(x − h) + h + τ + (R − I)(h − h_m)
+        turned = Rotation.from_rotvec(jaw[:, 0]).apply(h_rig - h_mapped)
+        jaw[:, 1] = shift + turned - (h_rig - h_mapped)
+    return rows, T, jaw
+
+
+def _dense_weights(rig, rows: np.ndarray) -> np.ndarray:
+    """(len(rows), b) dense skin weights of some vertices."""
+    W = np.zeros((len(rows), len(rig.skeleton.names)))
+    k = rig.joints.shape[1]
+    np.add.at(W, (np.repeat(np.arange(len(rows)), k), rig.joints[rows].ravel()), rig.weights[rows].ravel())
+    return W
+
+
+def _anatomy(rig, name: str) -> np.ndarray | None:
+    """Local rotation vectors (b, 3), input coordinates, of the parts of a shape that are not skin
+    motion (eye bones, lid bones); None when the shape has none on this rig."""
+    from .expressions import lid_angles
+
+    sk, R = rig.skeleton, rig.frame.R
+    side = next((s for word, s in SIDES.items() if name.endswith(word)), None)
+    stem = name[: -len("Left")] if side == "L" else name[: -len("Right")] if side == "R" else name
+    rv = np.zeros((len(sk.names), 3))
+    if stem.startswith("eyeLook"):
+        eye = f"eye_{side}"
+        if eye not in sk.names:
+            return None
+        where = stem.removeprefix("eyeLook")
+        ang = np.radians(EYE_LOOK_DEG[where])
+        if where in ("Up", "Down"):
+            pitch = ang if where == "Down" else -ang  # about the head's x axis, + turns the front down
+            rv[sk.index(eye)] = pitch * R[0]
+            for lid, follow in LID_FOLLOW.items():
+                if f"lid_{lid}_{side}" in sk.names:
+                    rv[sk.index(f"lid_{lid}_{side}")] = follow * pitch * R[0]
+        else:  # about the head's y axis, + turns the front toward +x (the head's left)
+            out = 1.0 if side == "L" else -1.0
+            rv[sk.index(eye)] = (out if where == "Out" else -out) * ang * R[1]
+        return rv
+    if stem in LID_AU:
+        angles = {k: a for k, a in lid_angles(rig, {LID_AU[stem]: 1.0}).items() if k.endswith(f"_{side}")}
+        if not angles:
+            return None
+        for k, a in angles.items():
+            rv[sk.index(k)] = a * R[0]
+        return rv
+    return None
+
+
+def arkit_poses(rig) -> ArkitPoses:
+    """The 52 ARKit shapes as bone poses of ``rig`` (see the module notes: register, transfer, fit).
+
+    Parameters
+    ----------
+    rig : facebones.pipeline.Rig
+        A rig whose face stage found the face (``rig.face.features``).
+
+    Returns
+    -------
+    ArkitPoses
+
+    Raises
+    ------
+    FacebonesError
+        When the rig has no face (no features, or no face vertices).
+    """
+    from .errors import FacebonesError
+    from .expressions import ACTIVE_SHARE, FIT_RIDGE, pose_displacement
+    from .kinematics import rest_offsets
+    feats = getattr(getattr(rig, "face", None), "features", None)
+    if feats is None or not rig.landmarks.get("face_found", True):
+        raise FacebonesError("ARKit shapes need a face: none was found on the head; give --landmarks FILE")
+    sk, Rf = rig.skeleton, rig.frame.R
+    b = len(sk.names)
+    rows, T, jaw = transfer(rig)
+    if not len(rows):
+        raise FacebonesError("ARKit shapes need a face mask: the head has no face vertices")
+    W = _dense_weights(rig, rows)
+    fac = np.flatnonzero(sk.facial)
+    A = W[:, fac]  # translations t: the fitted displacement is A t, per coordinate
+    G = A.T @ A
+    rest_local = rest_offsets(rig.joint_positions, sk.parents)
+    rotvec, offset, noop = np.zeros((len(ARKIT_NAMES), b, 3)), np.zeros((len(ARKIT_NAMES), b, 3)), []
+    j_jaw = sk.index("jaw") if "jaw" in sk.names else None
+    for k, name in enumerate(ARKIT_NAMES):
+        rv = _anatomy(rig, name)
+        if name == "tongueOut" or (name.startswith("eyeLook") and rv is None):
+            noop.append(name)
+            continue
+        rv = np.zeros((b, 3)) if rv is None else rv
+        if j_jaw is not None:
+            rv[j_jaw] = jaw[k, 0] @ Rf
+            offset[k, j_jaw] = jaw[k, 1] @ Rf
+        target = T[k]
+        if rv.any() or offset[k].any():
+            rotvec[k] = rv
+            target = target - pose_displacement(rig, _quats(rv), rest_local + offset[k], rows) @ Rf.T
+        mag = np.linalg.norm(target, axis=1)
+        reach = A.T @ mag
+        if not reach.any():
+            continue
+        on = reach > ACTIVE_SHARE * reach.max()
+        Gs = G[np.ix_(on, on)].copy()
+        Gs[np.diag_indices_from(Gs)] += FIT_RIDGE * np.trace(Gs) / on.sum()
+        offset[k, fac[on]] = np.linalg.solve(Gs, A[:, on].T @ target) @ Rf
+    return ArkitPoses(ARKIT_NAMES, rotvec, offset, tuple(noop))
+
+
+def _quats(rv: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(rv).as_quat()
+
+
+def arkit_morphs(rig, poses: ArkitPoses) -> list[tuple[str, np.ndarray]]:
+    """Each shape's pose baked as a morph target: ``[(name, D (n, 3))]``, the skinned displacement
+    of every input vertex (input coordinates) at full weight, in ``poses.names`` order."""
+    from .expressions import pose_displacement
+    from .kinematics import rest_offsets
+
+    rest_local = rest_offsets(rig.joint_positions, rig.skeleton.parents)
+    out = []
+    for k, name in enumerate(poses.names):
+        if not (poses.rotvec[k].any() or poses.offset[k].any()):
+            out.append((name, np.zeros_like(rig.V, dtype=float)))
+            continue
+        out.append((name, pose_displacement(rig, _quats(poses.rotvec[k]), rest_local + poses.offset[k])))
+    return out

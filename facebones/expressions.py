@@ -396,3 +396,16 @@ def build_clips(rig, custom: dict | None = None) -> list[Clip]:
             raise FacebonesError(f"expressions: clip name {name!r} is already a built-in clip; rename it")
         clips.append(clip_for(rig, name, aus))
     return clips
+
+
+def pose_displacement(rig, rot: np.ndarray, tr: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+    """Skinned displacement (input coordinates) of a pose: local rotations (b, 4) xyzw and local
+    translations (b, 3), at all vertices or at ``rows``; the rest pose gives zeros."""
+    from .gltf_read import pose_globals, skin_vertices
+
+    rows = slice(None) if rows is None else rows
+    ibm = np.tile(np.eye(4), (len(rig.skeleton.names), 1, 1))
+    ibm[:, :3, 3] = -rig.joint_positions
+    G = pose_globals(rig.skeleton.parents, rig.joint_positions, rot, tr)
+    V = rig.V[rows]
+    return skin_vertices(V, rig.joints[rows], rig.weights[rows], G, ibm) - V
