@@ -289,25 +289,91 @@ def _parse_mtl(path: Path, images: list, image_index: dict, notes: list) -> dict
     return mats
 
 
-def _obj_assets(
-    n: int,
-    order: list[str],
-    corners: dict[str, list],
-    part_mtl: dict[str, str],
-    part_node: dict[str, str],
-    uvs: list,
-    normals: list,
-    colours: list,
-    mtllibs: list[str],
-    base: Path | None,
-    where: str,
-) -> MeshAssets | None:
+@dataclass(eq=False)
+class _ObjScan:
+    """What the lines of an OBJ file say, before the mesh is assembled.
+
+    Both scanners (:func:`_scan_obj_fast` and :func:`_scan_obj_general`) produce it; they agree on
+    every field, bit for bit, whenever the fast one accepts a file.
+
+    Attributes
+    ----------
+    V : (n, 3) float64
+        The ``v`` lines in file order.
+    colours : (n, 3) float64 or None
+        sRGB ``v x y z r g b`` colours; None unless every ``v`` line has them.
+    uv : (t, 2) float64
+        The ``vt`` lines (u, v as written; v is flipped later).
+    normals : (q, 3) float64
+        The ``vn`` lines.
+    order : list of str
+        Part names in order of their first face.
+    tris : dict of str to (m, 3) int64
+        Per part, the fan-triangulated faces as rows of ``V``.
+    corners : dict of str to (3 m, 3) int64
+        Per part, the (v, vt, vn) of every triangle corner; -1 where a corner has no (valid) vt / vn.
+    part_mtl, part_node : dict of str to str
+        Per part, its ``usemtl`` name (if any) and its object/group name.
+    mtllibs : list of str
+        The ``mtllib`` statements.
+    """
+
+    V: np.ndarray
+    colours: np.ndarray | None
+    uv: np.ndarray
+    normals: np.ndarray
+    order: list
+    tris: dict
+    corners: dict
+    part_mtl: dict
+    part_node: dict
+    mtllibs: list
+
+
+def _unique_corner_rows(keys: np.ndarray, n_uv: int, n_nrm: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(keys, axis=0, return_inverse=True)`` for (v, vt, vn) rows, several times faster.
+
+    Parameters
+    ----------
+    keys : (k, 3) int64
+        Rows with ``v >= 0``, ``-1 <= vt < n_uv`` and ``-1 <= vn < n_nrm``.
+    n_uv, n_nrm : int
+        Number of ``vt`` / ``vn`` entries.
+
+    Returns
+    -------
+    unique : (u, 3) int64
+        The distinct rows in lexicographic order.
+    inverse : (k,) int64
+        Row of ``unique`` of each input row.
+
+    Notes
+    -----
+    Each row is packed into one int64 in mixed radix (``vt + 1`` and ``vn + 1`` as digits), which
+    keeps the lexicographic order, so the result is the one of ``np.unique(..., axis=0)``; rows
+    that do not fit in 63 bits take ``np.unique(..., axis=0)`` itself.
+    """
+    t1, q1 = n_uv + 1, n_nrm + 1
+    top = int(keys[:, 0].max()) + 1 if len(keys) else 1
+    if top * t1 * q1 >= 2**63:
+        u, inv = np.unique(keys, axis=0, return_inverse=True)
+        return u, inv.reshape(-1)
+    code = (keys[:, 0] * t1 + (keys[:, 1] + 1)) * q1 + (keys[:, 2] + 1)
+    ucode, inv = np.unique(code, return_inverse=True)
+    out = np.empty((len(ucode), 3), np.int64)
+    rest, out[:, 2] = np.divmod(ucode, q1)
+    out[:, 0], out[:, 1] = np.divmod(rest, t1)
+    out[:, 1:] -= 1
+    return out, inv.reshape(-1)
+
+
+def _obj_assets(scan: _ObjScan, base: Path | None, where: str) -> MeshAssets | None:
     notes: list[str] = []
     images: list[Image] = []
     mats: dict[str, Material] = {}
-    if mtllibs and base is not None:
+    if scan.mtllibs and base is not None:
         index: dict[str, int] = {}
-        for lib in mtllibs:
+        for lib in scan.mtllibs:
             found = _resolve(lib, base)
             if found is None and len(lib.split()) > 1:  # "mtllib a.mtl b.mtl"
                 for one in lib.split():
@@ -319,20 +385,22 @@ def _obj_assets(
                 notes.append(f"{where}: material library {lib!r} not found next to the OBJ")
                 continue
             mats.update(_parse_mtl(found, images, index, notes))
-    has_uv = bool(uvs)
-    has_nrm = bool(normals)
-    has_col = len(colours) == n and n > 0
+    n = len(scan.V)
+    order = scan.order
+    has_uv = len(scan.uv) > 0
+    has_nrm = len(scan.normals) > 0
+    has_col = scan.colours is not None and n > 0
     materials = []
     for nm in order:
-        mname = part_mtl.get(nm)
+        mname = scan.part_mtl.get(nm)
         if mname is None:
             materials.append(None)
         else:
             materials.append(mats.get(mname) or Material(name=mname))
     if not (has_uv or has_nrm or has_col or any(m is not None for m in materials)):
         return None
-    # corners: per part a flat list of (v, vt, vn) triples, three per triangle
-    tables = [np.asarray(corners[nm], dtype=np.int64).reshape(-1, 3) for nm in order]
+    # corners: per part the (v, vt, vn) triples, three per triangle
+    tables = [scan.corners[nm] for nm in order]
     allc = np.concatenate(tables + [np.zeros((0, 3), np.int64)], axis=0)
     if not has_uv:
         allc[:, 1] = -1
@@ -340,8 +408,9 @@ def _obj_assets(
         allc[:, 2] = -1
     unused = np.setdiff1d(np.arange(n), allc[:, 0])
     extra = np.column_stack([unused, -np.ones_like(unused), -np.ones_like(unused)])
-    keys, inverse = np.unique(np.concatenate([allc, extra], axis=0), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    keys, inverse = _unique_corner_rows(
+        np.concatenate([allc, extra], axis=0), len(scan.uv), len(scan.normals)
+    )
     faces, off = [], 0
     for t in tables:
         faces.append(inverse[off : off + len(t)].reshape(-1, 3))
@@ -349,24 +418,22 @@ def _obj_assets(
     vertex = keys[:, 0].copy()
     uv0 = None
     if has_uv:
-        UV = np.asarray(uvs, dtype=np.float64).reshape(-1, 2)
         uv0 = np.zeros((len(keys), 2))
         ok = keys[:, 1] >= 0
-        uv0[ok] = UV[keys[ok, 1]]
+        uv0[ok] = scan.uv[keys[ok, 1]]
         uv0[ok, 1] = 1.0 - uv0[ok, 1]
     nrm = None
     if has_nrm:
-        N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
         nrm = np.zeros((len(keys), 3))
         ok = keys[:, 2] >= 0
-        nrm[ok] = N[keys[ok, 2]]
+        nrm[ok] = scan.normals[keys[ok, 2]]
         length = np.linalg.norm(nrm, axis=1)
         good = length > 1e-12
         nrm[good] /= length[good, None]
         nrm[~good] = 0.0
     col = None
     if has_col:
-        C = _srgb_to_linear(np.asarray(colours, dtype=np.float64).reshape(-1, 3))
+        C = _srgb_to_linear(scan.colours)
         col = np.column_stack([C[vertex], np.ones(len(vertex))])
     return MeshAssets(
         vertex=vertex,
@@ -376,7 +443,7 @@ def _obj_assets(
         colors=col,
         materials=tuple(materials),
         images=tuple(images),
-        node_names=tuple(part_node.get(nm, nm) for nm in order),
+        node_names=tuple(scan.part_node.get(nm, nm) for nm in order),
         notes=tuple(notes),
     )
 
@@ -438,9 +505,26 @@ def _obj_soft_ref(tok: str, count: int) -> int:
     return idx if 0 <= idx < count else -1
 
 
-def _parse_obj(text: str, where: str, base: Path | None = None) -> Mesh:
-    """Parse OBJ text. Positions are the ``v`` lines in order; ``vt``/``vn``/``usemtl``/``mtllib``
-    (MTL files looked up in ``base``) and ``v x y z r g b`` colours go into :class:`MeshAssets`."""
+def _scan_obj_general(lines: list[str], where: str) -> _ObjScan:
+    """Read OBJ lines one by one (any file; the messages of malformed files come from here).
+
+    Parameters
+    ----------
+    lines : list of str
+        The file's lines, stripped.
+    where : str
+        Source for messages.
+
+    Returns
+    -------
+    _ObjScan
+
+    Raises
+    ------
+    FacebonesError
+        A ``v``/``vt``/``vn`` line without its numbers, or a face index that is not a number or
+        refers to a vertex not defined so far (with the line number).
+    """
     verts: list[list[float]] = []
     colours: list[list[float]] = []
     uvs: list[list[float]] = []
@@ -456,8 +540,7 @@ def _parse_obj(text: str, where: str, base: Path | None = None) -> Mesh:
     def current() -> str:
         return mtl_name or grp_name or obj_name or "mesh"
 
-    for lineno, raw in enumerate(text.splitlines(), 1):
-        line = raw.strip()
+    for lineno, line in enumerate(lines, 1):
         if not line or line[0] == "#":
             continue
         tag, _, rest = line.partition(" ")
@@ -520,12 +603,313 @@ def _parse_obj(text: str, where: str, base: Path | None = None) -> Mesh:
             mtl_name = rest.strip()
         elif tag == "mtllib":
             mtllibs.append(rest.strip())
-    V = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
-    plist = [(nm, np.asarray(parts[nm], dtype=np.int64).reshape(-1, 3)) for nm in order]
-    assets = _obj_assets(
-        len(verts), order, corners, part_mtl, part_node, uvs, normals, colours, mtllibs, base, where
+    n = len(verts)
+    return _ObjScan(
+        V=np.asarray(verts, dtype=np.float64).reshape(-1, 3),
+        colours=np.asarray(colours, dtype=np.float64).reshape(-1, 3) if len(colours) == n > 0 else None,
+        uv=np.asarray(uvs, dtype=np.float64).reshape(-1, 2),
+        normals=np.asarray(normals, dtype=np.float64).reshape(-1, 3),
+        order=order,
+        tris={nm: np.asarray(parts[nm], dtype=np.int64).reshape(-1, 3) for nm in order},
+        corners={nm: np.asarray(corners[nm], dtype=np.int64).reshape(-1, 3) for nm in order},
+        part_mtl=part_mtl,
+        part_node=part_node,
+        mtllibs=mtllibs,
     )
-    return Mesh(V=V, parts=plist, source=where, assets=assets)
+
+
+_FLOAT_CHARS = b"0123456789.+-eE"
+_INT_CHARS = b"0123456789-"
+
+
+def _fast_numbers(lines: list[str], tag: str, k_min: int, cols: int) -> tuple[np.ndarray, int] | None:
+    """The numbers of ``tag`` lines (``v``, ``vt``, ``vn``) when every line has the same count.
+
+    Parameters
+    ----------
+    lines : list of str
+        Stripped lines, each starting with ``tag + " "``.
+    tag : str
+    k_min : int
+        Fewest numbers a line must have (the general reader raises below it).
+    cols : int
+        Leading numbers to convert (further ones are not read, as in the general reader).
+
+    Returns
+    -------
+    (values, k) or None
+        ``values`` (m, min(cols, k)) float64 and ``k`` numbers per line; None when the lines differ
+        in count or hold anything but plain numbers separated by single spaces, or a number does not
+        convert (the general reader decides then).
+    """
+    if not lines:
+        return np.zeros((0, cols)), cols
+    joined = "\n".join(lines)
+    try:
+        sigs = set(joined.encode("ascii").translate(None, _FLOAT_CHARS).split(b"\n"))
+    except UnicodeEncodeError:
+        return None
+    if len(sigs) != 1:
+        return None
+    sig = sigs.pop()
+    head = tag.encode("ascii") + b" "
+    if not sig.startswith(head) or sig.strip(b" ") != tag.encode("ascii"):
+        return None
+    k = len(sig) - len(head) + 1  # at most k numbers per line; exactly k iff the total is k per line
+    if k < k_min:
+        return None
+    toks = ("\n" + joined).replace("\n" + tag + " ", "\n").split()
+    if len(toks) != k * len(lines):
+        return None
+    table = np.array(toks, dtype=object).reshape(len(lines), k)
+    try:
+        return np.array(table[:, : min(cols, k)].ravel().tolist(), dtype=np.float64).reshape(
+            len(lines), min(cols, k)
+        ), k
+    except (ValueError, OverflowError):
+        return None
+
+
+def _fast_faces(lines: list[str]) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """The indices of ``f`` lines as written, when every corner has the same form.
+
+    Parameters
+    ----------
+    lines : list of str
+        Stripped lines, each starting with ``"f "``.
+
+    Returns
+    -------
+    (refs, arity, form) or None
+        ``refs`` (c, 3) int64: per corner the v, vt, vn numbers as written (0 for a field the form
+        does not have); ``arity`` (m,) corners per line; ``form`` 1 (``v``), 2 (``v/vt``),
+        3 (``v//vn``) or 4 (``v/vt/vn``). None when the forms are mixed, a line has fewer than
+        3 corners, or anything but digits, ``-``, ``/`` and single spaces appears.
+    """
+    joined = "\n".join(lines)
+    try:
+        sig_lines = joined.encode("ascii").translate(None, _INT_CHARS).split(b"\n")
+    except UnicodeEncodeError:
+        return None
+    arity_of: dict[bytes, int] = {}
+    group = None
+    for sig in set(sig_lines):
+        if not sig.startswith(b"f "):
+            return None
+        groups = sig[2:].split(b" ")
+        g0 = groups[0]
+        if g0 not in (b"", b"/", b"//") or groups.count(g0) != len(groups) or len(groups) < 3:
+            return None
+        if group is None:
+            group = g0
+        elif g0 != group:
+            return None
+        arity_of[sig] = len(groups)
+    if len(arity_of) == 1:
+        arity = np.full(len(lines), next(iter(arity_of.values())), np.int64)
+    else:
+        arity = np.fromiter(map(arity_of.__getitem__, sig_lines), np.int64, count=len(lines))
+    n_corners = int(arity.sum())
+    if group == b"":
+        form, nfield = 1, 1
+    elif group == b"/":
+        form, nfield = 2, 2
+    else:
+        pairs = joined.count("//")
+        if pairs == n_corners:
+            form, nfield = 3, 2
+        elif pairs == 0:
+            form, nfield = 4, 3
+        else:
+            return None
+    body = ("\n" + joined).replace("\nf ", "\n").replace("/", " ")
+    want = n_corners * nfield  # at most this many numbers; exactly this many iff no field is empty
+    if "-" in body:
+        toks = body.split()
+        if len(toks) != want:
+            return None
+        try:
+            nums = np.array(toks, dtype=np.int64)
+        except (ValueError, OverflowError):
+            return None
+    else:  # digits and white space only: one C call reads them
+        nums = np.fromstring(body, dtype=np.int64, sep=" ")
+        if len(nums) != want or (len(nums) and int(nums.max()) >= 10**18):
+            return None
+    nums = nums.reshape(n_corners, nfield)
+    refs = np.zeros((n_corners, 3), np.int64)
+    if form == 3:
+        refs[:, 0], refs[:, 2] = nums[:, 0], nums[:, 1]
+    else:
+        refs[:, :nfield] = nums
+    return refs, arity, form
+
+
+def _resolve_refs(ref: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """OBJ indices as written (1-based, or negative: relative) → 0-based; -1 where out of range."""
+    idx = np.where(ref > 0, ref - 1, count + ref)
+    return np.where((idx >= 0) & (idx < count), idx, -1)
+
+
+def _scan_obj_fast(lines: list[str]) -> _ObjScan | None:
+    """Read OBJ lines with a few vectorised passes, or say None for the general reader.
+
+    Lines are sorted by their first characters; all ``v``, ``vt`` and ``vn`` lines are converted
+    in one call each and all ``f`` lines in one more, with the number of positions (UVs, normals)
+    defined before each face line taken from the line numbers, so relative indices and
+    interleaved files read as in :func:`_scan_obj_general`. The few other lines (``o``, ``g``,
+    ``usemtl``, ``mtllib``, ...) go through the same state machine as there.
+
+    Parameters
+    ----------
+    lines : list of str
+        The file's lines, stripped.
+
+    Returns
+    -------
+    _ObjScan or None
+        Field for field what :func:`_scan_obj_general` returns; None for anything the vectorised
+        passes do not cover (mixed corner forms, polygons under 3 corners, tabs, comments after
+        numbers, malformed lines, bad vertex indices), which the general reader then reads or
+        reports.
+    """
+    if not lines or "\x00" in "".join(lines):  # a leading NUL would read as an empty line below
+        return None
+    head = np.array(lines, dtype="U3").view(np.uint32).reshape(len(lines), 3)
+    c0, c1, c2 = head[:, 0], head[:, 1], head[:, 2]
+    v_, t_, n_, f_, sp, hash_ = (ord(c) for c in "vtnf #")
+    is_v = (c0 == v_) & (c1 == sp)
+    is_vt = (c0 == v_) & (c1 == t_) & (c2 == sp)
+    is_vn = (c0 == v_) & (c1 == n_) & (c2 == sp)
+    is_f = (c0 == f_) & (c1 == sp)
+    is_other = (c0 != 0) & (c0 != hash_) & ~(is_v | is_vt | is_vn | is_f)
+    rows = np.array(lines, dtype=object)
+    iv, it, inn, i_f = (np.flatnonzero(m) for m in (is_v, is_vt, is_vn, is_f))
+
+    got_v = _fast_numbers(rows[iv].tolist(), "v", 3, 6)
+    got_t = _fast_numbers(rows[it].tolist(), "vt", 1, 2)
+    got_n = _fast_numbers(rows[inn].tolist(), "vn", 3, 3)
+    if got_v is None or got_t is None or got_n is None:
+        return None
+    (vals, k), (tv, kt), (nv, _) = got_v, got_t, got_n
+    V = np.ascontiguousarray(vals[:, :3])
+    colours = None
+    if k in (6, 7) and len(V):
+        colours = np.ascontiguousarray(vals[:, 3:6])
+    uv = np.zeros((len(tv), 2))
+    uv[:, : min(kt, 2)] = tv[:, :2]
+    normals = np.ascontiguousarray(nv[:, :3])
+
+    # o / g / usemtl / mtllib: the general reader's state machine on the few other lines
+    obj_name, grp_name, mtl_name = "", "", ""
+    change_at, states, mtllibs = [-1], [("", "", "")], []
+    for i in np.flatnonzero(is_other).tolist():
+        tag, _, rest = lines[i].partition(" ")
+        if tag in ("v", "vt", "vn", "f"):
+            return None
+        if tag == "o":
+            obj_name, grp_name, mtl_name = rest.strip(), "", ""
+        elif tag == "g":
+            grp_name, mtl_name = rest.strip(), ""
+        elif tag == "usemtl":
+            mtl_name = rest.strip()
+        elif tag == "mtllib":
+            mtllibs.append(rest.strip())
+            continue
+        else:
+            continue
+        change_at.append(i)
+        states.append((obj_name, grp_name, mtl_name))
+
+    order: list[str] = []
+    tris: dict[str, np.ndarray] = {}
+    corners: dict[str, np.ndarray] = {}
+    part_mtl: dict[str, str] = {}
+    part_node: dict[str, str] = {}
+    if len(i_f):
+        got_f = _fast_faces(rows[i_f].tolist())
+        if got_f is None:
+            return None
+        refs, arity, form = got_f
+        n_before = np.repeat(np.searchsorted(iv, i_f), arity)  # positions defined before each corner
+        v_idx = _resolve_refs(refs[:, 0], n_before)
+        if np.any(v_idx < 0):
+            return None  # the general reader names the line
+        t_idx = np.full(len(refs), -1, np.int64)
+        n_idx = np.full(len(refs), -1, np.int64)
+        if form in (2, 4):
+            t_idx = _resolve_refs(refs[:, 1], np.repeat(np.searchsorted(it, i_f), arity))
+        if form in (3, 4):
+            n_idx = _resolve_refs(refs[:, 2], np.repeat(np.searchsorted(inn, i_f), arity))
+        # fan triangulation (c0, ci, ci+1) of every polygon, in line order
+        first = np.cumsum(arity) - arity
+        n_tri = arity - 2
+        line_of_tri = np.repeat(np.arange(len(arity)), n_tri)
+        step = np.arange(int(n_tri.sum())) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri) + 1
+        c_first = first[line_of_tri]
+        tri_c = np.column_stack([c_first, c_first + step, c_first + step + 1])
+        tri_v = v_idx[tri_c]
+        tri_w = np.stack([v_idx, t_idx, n_idx], axis=1)[tri_c]  # (T, 3 corners, 3 fields)
+        # part of each face line: the state in force at it
+        seg = np.searchsorted(np.asarray(change_at), i_f, side="right") - 1
+        used, first_line = np.unique(seg, return_index=True)
+        name_of_state = {}
+        for s in used[np.argsort(first_line, kind="stable")].tolist():
+            o_nm, g_nm, m_nm = states[s]
+            name = m_nm or g_nm or o_nm or "mesh"
+            name_of_state[s] = name
+            if name not in part_node:
+                order.append(name)
+                if m_nm:
+                    part_mtl[name] = m_nm
+                part_node[name] = g_nm or o_nm or name
+        part_of_state = np.full(len(states), -1, np.int64)
+        for s, name in name_of_state.items():
+            part_of_state[s] = order.index(name)
+        part_of_tri = part_of_state[seg][line_of_tri]
+        for p, name in enumerate(order):
+            sel = part_of_tri == p
+            tris[name] = np.ascontiguousarray(tri_v[sel])
+            corners[name] = tri_w[sel].reshape(-1, 3)
+    return _ObjScan(
+        V=V,
+        colours=colours,
+        uv=uv,
+        normals=normals,
+        order=order,
+        tris=tris,
+        corners=corners,
+        part_mtl=part_mtl,
+        part_node=part_node,
+        mtllibs=mtllibs,
+    )
+
+
+def _parse_obj(text: str, where: str, base: Path | None = None, *, fast: bool = True) -> Mesh:
+    """Parse OBJ text. Positions are the ``v`` lines in order; ``vt``/``vn``/``usemtl``/``mtllib``
+    (MTL files looked up in ``base``) and ``v x y z r g b`` colours go into :class:`MeshAssets`.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    where : str
+        Source for messages.
+    base : Path or None
+        Folder of the OBJ (MTL and texture files are looked up there).
+    fast : bool, default True
+        Try the vectorised reader first (same result); False reads line by line.
+
+    Returns
+    -------
+    Mesh
+    """
+    lines = list(map(str.strip, text.splitlines()))
+    scan = _scan_obj_fast(lines) if fast else None
+    if scan is None:
+        scan = _scan_obj_general(lines, where)
+    plist = [(nm, scan.tris[nm]) for nm in scan.order]
+    return Mesh(V=scan.V, parts=plist, source=where, assets=_obj_assets(scan, base, where))
 
 
 def _gltf_buffers(gltf, path: Path) -> list[bytes]:
