@@ -33,7 +33,7 @@ def assert_identical(a, b, where="mesh") -> None:
             assert_identical(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
     elif isinstance(a, (list, tuple)):
         assert type(a) is type(b) and len(a) == len(b), (where, a, b)
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             assert_identical(x, y, f"{where}[{i}]")
     else:
         assert type(a) is type(b) and a == b, (where, a, b)
@@ -114,7 +114,8 @@ def test_mixed_polygons_relative_indices_and_groups(tmp_path):
     ],
 )
 def test_each_corner_form(faces):
-    head = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 2 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nvn 0 1 0\n"
+    head = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 2 0\n"
+    head += "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nvn 0 1 0\n"
     m = both(head + faces, fast_expected=True)
     np.testing.assert_array_equal(m.parts[0][1][:3], [[0, 1, 2], [0, 2, 3], [0, 3, 4]])
 
