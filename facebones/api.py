@@ -110,6 +110,9 @@ class Rig(_pl.Rig):
 
     Attributes
     ----------
+    arkit : facebones.arkit.ArkitPoses or None
+        The 52 ARKit shapes as bone poses (``rig(..., arkit=True)``): written to the GLB's extras
+        (``facebones.arkit``, what ``facebones retarget`` replays) and baked as morph targets.
     clips : tuple of facebones.export.Clip
         The animation clips (:func:`facebones.expressions.build_clips`): six emotions, ``blink``,
         ``jaw_open``, ``showcase``, one per action unit, then the custom ones. Empty when
@@ -127,6 +130,18 @@ class Rig(_pl.Rig):
     source: str = "mesh"
     settings: dict = field(default_factory=dict)
     mesh: Mesh | None = field(default=None, repr=False)
+    arkit: Any = None
+
+    def arkit_morphs(self) -> list:
+        """The 52 ARKit poses baked as morph targets ``[(name, D (n, 3))]`` (empty without ``arkit``)."""
+        if self.arkit is None:
+            return []
+        cached = self.__dict__.get("_arkit_morphs")
+        if cached is None:
+            from .arkit import arkit_morphs
+
+            cached = self.__dict__["_arkit_morphs"] = arkit_morphs(self, self.arkit)
+        return cached
 
     def report(self) -> dict[str, Any]:
         """The rig report (what ``facebones rig --report`` writes): strictly valid JSON.
@@ -162,6 +177,7 @@ class Rig(_pl.Rig):
                 "bones": rep["bones"]["total"],
                 "frame": rep["frame"],
                 "landmarks": {k: rep["landmarks"][k] for k in ("points", "sources")},
+                **({"arkit": self.arkit.to_json(self.joint_names)} if self.arkit is not None else {}),
                 "settings": {
                     "facial_bones": rep["bones"]["facial"],
                     "seed": st.get("seed", DEFAULT_SEED),
@@ -188,6 +204,7 @@ class Rig(_pl.Rig):
             self.clips,
             extras=self.glb_extras(),
             **({"assets": assets} if assets is not None else {}),
+            **({"morphs": self.arkit_morphs()} if self.arkit is not None else {}),
         )
 
     def save(self, path: PathLike) -> Path:
@@ -216,7 +233,7 @@ class Rig(_pl.Rig):
         if kind == "usd":
             from .usd import write_usd
 
-            write_usd(self, out, list(self.clips))
+            write_usd(self, out, list(self.clips), morphs=self.arkit_morphs() or None)
             return out
         from .io import write_bytes
 
@@ -346,7 +363,7 @@ def _is_int(x) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
-def _check_params(bones, density, seed, runs, up, forward, progress, clips) -> None:
+def _check_params(bones, density, seed, runs, up, forward, progress, clips, arkit=False) -> None:
     """Every argument's value, checked before any work; :class:`ParameterError` names it."""
     from .face.frame import parse_axis
 
@@ -371,6 +388,8 @@ def _check_params(bones, density, seed, runs, up, forward, progress, clips) -> N
         raise ParameterError("progress", f"must be a callable(stage name), True or None, got {progress!r}")
     if not isinstance(clips, (bool, np.bool_)):
         raise ParameterError("clips", f"must be True or False, got {clips!r}")
+    if not isinstance(arkit, (bool, np.bool_)):
+        raise ParameterError("arkit", f"must be True or False, got {arkit!r}")
 
 
 def _as_mesh(mesh_or_path: MeshLike) -> tuple[Mesh, float | None]:
@@ -488,6 +507,7 @@ def rig(
     runs: int = KMEANS_RUNS,
     progress: Callable[[str], None] | bool | None = None,
     clips: bool = True,
+    arkit: bool = False,
 ) -> Rig:
     """Rig a head: skeleton, skin weights and expression clips (what ``facebones rig`` does).
 
@@ -520,6 +540,9 @@ def rig(
         ``progress(stage_name)`` is called as each stage starts; True shows a tqdm bar on stderr.
     clips : bool
         Build the animation clips (False: skeleton and skin only).
+    arkit : bool
+        Also pose the 52 ARKit shapes (:func:`facebones.arkit.arkit_poses`): saved as morph targets
+        named after them and as bone poses in the extras, which ``facebones retarget`` replays.
 
     Returns
     -------
@@ -552,7 +575,7 @@ def rig(
     >>> "jaw_open" in [c.name for c in r.clips]
     True
     """
-    _check_params(bones, density, seed, runs, up, forward, progress, clips)
+    _check_params(bones, density, seed, runs, up, forward, progress, clips, arkit)
     lm_data = landmarks
     if isinstance(landmarks, (str, os.PathLike)):
         lm_data = read_json(landmarks, "landmarks")
@@ -597,6 +620,16 @@ def rig(
                 raise
             log.warning("warning: %s: %s", where, exc)
         timings["clips"] = time.perf_counter() - t
+    poses = None
+    if arkit:
+        from .arkit import arkit_poses
+
+        t = time.perf_counter()
+        try:
+            poses = arkit_poses(r)
+        except FacebonesError as exc:
+            raise FacebonesError(f"{where}: {exc}") from None
+        timings["arkit"] = time.perf_counter() - t
     if lm_data:
         _warn_far_landmarks(r, _pl.check_landmarks(lm_data, r.V, where), where)
     settings = strict_json(
@@ -610,7 +643,7 @@ def rig(
     )
     base = {f.name: getattr(r, f.name) for f in fields(_pl.Rig)}
     base["timings"] = timings
-    return Rig(**base, clips=built, source=where, settings=settings, mesh=mesh)
+    return Rig(**base, clips=built, source=where, settings=settings, mesh=mesh, arkit=poses)
 
 
 def read_rig(path: PathLike) -> RigFile:

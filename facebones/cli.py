@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, DEPTH_GROUPS, KMEANS_RUNS
+from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DEFAULT_SMOOTH, DENSITIES, DEPTH_GROUPS, KMEANS_RUNS
 from .errors import FacebonesError
 
 log = logging.getLogger("facebones")
@@ -53,6 +53,12 @@ def _add_rig_options(p: argparse.ArgumentParser) -> None:
         help='extra clips: {"clips": {"name": {"aus": {"12": 1.0}, "arkit": {"mouthSmile_L": 0.5}}}}',
     )
     p.add_argument("--no-clips", action="store_true", help="skeleton and skin only, no animation clips")
+    p.add_argument(
+        "--arkit",
+        action="store_true",
+        help="also pose ARKit's 52 face shapes: baked as morph targets named after them, and kept as "
+        "bone poses for facebones retarget",
+    )
     p.add_argument(
         "--landmarks",
         default=None,
@@ -113,6 +119,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--bones", metavar="OUT.png", help="depth groups coloured and bones drawn, front and side"
     )
     rp.add_argument("--compare", action="store_true", help="with --bones: sparse and dense side by side")
+    rt = sub.add_parser("retarget", help="replay a face capture (ARKit weights) on a rig as a bone clip")
+    rt.add_argument("rig", help="a GLB written by facebones rig --arkit")
+    rt.add_argument(
+        "capture", help="Live Link Face CSV, JSON frames ({time, weights}) or a GLB with ARKit morph weights"
+    )
+    rt.add_argument("-o", "--output", required=True, help="output .glb: the rig with the new clip")
+    rt.add_argument("--clip", default=None, help="clip name (default: the capture file's stem)")
+    rt.add_argument("--fps", type=float, default=None, help="resample the capture to this rate")
+    rt.add_argument(
+        "--smooth",
+        type=float,
+        default=DEFAULT_SMOOTH,
+        metavar="S",
+        help=f"Gaussian smoothing of the weights, seconds (default {DEFAULT_SMOOTH:g}: none)",
+    )
+    rt.add_argument("--no-head", action="store_true", help="ignore the capture's head rotation")
+    rt.add_argument("--report", default=None, metavar="OUT.json", help="write what was replayed as JSON")
+    rt.add_argument("--quiet", action="store_true", help="no summary")
     v = sub.add_parser("view", help="show a rig in a local three.js page (loopback only, offline)")
     from .view import add_view_arguments
 
@@ -182,6 +206,7 @@ def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
         runs=args.runs,
         progress=not args.quiet and sys.stderr.isatty(),  # a bar on a terminal, never in a log
         clips=not args.no_clips,
+        arkit=args.arkit,
     )
     t = time.perf_counter()
     r.save(out_path)
@@ -330,6 +355,31 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _cmd_retarget(args) -> int:
+    from .io import write_text
+    from .retarget import retarget
+
+    res = retarget(
+        args.rig,
+        args.capture,
+        args.output,
+        clip=args.clip,
+        fps=args.fps,
+        smooth=args.smooth,
+        head=not args.no_head,
+    )
+    if args.report:
+        write_text(args.report, json.dumps(res.report, indent=2, allow_nan=False))
+    if not args.quiet:
+        rep = res.report
+        print(
+            f"{args.output}: clip {rep['clip']!r}, {rep['frames']} frames, {rep['duration_s']:.2f} s, "
+            f"{len(rep['shapes'])} ARKit shapes" + (", head rotation" if rep["head"] else ""),
+            file=sys.stderr,
+        )
+    return 0
+
+
 def _glue_axis_values(argv: list) -> list:
     """``--up -z`` → ``--up=-z``: argparse would read a leading minus as an option."""
     out, i = [], 0
@@ -370,6 +420,8 @@ def main(argv=None) -> int:
             return main_view(args)
         if args.command == "render":
             return _cmd_render(args)
+        if args.command == "retarget":
+            return _cmd_retarget(args)
     except FacebonesError as exc:
         param = getattr(exc, "param", None)  # facebones.api.ParameterError: name the option
         msg = f"{OPTION_OF.get(param, param)} {exc.detail}" if param else str(exc)

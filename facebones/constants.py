@@ -21,3 +21,4 @@ MAX_INFLUENCES = 4  # engines take 4 influences
 WEIGHT_CLIP = 1e-6  # weights below this are dropped before renormalising
 SIDE_TOL = 0.02  # |x| / head width below which a joint is on the mid-plane (_M)
 WELD_TOL = 1e-6  # relative to the head size: positions closer than this are one surface point
+DEFAULT_SMOOTH = 0.0  # retarget: seconds of Gaussian smoothing of the capture weights (0: as recorded)

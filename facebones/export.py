@@ -952,3 +952,110 @@ def _to_glb(gltf: gl.GLTF2, data: bytes, extras: dict, mesh_extras: dict | None 
             data,
         ]
     )
+
+
+def split_glb(data: bytes) -> tuple[dict, bytes]:
+    """A GLB container's JSON document and BIN chunk (``b""`` when it has none).
+
+    Raises
+    ------
+    FacebonesError
+        When ``data`` is not a GLB 2.0 container.
+    """
+    if len(data) < 20 or data[:4] != b"glTF" or struct.unpack_from("<I", data, 4)[0] != 2:
+        raise FacebonesError("not a GLB 2.0 file (no glTF header)")
+    n_js, kind = struct.unpack_from("<I4s", data, 12)
+    if kind != b"JSON":
+        raise FacebonesError("not a GLB 2.0 file (the first chunk is not JSON)")
+    doc = json.loads(data[20 : 20 + n_js])
+    rest = 20 + n_js
+    blob = b""
+    if rest + 8 <= len(data):
+        n_bin, kind = struct.unpack_from("<I4s", data, rest)
+        if kind == b"BIN\0":
+            blob = data[rest + 8 : rest + 8 + n_bin]
+    return doc, blob
+
+
+def append_clips(data: bytes, clips: Sequence[Clip], *, replace: bool = False) -> bytes:
+    """The GLB ``data`` with more animation clips; everything else is kept as it was.
+
+    Parameters
+    ----------
+    data : bytes
+        A skinned GLB (one skin; a clip's joint ``i`` is the skin's ``i``-th joint).
+    clips : sequence of Clip
+        New clips (unique names).
+    replace : bool
+        An existing animation with a clip's name is replaced; False makes it an error.
+
+    Returns
+    -------
+    bytes
+        The new GLB: the JSON gains buffer views, accessors and animations, the BIN chunk grows.
+
+    Raises
+    ------
+    FacebonesError
+        No skin, a clip name already taken (without ``replace``), or a bad clip.
+    """
+    doc, blob = split_glb(data)
+    skins = doc.get("skins") or []
+    if not skins:
+        raise FacebonesError("the GLB has no skin: give a rig written by facebones rig")
+    nodes = np.asarray(skins[0]["joints"], dtype=np.int64)
+    anims = doc.setdefault("animations", [])
+    for c in clips:
+        taken = [i for i, a in enumerate(anims) if a.get("name") == c.name]
+        if taken and not replace:
+            raise FacebonesError(f"the rig already has a clip named {c.name!r}; choose another name")
+        for i in reversed(taken):
+            del anims[i]
+    # the new accessors are built on a scratch document, then renumbered onto this one
+    scratch = gl.GLTF2()
+    new = _Blob(scratch)
+    new.offset = len(blob) + (-len(blob) % 4)
+    for c in clips:
+        _add_clip(scratch, new, replace_nodes(c, nodes), len(doc.get("nodes") or []))
+    sdoc = json.loads(scratch.gltf_to_json(separators=(",", ":"), indent=None))
+    n_views, n_acc = len(doc.get("bufferViews") or []), len(doc.get("accessors") or [])
+    for v in sdoc.get("bufferViews", []):
+        v["buffer"] = 0
+    for a in sdoc.get("accessors", []):
+        a["bufferView"] += n_views
+    for an in sdoc.get("animations", []):
+        for s in an["samplers"]:
+            s["input"] += n_acc
+            s["output"] += n_acc
+    doc.setdefault("bufferViews", []).extend(sdoc.get("bufferViews", []))
+    doc.setdefault("accessors", []).extend(sdoc.get("accessors", []))
+    anims.extend(sdoc.get("animations", []))
+    body = blob + b"\0" * (-len(blob) % 4) + new.data()
+    if doc.get("buffers"):
+        doc["buffers"][0]["byteLength"] = len(body)
+    else:
+        doc["buffers"] = [{"byteLength": len(body)}]
+    js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    js += b" " * (-len(js) % 4)
+    total = 12 + 8 + len(js) + 8 + len(body)
+    return b"".join(
+        [
+            struct.pack("<4sII", b"glTF", 2, total),
+            struct.pack("<I4s", len(js), b"JSON"),
+            js,
+            struct.pack("<I4s", len(body), b"BIN\0"),
+            body,
+        ]
+    )
+
+
+def replace_nodes(clip: Clip, nodes: np.ndarray) -> Clip:
+    """The clip with its joint indices turned into node indices (``nodes[joint]``)."""
+    return Clip(
+        name=clip.name,
+        times=clip.times,
+        joints=np.asarray(nodes)[np.asarray(clip.joints)],
+        rotations=clip.rotations,
+        translations=clip.translations,
+        scales=clip.scales,
+    )
