@@ -1,5 +1,10 @@
 """``facebones view RIG.glb``: a local three.js page that plays the rig's clips and poses.
 
+The page lists the clips (play once / loop), blends emotion, action-unit and other single-apex clips
+rest → apex with sliders, and, when the rig's mesh has morph targets (``mesh.extras.targetNames``,
+e.g. the 52 ARKit shapes), shows one slider per target name that sets that target's
+``morphTargetInfluences`` (0 → 1) on every primitive; "reset pose" returns clips and shapes to rest.
+
 :func:`serve` starts a :class:`http.server.ThreadingHTTPServer` on the loopback interface in a
 daemon thread and returns it with the page's URL. It serves
 

@@ -360,3 +360,138 @@ def test_texture_pixels_show_in_the_page(colour_check):
     r, gg, b = plain["mean"]
     assert plain["red"] < 0.05 and plain["green"] == 0, plain
     assert r >= gg >= b and r < 2 * b, plain
+
+
+# ----------------------------------------------------------------------------- morph targets in the page
+
+# Opens the URL, waits for the viewer and reports: the slider labels of the Shapes section, the names
+# in each mesh's morphTargetDictionary, and the share of canvas pixels (by > 16/255 in a channel) that
+# change when each morph slider is dragged to 1 (through the <input> element and its input event),
+# that stay changed after it goes back to 0 (must be none), and what a clip still does with a shape on.
+MORPH_CHECK = """
+import { createRequire } from 'node:module';
+const require = createRequire(process.env.FB_TOOLS + '/');
+const { chromium } = require('playwright-core');
+const FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
+               '--use-angle=swiftshader', '--no-first-run', '--disable-background-networking'];
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: FLAGS });
+let out;
+try {
+  const page = await browser.newPage({ viewport: { width: 760, height: 480 }, deviceScaleFactor: 1 });
+  const errors = [];
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  await page.goto(process.argv[2], { waitUntil: 'load', timeout: 60000 });
+  const done = () => { const v = window.facebonesViewer; return v && (v.ready || v.failed); };
+  await page.waitForFunction(done, null, { timeout: 60000, polling: 100 });
+  const res = await page.evaluate(() => {
+    const v = window.facebonesViewer;
+    const diff = (a, b) => {
+      let n = 0;
+      for (let i = 0; i < a.data.length; i += 4) {
+        if (Math.max(Math.abs(a.data[i] - b.data[i]), Math.abs(a.data[i + 1] - b.data[i + 1]),
+                     Math.abs(a.data[i + 2] - b.data[i + 2])) > 16) n++;
+      }
+      return n / (a.width * a.height);
+    };
+    const drag = (input, value) => { input.value = String(value); input.dispatchEvent(new Event('input')); };
+    v.resetPose();
+    const rest = v.capture();
+    const section = document.getElementById('morphs-section');
+    const rows = [...document.querySelectorAll('#morphs label')];
+    const labels = rows.map((r) => r.querySelector('span').textContent);
+    const moved = {}, back = {}, weights = {};
+    for (const row of rows) {
+      const name = row.querySelector('span').textContent;
+      const input = row.querySelector('input[type=range]');
+      drag(input, 1);
+      weights[name] = v.morphWeights[name];
+      moved[name] = diff(rest, v.capture());
+      drag(input, 0);
+      back[name] = diff(rest, v.capture());
+    }
+    v.setMorph('jawOpen', 1);
+    const jaw = v.capture();
+    v.setPose('happiness', 1);
+    const both = v.capture();
+    v.play('happiness', false);
+    const playing = v.playing;
+    v.stop();
+    document.getElementById('reset').click();
+    const reset = v.capture();
+    return { ready: v.ready, errors: v.errors, clips: v.clips, sliders: v.sliders, morphs: v.morphs,
+             dictionaries: v.morphDictionaries(), labels, sectionHidden: section.hidden, moved, back, weights,
+             poseOnShape: diff(jaw, both), playing, afterReset: diff(rest, reset),
+             weightsAfterReset: { ...v.morphWeights },
+             status: document.getElementById('status').textContent };
+  });
+  out = { consoleErrors: errors, ...res };
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + '\\n');
+"""
+
+# Share of canvas pixels a synthetic shape at weight 1 must change (the jaw drop moves most of
+# Suzanne's head by up to 8 % of her size; the brow and cheek shapes a fifth of it by up to 3-4 %).
+# Measured: jawOpen 0.118, browInnerUp 0.011, cheekPuff 0.0088; the same pose rendered twice: 0.
+MORPH_MIN = 0.002
+
+
+@pytest.fixture(scope="module")
+def morph_check(tmp_path_factory):
+    """Suzanne rigged with clips and four synthetic ARKit-named morph targets on two primitives."""
+    require(Path(CHROMIUM).exists(), f"{CHROMIUM} missing: run scripts/setup_browser.sh (as root)")
+    require(
+        shutil.which("node") is not None and (REPO / "tools" / "node_modules" / "playwright-core").is_dir(),
+        "node or tools/node_modules/playwright-core missing: run scripts/setup.sh",
+    )
+    from test_morphs import morph_rig_glb
+
+    tmp = tmp_path_factory.mktemp("viewer_morphs")
+    glb, morphs = morph_rig_glb(tmp / "suz_morphs.glb")
+    script = tmp / "morph_check.mjs"
+    script.write_text(MORPH_CHECK)
+    server, url = view.serve(glb, open_browser=False)
+    try:
+        run = subprocess.run(
+            ["node", str(script), url],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            env={**os.environ, "CHROMIUM": CHROMIUM, "FB_TOOLS": str(REPO / "tools")},
+        )
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads(run.stdout.strip().splitlines()[-1]), read_glb(glb.read_bytes()), morphs
+
+
+def test_one_slider_per_morph_target(morph_check):
+    res, g, morphs = morph_check
+    names = [n for n, _ in morphs]
+    assert res["ready"] and res["consoleErrors"] == [] and res["errors"] == [], res
+    assert [n for n, _ in g["morphs"]] == names
+    assert res["dictionaries"] == [names, names]  # three.js read targetNames on both primitives
+    assert res["morphs"] == names and res["labels"] == names and res["sectionHidden"] is False
+    assert "4 shapes" in res["status"]
+
+
+def test_morph_sliders_change_the_pixels(morph_check):
+    res, _, _ = morph_check
+    for name in ("jawOpen", "browInnerUp", "cheekPuff"):  # dense and sparse accessors
+        assert res["weights"][name] == 1, name
+        assert res["moved"][name] > MORPH_MIN, (name, res["moved"])
+    assert res["moved"]["jawOpen"] > res["moved"]["browInnerUp"]  # the big shape moves more
+    assert res["moved"]["tongueOut"] == 0  # an empty target changes nothing
+    assert all(v == 0 for v in res["back"].values()), res["back"]  # back to 0: exactly the rest pose
+
+
+def test_clip_controls_still_work_with_morphs(morph_check):
+    res, g, _ = morph_check
+    assert res["clips"] == list(g["clips"]) and "happiness" in res["clips"]
+    assert res["sliders"][:6] == ["happiness", "anger", "sadness", "fear", "disgust", "surprise"]
+    assert res["poseOnShape"] > MORPH_MIN  # a pose still moves the face with a shape applied
+    assert res["playing"] == "happiness"
+    assert res["afterReset"] == 0 and set(res["weightsAfterReset"].values()) == {0}  # reset clears shapes too

@@ -1,7 +1,10 @@
-// facebones viewer: loads /rig.glb, plays its clips, blends poses rest → apex with sliders.
+// facebones viewer: loads /rig.glb, plays its clips, blends poses rest → apex with sliders, and sets
+// the mesh's morph targets (one slider per target name, e.g. the 52 ARKit shapes).
 //
 // Test hook: window.facebonesViewer = {ready, failed, clips, errors, play(name, loop), stop(), playing,
-// playTime(), setPose(name, w), resetPose(), poses, sliders, apex, showBones(on), renderNow(),
+// playTime(), setPose(name, w), resetPose(), poses, sliders, apex, morphs (target names),
+// setMorph(name, w), morphWeights, morphDictionaries() -> the names in each mesh's
+// morphTargetDictionary (in target order), showBones(on), renderNow(),
 // capture() -> {width, height, data}, regions() -> {mouth, top} rectangles in canvas pixels}.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
@@ -20,6 +23,8 @@ const api = {
   poses: {},
   playing: null,
   errors: [],
+  morphs: [],
+  morphWeights: {},
 };
 window.facebonesViewer = api;
 
@@ -64,6 +69,8 @@ let helper = null;
 let jawPoints = [];
 let mouthPoints = []; // the rig's named mouth landmarks (scene extras), world = mesh coordinates
 const entries = new Map(); // clip name -> {clip, action, pose, apex, peaks, slider, out, buttons}
+const morphs = new Map(); // morph target name -> {targets: [[mesh, index], ...], slider, out}
+let morphMeshes = []; // the meshes that have morph targets (one per glTF primitive)
 
 // Renders on demand: while a clip plays, after a change (pose, orbit, resize), never otherwise,
 // so an idle page costs no CPU (software WebGL is slow).
@@ -216,9 +223,30 @@ function setPose(name, w, render = true) {
   return weight;
 }
 
+function morph(name) {
+  const m = morphs.get(name);
+  if (!m) throw new Error(`no morph target named ${JSON.stringify(name)}; targets: ${api.morphs.join(', ')}`);
+  return m;
+}
+
+function setMorph(name, w, render = true) {
+  // Sets the target's influence on every mesh (primitive) that has it; weights are clamped to [0, 1].
+  const m = morph(name);
+  const weight = Math.min(1, Math.max(0, Number(w) || 0));
+  for (const [mesh, index] of m.targets) mesh.morphTargetInfluences[index] = weight;
+  api.morphWeights[name] = weight;
+  if (m.slider) {
+    m.slider.value = String(weight);
+    m.out.value = weight.toFixed(2);
+  }
+  if (render) renderNow();
+  return weight;
+}
+
 function resetPose() {
   stop();
   for (const name of entries.keys()) setPose(name, 0, false);
+  for (const name of morphs.keys()) setMorph(name, 0, false);
   renderNow();
 }
 
@@ -314,6 +342,52 @@ function buildClips(animations) {
   $('emotions-section').hidden = emotions.length === 0;
   $('aus-section').hidden = aus.length === 0;
   $('others-section').hidden = others.length === 0;
+}
+
+function morphRow(parent, name) {
+  const m = morphs.get(name);
+  const label = document.createElement('label');
+  const span = document.createElement('span');
+  span.textContent = name;
+  span.title = `morph target ${name}`;
+  const input = document.createElement('input');
+  Object.assign(input, { type: 'range', min: '0', max: '1', step: '0.01', value: '0' });
+  input.dataset.morph = name;
+  input.setAttribute('aria-label', `${name} weight`);
+  const out = document.createElement('output');
+  out.value = '0.00';
+  input.addEventListener('input', () => setMorph(name, parseFloat(input.value)));
+  label.append(span, input, out);
+  parent.appendChild(label);
+  m.slider = input;
+  m.out = out;
+}
+
+function buildMorphs(meshes) {
+  // One slider per target name (mesh.extras.targetNames, read by GLTFLoader into
+  // morphTargetDictionary), in target order; a name drives that target on every primitive.
+  morphMeshes = meshes.filter((o) => o.morphTargetDictionary && o.morphTargetInfluences);
+  for (const mesh of morphMeshes) {
+    const names = Object.entries(mesh.morphTargetDictionary).sort((a, b) => a[1] - b[1]);
+    for (const [name, index] of names) {
+      if (!morphs.has(name)) morphs.set(name, { targets: [], slider: null, out: null });
+      morphs.get(name).targets.push([mesh, index]);
+    }
+  }
+  for (const name of morphs.keys()) {
+    api.morphs.push(name);
+    api.morphWeights[name] = 0;
+    morphRow($('morphs'), name);
+  }
+  $('morphs-section').hidden = morphs.size === 0;
+}
+
+function morphDictionaries() {
+  return morphMeshes.map((o) =>
+    Object.entries(o.morphTargetDictionary)
+      .sort((a, b) => a[1] - b[1])
+      .map(([name]) => name),
+  );
 }
 
 // ------------------------------------------------------------------ framing
@@ -463,6 +537,8 @@ Object.assign(api, {
   play,
   stop,
   setPose,
+  setMorph,
+  morphDictionaries,
   resetPose,
   playTime,
   renderNow,
@@ -489,8 +565,10 @@ new GLTFLoader().load(
       scene.add(root);
       let bones = [];
       let vertices = 0;
+      const meshes = [];
       root.traverse((o) => {
         if (o.isMesh) {
+          meshes.push(o);
           o.frustumCulled = false; // skinned: the bind-pose bounds are not the posed ones
           for (const m of [].concat(o.material)) m.side = THREE.DoubleSide; // open shells (eye holes, necks)
           if (o.isSkinnedMesh && !bones.length) {
@@ -516,9 +594,11 @@ new GLTFLoader().load(
         .map((p) => new THREE.Vector3().fromArray(p.map(Number)));
       frameView();
       buildClips(gltf.animations || []);
+      buildMorphs(meshes);
       const info = (gltf.scene.userData && gltf.scene.userData.facebones) || {};
       $('status').textContent =
         `${vertices} vertices, ${bones.length} bones, ${api.clips.length} clips` +
+        (morphs.size ? `, ${morphs.size} shapes` : '') +
         (info.version ? ` (facebones ${info.version})` : '');
       renderNow();
       api.ready = true;
