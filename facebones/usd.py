@@ -245,7 +245,7 @@ def _surface(assets, parts: list, n: int) -> dict | None:
     kept = _check_assets(assets, parts, n)
     if kept is None or (
         assets.uv0 is None and assets.uv1 is None and all(m is None for m in assets.materials)
-    ):  # nothing USD would show (normals or colours alone stay out: the file stays as before)
+    ):  # no UVs and no materials: nothing to bind (colours stay out; normals are written by _normals)
         return None
     names = [str(p) for p, F in parts if np.asarray(F).size]
     return {"assets": assets, "kept": kept, "names": names}

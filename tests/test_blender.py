@@ -620,3 +620,75 @@ def test_addon_installs_and_rigs_in_place(rigs, tmp_path):
         "tri"
     ]  # the object, not a temp path
     assert d["tri_groups"] == 0 and d["objects_after_failures"] == 3  # nothing added on failure
+
+
+CHECK_MORPHS = textwrap.dedent(
+    """
+    glb = sys.argv[1]
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=glb, disable_bone_shape=True)
+    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+    arm = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+    obj = meshes[0]
+    ad = arm.animation_data or arm.animation_data_create()
+    for t in ad.nla_tracks:
+        t.mute = True
+    ad.action = None
+    reset_pose(arm)
+    keys = obj.data.shape_keys
+    blocks = list(keys.key_blocks) if keys else []
+
+    def co(block):
+        P = np.empty(len(block.data) * 3)
+        block.data.foreach_get("co", P)
+        return P.reshape(-1, 3)
+
+    basis = co(blocks[0]) if blocks else None
+    out = {
+        "meshes": len(meshes),
+        "names": [b.name for b in blocks],
+        "values": [b.value for b in blocks[1:]],
+        "relative_to": [b.relative_key.name for b in blocks[1:]],
+        "rest": rest_world(obj).tolist(),
+        "offsets": {b.name: (co(b) - basis).tolist() for b in blocks[1:]},
+    }
+    # the shape key deforms the mesh Blender shows (armature at rest): rest + offset
+    bpy.context.scene.frame_set(0)
+    before = evaluated_world(obj)
+    blocks[1].value = 1.0
+    out["evaluated_first"] = (evaluated_world(obj) - before).tolist()
+    emit(out)
+    """
+)
+
+
+@needs_blender
+def test_morph_targets_import_as_shape_keys(tmp_path):
+    """A GLB with morph targets on two primitives: one Blender mesh whose shape keys are Basis plus the
+    target names (mesh.extras.targetNames), at value 0, holding the displacements; setting the first
+    key to 1 moves the evaluated mesh by exactly its displacement."""
+    from test_morphs import morph_rig_glb
+
+    glb, morphs = morph_rig_glb(tmp_path / "morphs.glb")
+    g = read_glb(glb.read_bytes())
+    (d,) = run_blender(CHECK_MORPHS, str(glb))
+    names = [n for n, _ in morphs]
+    assert d["meshes"] == 1
+    assert d["names"] == ["Basis", *names]
+    assert d["values"] == [0.0] * len(names) and set(d["relative_to"]) == {"Basis"}
+    to_blender = lambda P: np.asarray(P, dtype=np.float64)[:, [0, 2, 1]] * [1, -1, 1]  # noqa: E731 (x, -z, y)
+    rest = np.asarray(d["rest"])
+    want_rest = to_blender(g["V"])
+    # Blender's vertices are the GLB's (possibly reordered or duplicated): match by rest position
+    nearest = np.argmin(((rest[:, None, :] - want_rest[None]) ** 2).sum(axis=2), axis=1)
+    size = float(np.ptp(want_rest, axis=0).max())
+    assert np.abs(rest - want_rest[nearest]).max() < 1e-6 * size
+    moved = 0
+    for (name, D), (_, D0) in zip(g["morphs"], morphs, strict=True):
+        got = np.asarray(d["offsets"][name])
+        np.testing.assert_allclose(got, to_blender(D)[nearest], atol=1e-6 * size, err_msg=name)
+        moved += np.abs(D0).max() > 0
+    assert moved == 3  # three of the four synthetic shapes move something; tongueOut is empty
+    np.testing.assert_allclose(
+        np.asarray(d["evaluated_first"]), to_blender(g["morphs"][0][1])[nearest], atol=1e-5 * size
+    )

@@ -329,7 +329,7 @@ def test_without_assets_nothing_changes(tmp_path, ict_textured_rig, glb_dict):
     a = write_usd(plain, tmp_path / "a.usda", list(r.clips))
     b = write_usd(r, tmp_path / "b.usda", list(r.clips), assets=dataclasses.replace(r.mesh.assets, uv0=None,
                   materials=(None,) * len(r.parts)))  # fmt: skip
-    assert a.read_bytes() == b.read_bytes()  # normals alone: nothing USD-side
+    assert a.read_bytes() == b.read_bytes()  # ICT's OBJ has no normals: nothing else USD would show
     text = a.read_text()
     assert "primvars:st" not in text and "Material" not in text
     write_usd(glb_dict, tmp_path / "g.usda")
