@@ -2,7 +2,7 @@
 
 :func:`read_glb` understands the layout written by :func:`facebones.export.build_glb`
 (one skinned mesh, one skin); it reads accessors generically (byte stride, normalised
-integers), so it also copes with files re-saved by other tools as long as they keep one
+integers, sparse storage), so it also copes with files re-saved by other tools as long as they keep one
 skin. :func:`pose_globals` and :func:`skin_vertices` are the forward kinematics and linear
 blend skinning used by tests and later stages. Quaternions are ``(x, y, z, w)`` as in glTF.
 """
@@ -437,14 +437,16 @@ def _morphs(gltf: gl.GLTF2, blob: bytes, targets: list, names, vmap: np.ndarray 
         or not all(isinstance(x, str) for x in names)
     ):
         names = [f"target{i}" for i in range(len(targets))]
+    mapped = vmap is not None and len(vmap) == n and n > 0
+    if mapped:
+        first = np.unique(vmap, return_index=True)[1]  # first written copy of each input vertex
     out = []
     for name, acc in zip(names, targets, strict=True):
         if acc is None:  # a target without POSITION (e.g. NORMAL only): no displacement
             D = np.zeros((n, 3), np.float32)
         else:
             D = _accessor(gltf, blob, acc).astype(np.float32)
-        if vmap is not None and len(vmap) == len(D) and len(D):
-            first = np.unique(vmap, return_index=True)[1]  # first written copy of each input vertex
+        if mapped and len(D) == n:
             full = np.zeros((int(vmap.max()) + 1, 3), np.float32)
             full[vmap[first]] = D[first]
             D = full
