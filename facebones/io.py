@@ -1077,6 +1077,42 @@ def _gltf_assets(path: Path, entries: list) -> MeshAssets | None:
     return assets if assets.has_surface else None
 
 
+def _world_matrices(graph) -> dict:
+    """Global transform of every geometry node of a trimesh scene graph, as the file gives it.
+
+    Parameters
+    ----------
+    graph : trimesh.scene.transforms.SceneGraph
+
+    Returns
+    -------
+    dict of node name to (4, 4) float64
+        The product of the node matrices (glTF: ``matrix`` or T * R * S) from the root down.
+
+    Notes
+    -----
+    ``graph[node]`` is not used because trimesh "repairs" a matrix within 1e-5 of a rigid one to that
+    rigid one, so a node scale of 1.0000001 (LeePerrySmith.glb) would be dropped.
+    """
+    parent = {}
+    for a, b, data in graph.to_edgelist():
+        parent[b] = (a, np.asarray(data.get("matrix", np.eye(4)), dtype=np.float64))
+    done = {graph.base_frame: np.eye(4)}
+
+    def world(node):
+        chain = []
+        while node not in done:
+            up, M = parent[node]
+            chain.append((node, M))
+            node = up
+        T = done[node]
+        for nd, M in reversed(chain):
+            T = done[nd] = T @ M
+        return T
+
+    return {n: world(n) for n in graph.nodes_geometry}
+
+
 def _load_trimesh(path: Path) -> Mesh:
     import trimesh
 
@@ -1091,8 +1127,10 @@ def _load_trimesh(path: Path) -> Mesh:
     colours = None  # per-vertex colours of a single mesh (PLY, OFF)
     entries = []  # (node, transform, untransformed vertices, faces) for glTF surface data
     if isinstance(loaded, trimesh.Scene):
+        world = _world_matrices(loaded.graph)
         for node in loaded.graph.nodes_geometry:
-            T, gname = loaded.graph[node]
+            _, gname = loaded.graph[node]
+            T = world[node]
             g = loaded.geometry[gname]
             if isinstance(g, trimesh.Trimesh):
                 v = trimesh.transform_points(np.asarray(g.vertices, np.float64), T)

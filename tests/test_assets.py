@@ -243,3 +243,160 @@ def test_obj_seams_normals_colours_and_missing_texture(tmp_path):
     np.testing.assert_array_equal(back["vertex_map"], a.vertex)
     with pytest.raises(FacebonesError, match="do not match"):
         build_glb(m.V, m.parts[::-1], ["root"], np.array([-1]), np.zeros((1, 3)), J, W, assets=a)
+
+
+# ----------------------------------------------------------------------------- glTF node transforms and names
+
+#: float64 arithmetic on float32 inputs: positions and normals agree to this (absolute, unit-sized values)
+TRANSFORM_ATOL = 1e-12
+
+
+def _trs(t, q_xyzw, s) -> np.ndarray:
+    """glTF node matrix T * R * S, written out independently of trimesh."""
+    x, y, z, w = q_xyzw
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    M = np.eye(4)
+    M[:3, :3] = R * np.asarray(s, np.float64)[None, :]
+    M[:3, 3] = t
+    return M
+
+
+def _transformed_glb(path) -> dict:
+    """A GLB whose head mesh sits under a parent node: Root (translate, scale 0.01) > HeadNode
+    (translate, rotate, scale 2, mesh "HeadMesh" with normals) > EyeNode (translate, mesh "EyeMesh")."""
+    import trimesh
+
+    head = trimesh.creation.icosphere(subdivisions=2)
+    eye = trimesh.creation.icosphere(subdivisions=1, radius=0.2)
+    V1 = np.asarray(head.vertices, np.float32)
+    N1 = (V1 / np.linalg.norm(V1, axis=1, keepdims=True)).astype(np.float32)
+    V2 = (np.asarray(eye.vertices) + [0.4, 0.3, 0.8]).astype(np.float32)
+    F1, F2 = np.asarray(head.faces, np.uint32), np.asarray(eye.faces, np.uint32)
+    blob, views, accs = bytearray(), [], []
+
+    def add(arr, target, kind):
+        off = len(blob)
+        blob.extend(arr.tobytes())
+        views.append(pygltflib.BufferView(buffer=0, byteOffset=off, byteLength=arr.nbytes, target=target))
+        flt = arr.dtype == np.float32
+        acc = pygltflib.Accessor(
+            bufferView=len(views) - 1,
+            componentType=pygltflib.FLOAT if flt else pygltflib.UNSIGNED_INT,
+            count=len(arr) if flt else arr.size,
+            type=kind,
+        )
+        if kind == pygltflib.VEC3 and arr is not N1:
+            acc.min, acc.max = arr.min(axis=0).tolist(), arr.max(axis=0).tolist()
+        accs.append(acc)
+        return len(accs) - 1
+
+    vec, arr_t, idx_t = pygltflib.VEC3, pygltflib.ARRAY_BUFFER, pygltflib.ELEMENT_ARRAY_BUFFER
+    p1, n1, i1 = add(V1, arr_t, vec), add(N1, arr_t, vec), add(F1.reshape(-1), idx_t, pygltflib.SCALAR)
+    p2, i2 = add(V2, arr_t, vec), add(F2.reshape(-1), idx_t, pygltflib.SCALAR)
+    q = np.array([0.2, 0.3, -0.1, 0.9])
+    q /= np.linalg.norm(q)
+    trs = {
+        "Root": ([0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0], [0.01, 0.01, 0.01]),
+        "HeadNode": ([0.5, 1.5, -2.0], q.tolist(), [2.0, 2.0, 2.0]),
+        "EyeNode": ([0.0, 0.1, 0.0], [0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 1.0]),
+    }
+    node = {k: dict(translation=t, rotation=r, scale=s) for k, (t, r, s) in trs.items()}
+    gltf = pygltflib.GLTF2(
+        asset=pygltflib.Asset(version="2.0"),
+        scene=0,
+        scenes=[pygltflib.Scene(nodes=[2])],
+        nodes=[
+            pygltflib.Node(name="HeadNode", mesh=0, children=[1], **node["HeadNode"]),
+            pygltflib.Node(name="EyeNode", mesh=1, **node["EyeNode"]),
+            pygltflib.Node(name="Root", children=[0], **node["Root"]),
+        ],
+        meshes=[
+            pygltflib.Mesh(
+                name="HeadMesh",
+                primitives=[
+                    pygltflib.Primitive(
+                        attributes=pygltflib.Attributes(POSITION=p1, NORMAL=n1), indices=i1, material=0
+                    )
+                ],
+            ),
+            pygltflib.Mesh(
+                name="EyeMesh",
+                primitives=[pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=p2), indices=i2)],
+            ),
+        ],
+        materials=[
+            pygltflib.Material(
+                name="Skin",
+                pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(baseColorFactor=[0.8, 0.6, 0.5, 1]),
+            )
+        ],
+        accessors=accs,
+        bufferViews=views,
+        buffers=[pygltflib.Buffer(byteLength=len(blob))],
+    )
+    gltf.set_binary_blob(bytes(blob))
+    gltf.save_binary(str(path))
+    M_head = _trs(*trs["Root"]) @ _trs(*trs["HeadNode"])
+    M_eye = M_head @ _trs(*trs["EyeNode"])
+    return {"V1": V1, "N1": N1, "V2": V2, "F1": F1, "F2": F2, "M_head": M_head, "M_eye": M_eye}
+
+
+def test_glb_node_transform_applied_and_node_names_kept(tmp_path):
+    src = _transformed_glb(tmp_path / "moved.glb")
+    m = load_mesh(tmp_path / "moved.glb")
+    Mh, Me = src["M_head"], src["M_eye"]
+    want = np.vstack(
+        [
+            src["V1"].astype(np.float64) @ Mh[:3, :3].T + Mh[:3, 3],
+            src["V2"].astype(np.float64) @ Me[:3, :3].T + Me[:3, 3],
+        ]
+    )
+    np.testing.assert_allclose(m.V, want, rtol=0, atol=TRANSFORM_ATOL)
+    assert [n for n, _ in m.parts] == ["HeadNode", "EyeNode"]
+    np.testing.assert_array_equal(m.parts[1][1], src["F2"].astype(np.int64) + len(src["V1"]))
+    a = m.assets
+    assert a.node_names == ("HeadNode", "EyeNode")
+    np.testing.assert_allclose(a.node_matrices[0], Mh, rtol=0, atol=TRANSFORM_ATOL)
+    np.testing.assert_allclose(a.node_matrices[1], Me, rtol=0, atol=TRANSFORM_ATOL)
+    # normals: inverse transpose of the node's linear part, unit length; the eye had none
+    N = src["N1"].astype(np.float64) @ np.linalg.inv(Mh[:3, :3])
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    np.testing.assert_allclose(a.normals[: len(N)], N, rtol=0, atol=TRANSFORM_ATOL)
+    assert not a.normals[len(N) :].any()
+    assert a.materials[0].name == "Skin" and a.materials[1] is None
+    # the rig's GLB: one primitive per part, named after it; the source transforms in the mesh extras
+    J, W = np.zeros((len(m.V), 1), np.int64), np.ones((len(m.V), 1))
+    data = build_glb(m.V, m.parts, ["root"], np.array([-1]), np.zeros((1, 3)), J, W, assets=a)
+    _assert_clean(data)
+    back = read_glb(data)
+    assert [n for n, _ in back["parts"]] == ["HeadNode", "EyeNode"]
+    np.testing.assert_allclose(back["V"], m.V.astype(np.float32), rtol=0, atol=0)
+    got = [
+        np.asarray(c, np.float64).reshape(4, 4).T for c in back["mesh_extras"]["facebones_source_transforms"]
+    ]
+    np.testing.assert_allclose(got[0], Mh, rtol=0, atol=TRANSFORM_ATOL)
+    np.testing.assert_allclose(got[1], Me, rtol=0, atol=TRANSFORM_ATOL)
+
+
+def test_lee_glb_node_scale_is_applied_exactly():
+    """LeePerrySmith.glb's mesh node has scale (1, 1.0000001192092896, 1.0000001192092896): within
+    trimesh's 1e-5 "rigid repair" of the identity, which must not swallow it."""
+    path = corpus_file("lee-perry-smith/LeePerrySmith.glb")
+    gltf = pygltflib.GLTF2.load(str(path))
+    node = next(n for n in gltf.nodes if n.mesh is not None)
+    scale = np.asarray(node.scale, np.float64)
+    assert node.name == "LeePerrySmith" and scale[1] != 1.0
+    from facebones.gltf_read import _accessor
+
+    prim = gltf.meshes[node.mesh].primitives[0]
+    P = _accessor(gltf, gltf.binary_blob(), prim.attributes.POSITION).astype(np.float64)
+    m = load_mesh(path)
+    np.testing.assert_array_equal(m.V, P * scale)
+    assert [n for n, _ in m.parts] == ["LeePerrySmith"] and m.assets.node_names == ("LeePerrySmith",)
+    np.testing.assert_array_equal(m.assets.node_matrices[0], np.diag([*scale, 1.0]))
