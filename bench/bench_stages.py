@@ -1,7 +1,9 @@
 """Time each stage and peak memory: ICT head (26.7k vertices) and ICT subdivided once (~106k).
 
-Run: .venv/bin/python bench/bench_stages.py  (writes bench/RESULTS_stages.md)
-Each case runs in its own process so that peak RSS belongs to that case alone.
+Run: .venv/bin/python bench/bench_stages.py [--runs N]  (writes bench/RESULTS_stages.md)
+Each case runs in its own process so that peak RSS belongs to that case alone; every figure is the
+best of N runs (default 3). The load average before and after is written next to the figures: the
+machine is shared, and a busy one makes every figure slower.
 """
 
 import json
@@ -60,10 +62,12 @@ def main():
         name, sub, bones = sys.argv[2], sys.argv[3] == "1", int(sys.argv[4])
         print(json.dumps(case(name, sub, bones)))
         return
+    runs = int(sys.argv[sys.argv.index("--runs") + 1]) if "--runs" in sys.argv else 3
+    load_before = os.getloadavg()
     rows = []
     for name, sub, bones in [("ICT", False, 20), ("ICT", False, 40), ("ICT subdivided", True, 20)]:
         best = None
-        for _ in range(3):  # best of 3 (a shared 2-core machine is noisy)
+        for _ in range(runs):  # best of N (a shared 2-core machine is noisy)
             out = subprocess.run(
                 [sys.executable, __file__, "--case", name, "1" if sub else "0", str(bones)],
                 capture_output=True,
@@ -75,13 +79,18 @@ def main():
                 best = row
         rows.append(best)
         print(json.dumps(best))
-    walls = []
+    walls, helps = [], []
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(sys.executable).with_name("facebones")
-        for _ in range(3):  # the whole process, as `time facebones rig` sees it (imports included)
+        for _ in range(runs):  # the whole process, as `time facebones rig` sees it (imports included)
             t = time.perf_counter()
             subprocess.run([str(exe), "rig", str(ICT), "-o", f"{tmp}/ict.glb", "--quiet"], check=True)
             walls.append(time.perf_counter() - t)
+        for _ in range(runs):
+            t = time.perf_counter()
+            subprocess.run([str(exe), "--help"], check=True, capture_output=True)
+            helps.append(time.perf_counter() - t)
+    load_after = os.getloadavg()
     cols = [
         "case",
         "vertices",
@@ -106,13 +115,17 @@ def main():
         )
     text = (
         "# Stage timings and peak memory\n\n"
-        f"`.venv/bin/python bench/bench_stages.py` on {os.cpu_count()} cores, best of 3 runs, each in "
+        f"`.venv/bin/python bench/bench_stages.py --runs {runs}` on {os.cpu_count()} cores, best of {runs} "
+        "runs, each in "
         "a fresh process (peak RSS = the whole process: Python, NumPy, SciPy included). end_to_end = "
         "load (OBJ parse; not for the subdivided mesh, which is made in memory) + rig + GLB export.\n\n"
         + "\n".join(lines)
         + "\n\nWhole process `facebones rig` on ICT (20 bones, clips, GLB written; imports and model "
-        f"loading included), best of 3: {min(walls):.2f} s wall."
-        " face_stage = frame + features (the face stage).\n"
+        f"loading included), best of {runs}: {min(walls):.2f} s wall (all runs: "
+        + ", ".join(f"{w:.2f}" for w in walls)
+        + f"); `facebones --help`: {min(helps):.2f} s. face_stage = frame + features (the face stage).\n"
+        f"\nLoad average (1, 5, 15 min) before: {', '.join(f'{x:.2f}' for x in load_before)}; after: "
+        f"{', '.join(f'{x:.2f}' for x in load_after)} (other jobs on the machine slow every figure).\n"
         "\nTargets: ICT end to end ≤ 2 s; face stage ≤ 1 s; 106k ≤ 5 s and ≤ 1.5 GB peak; weights on ICT "
         "with 20 facial bones ≤ 0.25 s.\n"
     )
