@@ -49,6 +49,7 @@ def lloyd(
     sample_weight: np.ndarray | None = None,
     tol: float = 0.0,
     n_mid: int = 0,
+    split_y: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Lloyd's iterations from ``init`` until no vertex changes group (or at most ``tol`` of them).
 
@@ -72,6 +73,10 @@ def lloyd(
         means of the groups returned.
     n_mid : int
         Leading centres held on the plane x = 0.
+    split_y : float, optional
+        A line no group straddles: a point below y = ``split_y`` joins the nearest centre below it,
+        a point above the nearest centre above it (:func:`assign`). A group's mean lies on its
+        points' side, so a centre keeps its side and every iteration still lowers E.
 
     Returns
     -------
@@ -86,7 +91,7 @@ def lloyd(
     n_iter = 0
     wts = np.ones(len(X)) if sample_weight is None else sample_weight
     for n_iter in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
-        new, dist = vq(X, C, check_finite=False)
+        new, dist = assign(X, C, split_y)
         if labels is not None:
             changed = int(np.count_nonzero(new != labels))
             if changed == 0:
@@ -108,6 +113,28 @@ def lloyd(
         if not empty.any() and last:
             break
     return C, labels, n_iter
+
+
+def assign(X: np.ndarray, C: np.ndarray, split_y: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest centre of each point and the distance to it; with ``split_y``, among the centres on the
+    point's side of the line y = ``split_y`` (all centres when that side has none)."""
+    if split_y is None:
+        return vq(X, C, check_finite=False)
+    labels = np.empty(len(X), np.int64)
+    dist = np.empty(len(X))
+    lo_c = C[:, 1] < split_y
+    lo_p = X[:, 1] < split_y
+    for side in (True, False):
+        pts = np.flatnonzero(lo_p == side)
+        if len(pts) == 0:
+            continue
+        cs = np.flatnonzero(lo_c == side)
+        if len(cs) == 0:
+            cs = np.arange(len(C))
+        lab, d = vq(X[pts], C[cs], check_finite=False)
+        labels[pts] = cs[lab]
+        dist[pts] = d
+    return labels, dist
 
 
 def dense_seeds(X: np.ndarray, k: int, rng: np.random.Generator, density: np.ndarray) -> np.ndarray:
@@ -180,7 +207,9 @@ class FaceKMeans(EstimatorMixin):
         random_state: int = DEFAULT_SEED,
         tol: float = KMEANS_TOL,
         max_points: int = KMEANS_MAX_POINTS,
+        split_y: float | None = None,
     ):
+        self.split_y = split_y
         self.tol = tol
         self.max_points = max_points
         self.n_clusters = n_clusters
@@ -232,7 +261,7 @@ class FaceKMeans(EstimatorMixin):
         inertias = []
         for _ in range(self.n_init):
             init = dense_seeds(X, k, rng, density if sample_weight is None else density * sample_weight)
-            C, labels, n_iter = lloyd(X, init, self.max_iter, sample_weight, self.tol)
+            C, labels, n_iter = lloyd(X, init, self.max_iter, sample_weight, self.tol, split_y=self.split_y)
             err = ((X - C[labels]) ** 2).sum(1)
             E = scale * float(err.sum() if sample_weight is None else (sample_weight * err).sum())
             inertias.append(E)
@@ -240,7 +269,7 @@ class FaceKMeans(EstimatorMixin):
                 best = (E, C, labels, n_iter, init)
         E, C, labels, n_iter, init = best
         if self.subsample_ is not None:
-            C, labels, more = lloyd(full_X, C, self.max_iter, full_w, self.tol)
+            C, labels, more = lloyd(full_X, C, self.max_iter, full_w, self.tol, split_y=self.split_y)
             err = ((full_X - C[labels]) ** 2).sum(1)
             E = float(err.sum() if full_w is None else (full_w * err).sum())
             n_iter += more
@@ -384,8 +413,9 @@ class SymmetricFaceKMeans(FaceKMeans):
         tol: float = KMEANS_TOL,
         max_points: int = KMEANS_MAX_POINTS,
         n_mid: int | None = None,
+        split_y: float | None = None,
     ):
-        super().__init__(n_clusters, n_init, max_iter, random_state, tol, max_points)
+        super().__init__(n_clusters, n_init, max_iter, random_state, tol, max_points, split_y)
         self.n_mid = n_mid
 
     def fit(self, X: np.ndarray, sample_weight: np.ndarray | None = None) -> SymmetricFaceKMeans:
@@ -423,18 +453,18 @@ class SymmetricFaceKMeans(FaceKMeans):
         inertias = []
         for _ in range(self.n_init):
             init = mirror_seeds(Xf, n_mid, n_pair, rng, density, half)
-            C, _, n_iter = lloyd(Xf, init, self.max_iter, sample_weight, self.tol, n_mid)
+            C, _, n_iter = lloyd(Xf, init, self.max_iter, sample_weight, self.tol, n_mid, self.split_y)
             full, _ = unfold_centres(C, n_mid)
-            E = scale * _whole_face_error(X, full, sample_weight)[0]
+            E = scale * _whole_face_error(X, full, sample_weight, self.split_y)[0]
             inertias.append(E)
             if best is None or E < best[0]:
                 best = (E, C, n_iter, init)
         E, C, n_iter, init = best
         if self.subsample_ is not None:
-            C, _, more = lloyd(_fold(full_X), C, self.max_iter, full_w, self.tol, n_mid)
+            C, _, more = lloyd(_fold(full_X), C, self.max_iter, full_w, self.tol, n_mid, self.split_y)
             n_iter += more
         full, pairs = unfold_centres(C, n_mid)
-        E, labels = _whole_face_error(full_X, full, full_w)
+        E, labels = _whole_face_error(full_X, full, full_w, self.split_y)
         self.cluster_centers_ = full
         self.labels_ = np.empty_like(labels)
         self.labels_[perm] = labels
@@ -462,9 +492,12 @@ def _front_area(X: np.ndarray) -> float:
         return float(np.ptp(X[:, 0]) * np.ptp(X[:, 1]))
 
 
-def _whole_face_error(X: np.ndarray, C: np.ndarray, w: np.ndarray | None) -> tuple[float, np.ndarray]:
-    """E = Σ w ‖v − μ‖² with every point of X to the nearest centre of C; and the labels."""
-    labels, _ = vq(X, C, check_finite=False)
+def _whole_face_error(
+    X: np.ndarray, C: np.ndarray, w: np.ndarray | None, split_y: float | None = None
+) -> tuple[float, np.ndarray]:
+    """E = Σ w ‖v − μ‖² with every point of X to the nearest centre of C (on its side of ``split_y``,
+    :func:`assign`); and the labels."""
+    labels, _ = assign(X, C, split_y)
     err = ((X - C[labels]) ** 2).sum(1)
     return float(err.sum() if w is None else (w * err).sum()), labels.astype(np.int64)
 
@@ -489,11 +522,13 @@ def place_bones(
     """Paper step 4: k-means of the face mask's outer skin, weighted toward the mobile features.
 
     Each vertex of ``feats.fit_idx`` weighs 1 + gain · mobility(v) (mobility in [0, 1]: how close
-    it is to a lip, lid or brow anchor of :func:`facebones.face.landmarks.anchor_points`);
-    gain 0 is the paper's unweighted k-means. The best of ``n_init`` runs by
-    E = Σ w‖v − μ‖² is kept. ``symmetric`` (default): mirror-symmetric bones,
-    :class:`SymmetricFaceKMeans` about the head frame's x = 0 plane (U is in the head frame);
-    False: the unconstrained :class:`FaceKMeans`.
+    it is to an anchor of :func:`facebones.face.landmarks.anchor_points`: brows, lids, cheeks, nose
+    wings, mouth corners, lips, chin); gain 0 is the paper's unweighted k-means. No group straddles
+    the mouth line y = ``feats.y_mouth`` (``split_y``: a vertex joins the nearest bone on its own side),
+    the line that sends a bone to the jaw (:func:`facebones.skeleton.assemble_skeleton`) and that the
+    lip seal keeps weights from crossing. The best of ``n_init`` runs by E = Σ w‖v − μ‖² is kept.
+    ``symmetric`` (default): mirror-symmetric bones, :class:`SymmetricFaceKMeans` about the head
+    frame's x = 0 plane (U is in the head frame); False: the unconstrained :class:`FaceKMeans`.
 
     Returns
     -------
@@ -521,5 +556,10 @@ def place_bones(
     if mobility_gain > 0:
         sw = 1.0 + mobility_gain * mobility(X, anchors, ANCHOR_SIGMA * feats.ex)
     est = SymmetricFaceKMeans if symmetric else FaceKMeans
-    km = est(n_clusters=k, n_init=n_init, random_state=seed).fit(X, sample_weight=sw)
+    # no group straddles the mouth slit: the skeleton parents the bones below it to the jaw and the
+    # lip seal keeps each lip to its own side's bones, so a group across the slit would give one lip
+    # a bone that cannot serve it
+    km = est(n_clusters=k, n_init=n_init, random_state=seed, split_y=float(feats.y_mouth)).fit(
+        X, sample_weight=sw
+    )
     return km, fit_idx

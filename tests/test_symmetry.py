@@ -96,9 +96,13 @@ def test_symmetric_error_close_to_unconstrained_on_ict():
     r = rig(m.V, m.parts, n_bones=20)
     X, w, U, f = _fit_points(r, m)
     C = r.kmeans.cluster_centers_
-    lab = np.argmin(((X[:, None] - C[None]) ** 2).sum(2), 1)
+    d2 = ((X[:, None] - C[None]) ** 2).sum(2)
+    # no group straddles the mouth line: a point joins the nearest centre on its side of it
+    d2[(X[:, 1] < f.y_mouth)[:, None] != (C[:, 1] < f.y_mouth)[None]] = np.inf
+    lab = np.argmin(d2, 1)
     E_sym = float((w * ((X - C[lab]) ** 2).sum(1)).sum())
     assert r.kmeans.inertia_ == pytest.approx(E_sym, rel=1e-9)  # E over the whole unfolded face
+    assert ((C[lab, 1] < f.y_mouth) == (X[:, 1] < f.y_mouth)).all()
     plain, _ = place_bones(U, f, 20, KMEANS_RUNS, 0, MOBILITY_GAIN, "ict", symmetric=False)
     ratio = E_sym / plain.inertia_
     # the constraint costs little: 0.999 today (the symmetric runs found a lower E than the free ones)
@@ -179,6 +183,37 @@ def test_symmetric_kmeans_mirrors_and_ignores_point_order():
     # an unconstrained fit is no worse in E (more freedom), the symmetric one not much worse
     plain = FaceKMeans(n_clusters=9, n_init=4, random_state=3).fit(X, sample_weight=w)
     assert km.inertia_ < 1.2 * plain.inertia_
+
+
+def test_no_group_straddles_the_split_line():
+    from facebones.placement import assign, lloyd
+
+    X, w = _mirrored_cloud()
+    y0 = float(np.median(X[:, 1]))
+    for est in (SymmetricFaceKMeans, FaceKMeans):
+        km = est(n_clusters=9, n_init=4, random_state=3, split_y=y0).fit(X, sample_weight=w)
+        C = km.cluster_centers_
+        below = X[:, 1] < y0
+        assert ((C[km.labels_, 1] < y0) == below).all()  # every group on one side of the line
+        assert 0 < (C[:, 1] < y0).sum() < len(C)
+        err = ((X - C[km.labels_]) ** 2).sum(1)
+        assert km.inertia_ == pytest.approx(float((w * err).sum()), rel=1e-12)
+        # each point is at the nearest centre on its side
+        d2 = ((X[:, None] - C[None]) ** 2).sum(2)
+        d2[below[:, None] != (C[:, 1] < y0)[None]] = np.inf
+        np.testing.assert_allclose(err, d2.min(1), rtol=1e-12)
+    # the mirrored cloud in another order: the same centres
+    p = np.random.default_rng(1).permutation(len(X))
+    km2 = SymmetricFaceKMeans(n_clusters=9, n_init=4, random_state=3, split_y=y0)
+    km2.fit(X[p] * MIRROR, sample_weight=w[p])
+    km = SymmetricFaceKMeans(n_clusters=9, n_init=4, random_state=3, split_y=y0).fit(X, sample_weight=w)
+    np.testing.assert_allclose(np.sort(km2.cluster_centers_, 0), np.sort(km.cluster_centers_, 0), atol=1e-12)
+    # a centre's side never changes in Lloyd's iterations (a group's mean lies on its points' side)
+    init = X[np.random.default_rng(0).choice(len(X), 6, replace=False)]
+    C, lab, _ = lloyd(X, init, sample_weight=w, split_y=y0)
+    np.testing.assert_array_equal(C[:, 1] < y0, init[:, 1] < y0)
+    # without the line, assign is the plain nearest centre
+    np.testing.assert_array_equal(assign(X, C)[0], ((X[:, None] - C[None]) ** 2).sum(2).argmin(1))
 
 
 def test_symmetric_kmeans_subsample_and_arguments():

@@ -14,7 +14,24 @@ import numpy as np
 EYE_SPACING_SHARE = 0.19  # without eyeballs: half the eye spacing as a share of the face width
 EYE_FROM_NOSE = 0.3  # without eyeballs: eyes this share of the way from the nose tip to the face top
 ANCHOR_SIGMA = 0.55  # falloff of an anchor, share of half the eye spacing
-MOBILE = ("brow_inner", "brow_outer", "lid_upper", "lid_lower", "corner", "lip_upper", "lip_lower")
+# every anchor of anchor_points: each is where facial muscles move the skin (brows: frontalis and
+# corrugator; lids: orbicularis oculi; cheek: zygomatic and orbicularis, AU6; nose wing: levator labii,
+# AU9; corners: zygomaticus, risorius, depressor anguli; lips: orbicularis oris; lower lip sides:
+# depressor labii, AU16; chin: mentalis, AU17). Until issue 9 the cheek, nose, lower lip sides and chin
+# were left out, so the lower face had only its mid-line lip anchor and drew few bones
+MOBILE = (
+    "brow_inner",
+    "brow_outer",
+    "lid_upper",
+    "lid_lower",
+    "cheek",
+    "nose",
+    "corner",
+    "lip_upper",
+    "lip_lower",
+    "lip_lower_side",
+    "chin",
+)
 
 
 def anchor_points(ex: float, ey: float, ym: float, nose_y: float, h: float) -> dict:
@@ -50,7 +67,8 @@ def anchor_points(ex: float, ey: float, ym: float, nose_y: float, h: float) -> d
 
 
 def mobility(X: np.ndarray, anchors: dict, sigma: float, names=MOBILE) -> np.ndarray:
-    """How close each point (n, 3) is to a mobile feature: max over anchors of a Gaussian, in [0, 1]."""
+    """How close each point (n, 3) is to a mobile feature: max over the anchors ``names`` (default every
+    anchor of :func:`anchor_points`) of a Gaussian of width ``sigma`` in the front view, in [0, 1]."""
     out = np.zeros(len(X))
     for name in names:
         ax, ay = anchors[name]
