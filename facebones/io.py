@@ -953,15 +953,15 @@ def _gltf_image(gltf, buffers: list[bytes], path: Path, index: int, notes: list)
     return _as_web_image(bytes(data), name, notes)
 
 
-def _gltf_assets(path: Path, entries: list) -> MeshAssets | None:
+def _gltf_assets(path: Path, entries: list, gltf) -> MeshAssets | None:
     """Surface data of the primitives trimesh loaded: ``entries`` are (node name, 4x4 transform,
-    untransformed vertices, faces) per trimesh geometry, matched to glTF primitives by positions."""
-    import pygltflib as gl
-
+    untransformed vertices, faces) per trimesh geometry, matched to glTF primitives by positions;
+    ``gltf`` is the file read by pygltflib (None if it could not be)."""
     from .gltf_read import _accessor
 
+    if gltf is None:
+        return None
     try:
-        gltf = gl.GLTF2.load(str(path))
         buffers = _gltf_buffers(gltf, path)
     except Exception:
         return None
@@ -1113,6 +1113,61 @@ def _world_matrices(graph) -> dict:
     return {n: world(n) for n in graph.nodes_geometry}
 
 
+def _gltf_part_names(gltf, graph, frames: list[str]) -> list[tuple[str, str]] | None:
+    """Part and node names of trimesh's geometry frames of a glTF scene, from the file's own names.
+
+    trimesh names a frame after its node, made unique (``Head``, ``Head_1``, ...), and gives each
+    primitive of a mesh with several primitives a frame of its own (``Head_2``, ``Head_1_3``); those
+    names say nothing to the user. Here a part is named after its glTF node (else its mesh, else
+    ``node<i>``), with ``.<material name>`` (else ``.<primitive index>``) when the node's mesh has
+    several primitives, and ``_2``, ``_3``, ... for repeats (instanced meshes).
+
+    Parameters
+    ----------
+    gltf : pygltflib.GLTF2
+    graph : trimesh.scene.transforms.SceneGraph
+        The scene trimesh loaded from the same file.
+    frames : list of str
+        trimesh's geometry frames, in the order of the parts.
+
+    Returns
+    -------
+    list of (part name, node name) or None
+        None when a frame cannot be traced to a glTF node (trimesh's names are kept then).
+    """
+    from trimesh.util import unique_name
+
+    index: dict[str, int] = {}
+    counts: dict = {}
+    for i, node in enumerate(gltf.nodes):  # trimesh's frame name of every node, as trimesh makes it
+        index[unique_name(node.name if node.name is not None else str(i), index, counts=counts)] = i
+    parent = {b: a for a, b, _ in graph.to_edgelist()}
+    out, seen_in_node, used = [], {}, {}
+    for frame in frames:
+        i = index.get(frame)
+        own = (
+            i is not None
+            and gltf.nodes[i].mesh is not None
+            and len(gltf.meshes[gltf.nodes[i].mesh].primitives) == 1
+        )
+        if not own:  # a primitive's frame under its node's frame
+            i = index.get(parent.get(frame))
+        if i is None or gltf.nodes[i].mesh is None or gltf.nodes[i].mesh >= len(gltf.meshes):
+            return None
+        node, mesh = gltf.nodes[i], gltf.meshes[gltf.nodes[i].mesh]
+        node_name = node.name or mesh.name or f"node{i}"
+        prims = [p for p in mesh.primitives if p.mode in (None, 4)]
+        part = node_name
+        if len(mesh.primitives) > 1:
+            j = seen_in_node[i] = seen_in_node.get(i, -1) + 1
+            mi = prims[j].material if j < len(prims) else None
+            mat = gltf.materials[mi].name if mi is not None and mi < len(gltf.materials) else None
+            part = f"{node_name}.{mat or j}"
+        n = used[part] = used.get(part, 0) + 1
+        out.append((part if n == 1 else f"{part}_{n}", node_name))
+    return out
+
+
 def _load_trimesh(path: Path) -> Mesh:
     import trimesh
 
@@ -1141,6 +1196,18 @@ def _load_trimesh(path: Path) -> Mesh:
         colours = _vertex_colours(loaded)
     elif hasattr(loaded, "vertices"):
         geoms.append((path.stem, np.asarray(loaded.vertices, np.float64), np.zeros((0, 3), np.int64)))
+    gltf = None
+    if path.suffix.lower() in (".glb", ".gltf") and entries and len(entries) == len(geoms):
+        import pygltflib
+
+        try:
+            gltf = pygltflib.GLTF2.load(str(path))
+        except Exception:
+            gltf = None
+        named = None if gltf is None else _gltf_part_names(gltf, loaded.graph, [e[0] for e in entries])
+        if named is not None:
+            geoms = [(part, v, f) for (part, _), (_, v, f) in zip(named, geoms, strict=True)]
+            entries = [(node, *rest) for (_, node), (_, *rest) in zip(named, entries, strict=True)]
     Vs, parts, off = [], [], 0
     for name, v, f in geoms:
         Vs.append(v.reshape(-1, 3))
@@ -1149,7 +1216,7 @@ def _load_trimesh(path: Path) -> Mesh:
     V = np.concatenate(Vs, axis=0) if Vs else np.zeros((0, 3))
     assets = None
     if path.suffix.lower() in (".glb", ".gltf") and entries and len(entries) == len(geoms):
-        assets = _gltf_assets(path, entries)
+        assets = _gltf_assets(path, entries, gltf)
         if assets is not None:
             assets = dataclasses.replace(assets, faces=tuple(f for _, f in parts))
     elif colours is not None and len(colours) == len(V):

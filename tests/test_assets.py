@@ -400,3 +400,78 @@ def test_lee_glb_node_scale_is_applied_exactly():
     np.testing.assert_array_equal(m.V, P * scale)
     assert [n for n, _ in m.parts] == ["LeePerrySmith"] and m.assets.node_names == ("LeePerrySmith",)
     np.testing.assert_array_equal(m.assets.node_matrices[0], np.diag([*scale, 1.0]))
+
+
+def test_glb_multi_primitive_and_instanced_meshes_get_readable_part_names(tmp_path):
+    """Two nodes named "Head" share a mesh of two primitives (materials Skin, Teeth): trimesh calls
+    the four parts Head_2, Head_1_3, Head_3, Head_4; the parts are named after node and material."""
+    import trimesh
+
+    ball, box = trimesh.creation.icosphere(subdivisions=1), trimesh.creation.box()
+    blob, views, accs = bytearray(), [], []
+
+    def add(arr, kind):
+        views.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=arr.nbytes))
+        blob.extend(arr.tobytes())
+        flt = arr.dtype == np.float32
+        acc = pygltflib.Accessor(
+            bufferView=len(views) - 1,
+            componentType=pygltflib.FLOAT if flt else pygltflib.UNSIGNED_INT,
+            count=len(arr) if flt else arr.size,
+            type=kind,
+        )
+        if flt:
+            acc.min, acc.max = arr.min(axis=0).tolist(), arr.max(axis=0).tolist()
+        accs.append(acc)
+        return len(accs) - 1
+
+    prims = []
+    for mesh, mat in ((ball, 0), (box, 1)):
+        p = add(np.asarray(mesh.vertices, np.float32) + 3 * mat, pygltflib.VEC3)
+        i = add(np.asarray(mesh.faces, np.uint32).reshape(-1), pygltflib.SCALAR)
+        prims.append(
+            pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=p), indices=i, material=mat)
+        )
+    gltf = pygltflib.GLTF2(
+        asset=pygltflib.Asset(version="2.0"),
+        scene=0,
+        scenes=[pygltflib.Scene(nodes=[0, 1])],
+        nodes=[
+            pygltflib.Node(name="Head", mesh=0, translation=[1.0, 0.0, 0.0]),
+            pygltflib.Node(name="Head", mesh=0),
+        ],
+        meshes=[pygltflib.Mesh(name="HeadMesh", primitives=prims)],
+        materials=[pygltflib.Material(name="Skin"), pygltflib.Material(name="Teeth")],
+        accessors=accs,
+        bufferViews=views,
+        buffers=[pygltflib.Buffer(byteLength=len(blob))],
+    )
+    gltf.set_binary_blob(bytes(blob))
+    gltf.save_binary(str(tmp_path / "two.glb"))
+    m = load_mesh(tmp_path / "two.glb")
+    names = [n for n, _ in m.parts]
+    assert sorted(names) == ["Head.Skin", "Head.Skin_2", "Head.Teeth", "Head.Teeth_2"]
+    a = m.assets
+    assert a.node_names == ("Head",) * 4
+    for (name, F), mat, M in zip(m.parts, a.materials, a.node_matrices, strict=True):
+        assert mat.name == name.split(".")[1].split("_")[0]
+        n_src = len(ball.faces) if mat.name == "Skin" else len(box.faces)
+        assert len(F) == n_src
+        # the instance at x = 1 is the one whose matrix translates by 1
+        shift = M[0, 3]
+        src = ball if mat.name == "Skin" else box
+        want = (
+            np.asarray(src.vertices, np.float32).astype(np.float64)
+            + 3 * (mat.name == "Teeth")
+            + [shift, 0, 0]
+        )
+        np.testing.assert_allclose(
+            m.V[np.unique(F)], want[np.unique(F - F.min())], rtol=0, atol=TRANSFORM_ATOL
+        )
+    assert {M[0, 3] for M in a.node_matrices} == {0.0, 1.0}
+    J, W = np.zeros((len(m.V), 1), np.int64), np.ones((len(m.V), 1))
+    data = build_glb(m.V, m.parts, ["root"], np.array([-1]), np.zeros((1, 3)), J, W, assets=a)
+    back = read_glb(data)
+    assert [n for n, _ in back["parts"]] == names
+    prim_extras = [p.extras for p in pygltflib.GLTF2.load_from_bytes(data).meshes[0].primitives]
+    assert [e.get("node") for e in prim_extras] == ["Head"] * 4
