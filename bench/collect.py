@@ -3,7 +3,7 @@
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-ORDER = ["stages", "grouping", "emotions", "quality", "face", "symmetry"]
+ORDER = ["stages", "grouping", "emotions", "arkit", "quality", "face", "symmetry"]
 
 
 def main():

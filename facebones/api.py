@@ -281,6 +281,16 @@ class RigFile:
         The file's ``scene.extras`` (GLB; ``{}`` for USD).
     source : str
         The path read.
+    morphs : tuple of (str, (n, 3) float32)
+        Morph targets / blend shapes by name, on the vertices of ``V`` (``rig --arkit``: the 52
+        ARKit shapes).
+    uv : (n, 2) float32 or None
+        TEXCOORD_0 per vertex (glTF convention, v down); None without UVs or when USD stores them
+        per face corner only.
+    uv_corners : (c, 2) float32 or None
+        The UVs per face corner, in the parts' triangle order (both formats).
+    arkit : facebones.arkit.ArkitPoses or None
+        The ARKit bone poses from the extras (``rig --arkit``), what ``facebones retarget`` replays.
     """
 
     V: np.ndarray
@@ -296,6 +306,10 @@ class RigFile:
     landmarks: Mapping[str, np.ndarray | None]
     extras: Mapping[str, Any]
     source: str = ""
+    morphs: tuple = ()
+    uv: np.ndarray | None = None
+    uv_corners: np.ndarray | None = None
+    arkit: Any = None
 
     @property
     def settings(self) -> dict[str, Any]:
@@ -686,6 +700,13 @@ def read_rig(path: PathLike) -> RigFile:
 
         d = read_usd(src)
         d["extras"] = {}
+        corner_uv = d.get("uv")
+        vertex_uv = corner_uv if d.get("uv_interpolation") == "vertex" else None
+        if vertex_uv is not None:
+            corner_uv = vertex_uv[np.concatenate([F for _, F in d["parts"]]).ravel()]
+        if d.get("normals_interpolation") == "faceVarying":
+            d["normals"] = None  # one per face corner: not per vertex
+        morphs = tuple(d.get("morphs") or ())
     elif suffix == ".glb":
         from .gltf_read import read_glb
 
@@ -697,6 +718,14 @@ def read_rig(path: PathLike) -> RigFile:
             raise FacebonesError(
                 f"{src}: not a readable GLB ({type(exc).__name__}); give a file from facebones rig"
             ) from None
+        vertex_uv = d.get("texcoord_0")
+        corner_uv = None
+        if vertex_uv is not None:
+            corner_uv = vertex_uv[np.concatenate([F for _, F in d["parts"]]).ravel()]
+        vmap = d.get("vertex_map")
+        morphs = tuple(
+            (name, D if vmap is None else np.asarray(D)[vmap]) for name, D in (d.get("morphs") or ())
+        )
     else:
         raise FacebonesError(f"{src}: read_rig reads .glb, .usda, .usdc or .usd files")
     meta = (d.get("extras") or {}).get("facebones") or {}
@@ -728,4 +757,17 @@ def read_rig(path: PathLike) -> RigFile:
         landmarks={k: (None if v is None else np.asarray(v, float)) for k, v in pts.items()},
         extras=d.get("extras") or {},
         source=str(src),
+        morphs=morphs,
+        uv=vertex_uv,
+        uv_corners=corner_uv,
+        arkit=_arkit_from(meta, d["joint_names"]),
     )
+
+
+def _arkit_from(meta: Mapping, joint_names) -> Any:
+    """The ARKit poses of a rig's extras, or None."""
+    if "arkit" not in meta:
+        return None
+    from .arkit import ArkitPoses
+
+    return ArkitPoses.from_json(meta["arkit"], list(joint_names))

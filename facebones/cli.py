@@ -100,7 +100,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="review sheet: neutral, six emotions and every action unit at its apex, framed on the face, "
         "labelled with its FACS name, heat-tinted by displacement",
     )
-    rp.add_argument("--no-heat", action="store_true", help="with --aus: plain skin, no displacement tint")
+    rp.add_argument(
+        "--arkit",
+        metavar="OUT.png",
+        help="review sheet of the 52 ARKit morph targets (a rig from facebones rig --arkit), labelled, "
+        "heat-tinted by displacement",
+    )
+    rp.add_argument(
+        "--no-heat", action="store_true", help="with --aus / --arkit: plain skin, no displacement tint"
+    )
     rp.add_argument(
         "--gif",
         metavar="OUT.gif",
@@ -259,8 +267,8 @@ def _cmd_render(args) -> int:
     from . import render as rd
     from .gltf_read import read_glb
 
-    if not (args.sheet or args.aus or args.gif or args.bones):
-        raise FacebonesError("render needs at least one of --sheet, --aus, --gif, --bones")
+    if not (args.sheet or args.aus or args.arkit or args.gif or args.bones):
+        raise FacebonesError("render needs at least one of --sheet, --aus, --arkit, --gif, --bones")
     src = Path(args.rig)
     if not src.exists():
         raise FacebonesError(f"{src}: no such file")
@@ -288,6 +296,12 @@ def _cmd_render(args) -> int:
     if args.aus:
         aus, lack = rd.au_sheet(glb, cell=size, R=R, heat=not args.no_heat)
         missing += [c for c in lack if c not in missing]
+    if args.arkit:
+        ark, lack = rd.arkit_sheet(glb, cell=size, R=R, heat=not args.no_heat)
+        if lack:
+            print(f"facebones: warning: {src}: no ARKit morph {', '.join(lack)}", file=sys.stderr)
+        rd.save_png(ark, args.arkit)
+        print(f"wrote {args.arkit}", file=sys.stderr)
     if missing:
         none = not glb.get("clips")
         has = "the neutral views" if none else "the clips it has"

@@ -543,6 +543,7 @@ def contact_sheet(
     inset: str | float | None = None,
     heat: bool = False,
     frame: str = "mesh",
+    morphs: dict | None = None,
 ) -> Image.Image:
     """A grid of expression renders: one column per clip, one row per view.
 
@@ -604,8 +605,9 @@ def contact_sheet(
         raise FacebonesError(f"columns must be at least 1, got {columns!r}")
     nrow = -(-len(clips) // ncol)
     R = _head_frame(glb, R)
+    morphs = morphs or {}
     for c in clips:
-        if c is not None and c != "neutral":
+        if c is not None and c != "neutral" and c not in morphs:
             _get_clip(glb, c)  # fail before rendering anything
     rest = np.asarray(glb["V"], dtype=np.float64)
     parts = glb["parts"]
@@ -634,6 +636,8 @@ def contact_sheet(
         x0, y0 = (i % ncol) * cw, (i // ncol) * ch * len(views)
         if c == "neutral":
             V, t = rest, None
+        elif c in morphs:
+            V, t = rest + morphs[c], None
         else:
             t = clip_apex(glb, c)
             V = pose_at(glb, c, t)
@@ -655,7 +659,9 @@ def contact_sheet(
                 draw.text((xy[0] + 6, xy[1] + 4), label, fill=(20, 20, 20), font=font)
             else:
                 detail = "rest" if t is None else f"{c}  t={t:.2f}s"
-                if t is not None:
+                if c in morphs:
+                    detail = "morph target at 1"
+                if t is not None or c in morphs:
                     detail += f"  max {100 * dmax / fh:.1f}% h"
                 draw.text((xy[0] + 6, xy[1] + 3), str(labels.get(c, c)), fill=(20, 20, 20), font=font)
                 draw.text((xy[0] + 6, xy[1] + fs + 6), detail, fill=(90, 90, 90), font=small)
@@ -773,6 +779,49 @@ def au_sheet(
         columns=ncol, labels=labels, inset=inset, heat=heat, frame="face",
     )  # fmt: skip
     return sheet, missing
+
+
+def rig_morphs(glb: dict) -> dict:
+    """``{name: D (n, 3)}``: a rig's morph targets on the vertices of ``glb["V"]`` (read_glb gives
+    them in input order; a textured rig's split vertices take their input vertex's)."""
+    vmap = glb.get("vertex_map")
+    return {n: (np.asarray(D) if vmap is None else np.asarray(D)[vmap]) for n, D in glb.get("morphs") or ()}
+
+
+def arkit_sheet(
+    glb: dict,
+    cell: tuple[int, int] = (240, 240),
+    R: np.ndarray | None = None,
+    ssaa: int = 2,
+    heat: bool = True,
+    inset: str | float | None = "three_quarter",
+) -> tuple[Image.Image, list[str]]:
+    """A labelled review sheet of the 52 ARKit morph targets (``facebones rig --arkit``): the rest
+    pose, then every shape at weight 1 in ARKit's order, eight per row, framed on the face, front
+    view with a three-quarter inset, heat-tinted by displacement.
+
+    Returns
+    -------
+    PIL.Image.Image, list of str
+        The sheet and the ARKit shapes the file lacks (all 52 for a rig made without ``--arkit``).
+
+    Raises
+    ------
+    FacebonesError
+        When the rig has none of the 52 shapes.
+    """
+    from .arkit import ARKIT_NAMES
+
+    morphs = rig_morphs(glb)
+    present = [n for n in ARKIT_NAMES if n in morphs]
+    if not present:
+        raise FacebonesError("the rig has no ARKit morph targets; rig it with facebones rig --arkit")
+    cells = ["neutral", *present]
+    sheet = contact_sheet(
+        glb, cells, ("front",), cell, R, ssaa, columns=8, labels={c: c for c in cells},
+        inset=inset, heat=heat, frame="face", morphs=morphs,
+    )  # fmt: skip
+    return sheet, [n for n in ARKIT_NAMES if n not in morphs]
 
 
 def animation_frames(
