@@ -4,7 +4,8 @@
 >>> rig = facebones.rig("head.obj")            # doctest: +SKIP
 >>> rig.save("head.glb")                        # doctest: +SKIP
 
-The public API (:mod:`facebones.api`): :func:`rig`, :func:`load_mesh`, :func:`read_rig`, the
+The public API (:mod:`facebones.api`): :func:`rig`, :func:`load_mesh`, :func:`read_rig`,
+:func:`retarget` (a face capture replayed on a rig, :mod:`facebones.retarget`), the
 result types :class:`Rig`, :class:`Mesh`, :class:`RigFile`, and :class:`FacebonesError` (the one
 exception type for bad input). They are imported on first use, so ``import facebones`` stays light.
 
@@ -20,7 +21,9 @@ from .errors import FacebonesError
 
 __version__ = "0.1.0"
 
-__all__ = ["rig", "load_mesh", "read_rig", "Rig", "Mesh", "RigFile", "FacebonesError", "__version__"]
+__all__ = [
+    "rig", "load_mesh", "read_rig", "retarget", "Rig", "Mesh", "RigFile", "FacebonesError", "__version__",
+]  # fmt: skip
 
 #: Public name → module that defines it (imported on first access: PEP 562).
 _LAZY = {
@@ -28,6 +31,7 @@ _LAZY = {
     "read_rig": "facebones.api",
     "Rig": "facebones.api",
     "RigFile": "facebones.api",
+    "retarget": "facebones.retarget",
     "load_mesh": "facebones.io",
     "Mesh": "facebones.io",
 }
@@ -35,6 +39,7 @@ _LAZY = {
 if TYPE_CHECKING:
     from .api import Rig, RigFile, read_rig, rig
     from .io import Mesh, load_mesh
+    from .retarget import retarget
 
 
 def __getattr__(name: str) -> Any:
