@@ -125,8 +125,14 @@ def main():
         + ", ".join(f"{w:.2f}" for w in walls)
         + f"); `facebones --help`: {min(helps):.2f} s. face_stage = frame + features (the face stage).\n"
         f"\nLoad average (1, 5, 15 min) before: {', '.join(f'{x:.2f}' for x in load_before)}; after: "
-        f"{', '.join(f'{x:.2f}' for x in load_after)} (other jobs on the machine slow every figure).\n"
-        "\nTargets: ICT end to end ≤ 2 s; face stage ≤ 1 s; 106k ≤ 5 s and ≤ 1.5 GB peak; weights on ICT "
+        f"{', '.join(f'{x:.2f}' for x in load_after)} (other jobs on the machine slow every figure)."
+        + (
+            " PYTHONDONTWRITEBYTECODE was set: every process compiled facebones' own modules from source"
+            " (about 0.06 s of the whole-process figure, which an installed package does not pay).\n"
+            if os.environ.get("PYTHONDONTWRITEBYTECODE")
+            else "\n"
+        )
+        + "\nTargets: ICT end to end ≤ 2 s; face stage ≤ 1 s; 106k ≤ 5 s and ≤ 1.5 GB peak; weights on ICT "
         "with 20 facial bones ≤ 0.25 s.\n"
     )
     (HERE / "RESULTS_stages.md").write_text(text)

@@ -406,7 +406,9 @@ def _obj_assets(scan: _ObjScan, base: Path | None, where: str) -> MeshAssets | N
         allc[:, 1] = -1
     if not has_nrm:
         allc[:, 2] = -1
-    unused = np.setdiff1d(np.arange(n), allc[:, 0])
+    used = np.zeros(n, dtype=bool)
+    used[allc[:, 0]] = True
+    unused = np.flatnonzero(~used).astype(np.int64)  # = np.setdiff1d(np.arange(n), allc[:, 0])
     extra = np.column_stack([unused, -np.ones_like(unused), -np.ones_like(unused)])
     keys, inverse = _unique_corner_rows(
         np.concatenate([allc, extra], axis=0), len(scan.uv), len(scan.normals)
