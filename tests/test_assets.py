@@ -475,3 +475,34 @@ def test_glb_multi_primitive_and_instanced_meshes_get_readable_part_names(tmp_pa
     assert [n for n, _ in back["parts"]] == names
     prim_extras = [p.extras for p in pygltflib.GLTF2.load_from_bytes(data).meshes[0].primitives]
     assert [e.get("node") for e in prim_extras] == ["Head"] * 4
+
+
+def test_rig_of_a_moved_lee_glb_keeps_part_name_and_source_transform(tmp_path):
+    """`facebones.rig(path).save()` (what `facebones rig` runs) on LeePerrySmith.glb under a parent node
+    that moves, turns and scales it: the rig is in the scene's space, the part keeps the node's name."""
+    import facebones
+
+    src = corpus_file("lee-perry-smith/LeePerrySmith.glb")
+    gltf = pygltflib.GLTF2.load(str(src))
+    head = next(i for i, n in enumerate(gltf.nodes) if n.mesh is not None)
+    q = np.array([0.1, -0.2, 0.05, 0.97])
+    q /= np.linalg.norm(q)
+    trs = ([10.0, -3.0, 2.5], q.tolist(), [0.5, 0.5, 0.5])
+    gltf.nodes.append(
+        pygltflib.Node(name="Scan", children=[head], translation=trs[0], rotation=trs[1], scale=trs[2])
+    )
+    gltf.scenes[gltf.scene or 0].nodes = [len(gltf.nodes) - 1]
+    gltf.save_binary(str(tmp_path / "moved_lee.glb"))
+    M = _trs(*trs) @ _trs([0, 0, 0], [0, 0, 0, 1], gltf.nodes[head].scale)
+    m = load_mesh(tmp_path / "moved_lee.glb")
+    plain = load_mesh(src)
+    np.testing.assert_allclose(
+        m.V, (plain.V / gltf.nodes[head].scale) @ M[:3, :3].T + M[:3, 3], atol=TRANSFORM_ATOL * 10
+    )
+    out = facebones.rig(m, clips=False).save(tmp_path / "rig.glb")
+    back = read_glb(out.read_bytes())
+    assert [n for n, _ in back["parts"]] == ["LeePerrySmith"]
+    np.testing.assert_array_equal(back["V"], m.V.astype(np.float32))
+    (T,) = back["mesh_extras"]["facebones_source_transforms"]
+    np.testing.assert_allclose(np.asarray(T).reshape(4, 4).T, M, rtol=0, atol=TRANSFORM_ATOL)
+    _assert_clean(out.read_bytes())
