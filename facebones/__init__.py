@@ -5,7 +5,8 @@
 >>> rig.save("head.glb")                        # doctest: +SKIP
 
 The public API (:mod:`facebones.api`): :func:`rig`, :func:`load_mesh`, :func:`read_rig`,
-:func:`retarget` (a face capture replayed on a rig, :mod:`facebones.retarget`), the
+:func:`retarget` (a face capture replayed on a rig, :mod:`facebones.retarget`), :func:`batch` (a
+library of heads on a local process pool or Ray, :mod:`facebones.batch`), the
 result types :class:`Rig`, :class:`Mesh`, :class:`RigFile`, and :class:`FacebonesError` (the one
 exception type for bad input). They are imported on first use, so ``import facebones`` stays light.
 
@@ -22,12 +23,14 @@ from .errors import FacebonesError
 __version__ = "0.1.0"
 
 __all__ = [
-    "rig", "load_mesh", "read_rig", "retarget", "Rig", "Mesh", "RigFile", "FacebonesError", "__version__",
+    "rig", "batch", "load_mesh", "read_rig", "retarget", "Rig", "Mesh", "RigFile", "FacebonesError",
+    "__version__",
 ]  # fmt: skip
 
 #: Public name → module that defines it (imported on first access: PEP 562).
 _LAZY = {
     "rig": "facebones.api",
+    "batch": "facebones.batch",
     "read_rig": "facebones.api",
     "Rig": "facebones.api",
     "RigFile": "facebones.api",
@@ -38,6 +41,7 @@ _LAZY = {
 
 if TYPE_CHECKING:
     from .api import Rig, RigFile, read_rig, rig
+    from .batch import batch
     from .io import Mesh, load_mesh
     from .retarget import retarget
 

@@ -1,4 +1,6 @@
-"""Command line: ``facebones rig | demo | groups``. Defaults come from :mod:`facebones.constants`.
+"""Command line: ``facebones rig | batch | demo | groups | render | retarget | view``.
+
+Defaults come from :mod:`facebones.constants`.
 
 Bad input prints one line ``facebones: error: …`` and exits with status 2; outputs are
 written to a temporary file and renamed, so a failed run leaves nothing behind.
@@ -14,7 +16,9 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .batch import FORMATS
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DEFAULT_SMOOTH, DENSITIES, DEPTH_GROUPS, KMEANS_RUNS
+from .engines import ENGINES
 from .errors import FacebonesError
 
 log = logging.getLogger("facebones")
@@ -149,6 +153,40 @@ def build_parser() -> argparse.ArgumentParser:
     from .view import add_view_arguments
 
     add_view_arguments(v)
+    b = sub.add_parser(
+        "batch",
+        help="rig many heads (files, folders, manifests) on a local process pool or a Ray cluster",
+        description="Rig every head of the inputs into OUT_DIR/<stem>.<format>, with OUT_DIR/manifest.jsonl "
+        "(one row per asset: input hash, options, output, status, error, wall time, bones, face confidence). "
+        "A rerun skips the assets whose input and options are unchanged. Exit status 0 when all succeeded, "
+        "1 when some failed, 2 for bad arguments.",
+    )
+    b.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
+        help="mesh files, folders (searched recursively) or manifests (.csv / .jsonl with a path column and "
+        "optional per-asset rig options: bones, density, seed, runs, up, forward, landmarks, expressions, "
+        "clips, arkit)",
+    )
+    b.add_argument("-o", "--output-dir", required=True, metavar="OUT_DIR", help="output folder (created)")
+    b.add_argument("--engine", choices=ENGINES, default="local", help="local process pool (default) or Ray")
+    b.add_argument(
+        "--workers", type=int, default=None, metavar="N", help="worker processes / Ray CPUs (default: CPUs)"
+    )
+    b.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --engine ray: join a running cluster (auto, HOST:6379, ray://HOST:10001); "
+        "default: a local Ray",
+    )
+    b.add_argument("--format", choices=FORMATS, default="glb", help="output format (default glb)")
+    b.add_argument("--force", action="store_true", help="rig every asset again (no resume)")
+    b.add_argument(
+        "--retry-failed", action="store_true", help="also rerun the assets that failed on their input"
+    )
+    _add_rig_options(b)
     gp = sub.add_parser("groups", help="depth grouping: merge heights and group sizes")
     gp.add_argument("input")
     gp.add_argument("-k", "--groups", type=int, default=DEPTH_GROUPS, help="number of groups to show")
@@ -193,7 +231,24 @@ OPTION_OF = {
     "expressions": "--expressions",
     "clips": "--no-clips",
     "mesh_or_path": "input",
+    "workers": "--workers",
+    "format": "--format",
 }
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line ``facebones`` prints for an error (also a failed asset's ``error`` in a batch manifest).
+
+    A :class:`~facebones.errors.FacebonesError` gives ``facebones: error: <message>`` (a
+    :class:`~facebones.api.ParameterError` named by its option); anything else is an internal error.
+    """
+    if isinstance(exc, FacebonesError):
+        param = getattr(exc, "param", None)  # facebones.api.ParameterError: name the option
+        msg = f"{OPTION_OF.get(param, param)} {exc.detail}" if param else str(exc)
+        return f"facebones: error: {msg}"
+    return (
+        f"facebones: error: internal error ({type(exc).__name__}: {exc}); rerun with --debug and report it"
+    )
 
 
 def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
@@ -225,6 +280,53 @@ def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
     if not args.quiet:
         print(_summary(rep, str(out_path), write_s), file=sys.stderr)
     return 0
+
+
+def _cmd_batch(args) -> int:
+    """``facebones.batch(...)``: a summary line on stderr; 1 when some asset failed."""
+    from .batch import batch
+
+    if args.report:
+        raise FacebonesError(
+            "--report is for facebones rig; facebones batch writes each head's figures to "
+            "OUT_DIR/manifest.jsonl"
+        )
+    t = time.perf_counter()
+    rows = batch(
+        args.inputs,
+        args.output_dir,
+        engine=args.engine,
+        workers=args.workers,
+        address=args.address,
+        format=args.format,
+        force=args.force,
+        retry_failed=args.retry_failed,
+        progress=not args.quiet and sys.stderr.isatty(),
+        **({"bones": args.bones} if args.bones is not None else {}),
+        **({"density": args.density} if args.density is not None else {}),
+        seed=args.seed,
+        runs=args.runs,
+        up=args.up,
+        forward=args.forward,
+        landmarks=args.landmarks,
+        expressions=args.expressions,
+        clips=not args.no_clips,
+        arkit=args.arkit,
+    )
+    failed = [r for r in rows if r["error"]]
+    if not args.quiet:
+        wall = time.perf_counter() - t
+        n = {s: sum(r["status"] == s for r in rows) for s in ("done", "skipped", "failed")}
+        ran = n["done"] + n["failed"]
+        rate = f", {60 * ran / wall:.1f} heads/min" if ran and wall > 0 else ""
+        before = len(failed) - n["failed"]  # skipped: failed before on the same bytes and options
+        again = f" ({before} of the skipped failed before; --retry-failed reruns them)" if before else ""
+        print(
+            f"facebones batch: {len(rows)} heads: {n['done']} done, {n['skipped']} skipped, {n['failed']} "
+            f"failed{again} in {wall:.1f} s{rate}; manifest {Path(args.output_dir) / 'manifest.jsonl'}",
+            file=sys.stderr,
+        )
+    return 1 if failed else 0
 
 
 def _cmd_groups(args) -> int:
@@ -426,6 +528,8 @@ def main(argv=None) -> int:
             return _run_rig(
                 args, DEMO_MESH, out / "demo_head.glb", args.report or str(out / "demo_head.json")
             )
+        if args.command == "batch":
+            return _cmd_batch(args)
         if args.command == "groups":
             return _cmd_groups(args)
         if args.command == "view":
@@ -437,9 +541,7 @@ def main(argv=None) -> int:
         if args.command == "retarget":
             return _cmd_retarget(args)
     except FacebonesError as exc:
-        param = getattr(exc, "param", None)  # facebones.api.ParameterError: name the option
-        msg = f"{OPTION_OF.get(param, param)} {exc.detail}" if param else str(exc)
-        print(f"facebones: error: {msg}", file=sys.stderr)
+        print(error_line(exc), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("facebones: interrupted", file=sys.stderr)
@@ -447,11 +549,7 @@ def main(argv=None) -> int:
     except Exception as exc:  # never a traceback for users; --debug shows it
         if args.debug:
             raise
-        print(
-            f"facebones: error: internal error ({type(exc).__name__}: {exc}); rerun with --debug and "
-            "report it",
-            file=sys.stderr,
-        )
+        print(error_line(exc), file=sys.stderr)
         return 1
     return 0
 

@@ -1,0 +1,192 @@
+"""The one per-asset function of ``facebones batch``: :func:`run_asset`, what every engine calls.
+
+An engine only decides *where* :func:`run_asset` runs (a local worker process, a Ray task); the rig
+code, the error lines and the result fields are here, once, so the engines' outputs are the same
+bytes. This module imports nothing heavy at the top: a worker sets its thread limits
+(:func:`init_worker`) before NumPy is imported.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+#: Thread limits of every worker: one BLAS / OpenMP thread per process (the engines run one asset per
+#: CPU), which also keeps the floating-point reductions, hence the output bytes, the same everywhere.
+THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "VECLIB_MAXIMUM_THREADS": "1",
+    "NUMEXPR_NUM_THREADS": "1",
+}
+#: The keyword arguments of :func:`facebones.rig` that a batch passes per asset.
+RIG_OPTIONS = (
+    "bones",
+    "density",
+    "seed",
+    "runs",
+    "up",
+    "forward",
+    "landmarks",
+    "expressions",
+    "clips",
+    "arkit",
+)
+#: ``error_kind`` of a failed asset: ``input`` (the head or its options: failing again on the same
+#: bytes, so a rerun skips it), ``output`` (writing the rig), ``internal`` (a bug), ``lost`` (the
+#: worker died: killed, out of memory); all but ``input`` are retried by a rerun.
+ERROR_KINDS = ("input", "output", "internal", "lost")
+_HASH_CHUNK = 1 << 20
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(_HASH_CHUNK):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def init_worker() -> float:
+    """Set the thread limits, then import the rig's modules: paid once per worker process.
+
+    Returns the import time (s). If NumPy was imported before (by a ``__main__`` that imports it), the
+    limits are applied through threadpoolctl when it is installed.
+    """
+    import sys
+
+    for k, v in THREAD_ENV.items():
+        os.environ[k] = v
+    if "numpy" in sys.modules:  # pragma: no cover - depends on the parent's __main__
+        try:
+            from threadpoolctl import threadpool_limits
+
+            threadpool_limits(1)
+        except ImportError:
+            pass
+    t = time.perf_counter()
+    from .. import api, export, expressions, pipeline  # noqa: F401
+    from ..face import detect  # noqa: F401
+
+    return time.perf_counter() - t
+
+
+class _Capture(logging.Handler):
+    """The rig's warnings of one asset, as the lines the CLI prints (``facebones: warning: ...``)."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append(f"facebones: {record.getMessage()}")
+
+
+def lost_result(job: dict, why: str) -> dict:
+    """The result of an asset whose worker died (after the engine's retries)."""
+    _remove_stale(job)
+    return {
+        **_empty(),
+        "error": f"facebones: error: {job['input']}: the worker process died ({why}); a rerun retries it",
+        "error_kind": "lost",
+    }
+
+
+def _empty() -> dict[str, Any]:
+    return {
+        "sha256": None,
+        "status": "failed",
+        "error": None,
+        "error_kind": None,
+        "wall_s": 0.0,
+        "vertices": None,
+        "bones": None,
+        "face_found": None,
+        "face_confidence": None,
+        "warnings": [],
+    }
+
+
+def _remove_stale(job: dict) -> None:
+    """A failed asset leaves no output: an earlier run's file (other options, other bytes) is removed."""
+    try:
+        os.unlink(job["output"])
+    except OSError:
+        pass
+
+
+def face_confidence(rep: dict) -> float:
+    """The mean confidence of the named landmarks in a rig report (0 when no face was found)."""
+    lm = rep.get("landmarks") or {}
+    conf = [float(c) for c in (lm.get("confidence") or {}).values() if c is not None]
+    if not lm.get("face_found", True) or not conf:
+        return 0.0
+    return round(sum(conf) / len(conf), 4)
+
+
+def run_asset(job: dict) -> dict:
+    """Rig one head and save it: the function every engine runs, once per asset.
+
+    Parameters
+    ----------
+    job : dict
+        ``input`` (absolute path of the head), ``output`` (absolute path of the rig file, its
+        extension the format) and ``options`` (keyword arguments of :func:`facebones.rig`, names
+        from :data:`RIG_OPTIONS`).
+
+    Returns
+    -------
+    dict
+        ``sha256`` (of the input's bytes), ``status`` (``done`` / ``failed``), ``error`` (the line
+        ``facebones rig`` prints for the same failure), ``error_kind`` (:data:`ERROR_KINDS`),
+        ``wall_s``, ``vertices``, ``bones`` (total), ``face_found``, ``face_confidence``
+        (:func:`face_confidence`) and ``warnings`` (the rig's warning lines). Never raises for a bad
+        asset: a batch goes on.
+    """
+    from ..cli import error_line
+    from ..errors import FacebonesError
+
+    t0 = time.perf_counter()
+    res = _empty()
+    fb_log = logging.getLogger("facebones")
+    cap = _Capture()
+    fb_log.addHandler(cap)
+    propagate, fb_log.propagate = fb_log.propagate, False  # the warnings go to the row, not a worker's stderr
+    stage = "input"
+    try:
+        try:
+            res["sha256"] = sha256_file(job["input"])
+        except OSError:
+            pass  # missing, a folder, unreadable: the loader's message says which
+        from ..api import rig
+
+        r = rig(job["input"], **{k: v for k, v in job["options"].items() if k in RIG_OPTIONS}, progress=None)
+        stage = "output"
+        r.save(Path(job["output"]))
+        rep = r.report()
+        res.update(
+            status="done",
+            vertices=int(rep["vertices"]),
+            bones=int(rep["bones"]["total"]),
+            face_found=bool(rep["landmarks"].get("face_found", True)),
+            face_confidence=face_confidence(rep),
+        )
+    except FacebonesError as exc:
+        res.update(error=error_line(exc), error_kind=stage)
+    except Exception as exc:  # a bug on one head: recorded with its traceback, the batch goes on
+        res.update(error=error_line(exc), error_kind="internal", traceback=traceback.format_exc())
+    finally:
+        fb_log.removeHandler(cap)
+        fb_log.propagate = propagate
+    if res["status"] != "done":
+        _remove_stale(job)
+    res["warnings"] = cap.lines
+    res["wall_s"] = round(time.perf_counter() - t0, 3)
+    return res
