@@ -170,9 +170,13 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     if not T.any():
         return off, jaw
     # only the bones the field reaches move: a bone whose weighted share of the field is below
-    # ACTIVE_SHARE of the largest stays put, so a brow unit leaves the chin still
+    # ACTIVE_SHARE of the largest, or where the field at the bone itself is below ACTIVE_SHARE of
+    # its peak, stays put, so a brow unit leaves the chin still (a cheek bone whose skin reaches up
+    # to the eye corner would otherwise take a share of a brow unit and drag the jaw line)
     reach = A.T @ np.linalg.norm(T, axis=1)
-    active = reach > ACTIVE_SHARE * reach.max()
+    at_bone = np.linalg.norm(au_field(rig, aus, rig.frame.to_frame(rig.joint_positions[fac])), axis=1)
+    mag = np.linalg.norm(T, axis=1).max()
+    active = (reach > ACTIVE_SHARE * reach.max()) & (at_bone > ACTIVE_SHARE * mag)
     sub = np.ix_(active, active)
     off[fac[active]] = np.linalg.solve(G[sub], A[:, active].T @ T)
     return off, jaw

@@ -267,3 +267,20 @@ def test_frame_on_decimated_heads_under_rotation(name, share):
         fr = find_frame(rot.apply(V), F).frame
         err = max(_angle(fr.R[1], rot.apply(up)), _angle(fr.R[2], rot.apply(fw)))
         assert err < FRAME_TOL_DEG, (name, i, err)
+
+
+def test_bare_eyeballs_get_no_lids():
+    """The robot's eyeballs sit bare on its face plate (the gap in the skin around them spans 105°
+    of elevation, wider than any human eye opens, ``MAX_OPEN_DEG``): no lid bones that would fold
+    the plate; eyes with lid skin keep theirs (SuzanneHi: 63°)."""
+    from facebones.face.eyes import MAX_OPEN_DEG
+    from facebones.pipeline import rig
+
+    assert 70 < MAX_OPEN_DEG < 72
+    m = load_mesh(corpus_file("robot-expressive-head/robot_head_neutral.obj"))
+    r = rig(m.V, m.parts)
+    assert {"eye_L", "eye_R"} <= set(r.joint_names)
+    assert not [n for n in r.joint_names if n.startswith("lid_")] and not r.landmarks.get("lids")
+    m = load_mesh(corpus_file("suzanne/suzanneHi.obj"))
+    r = rig(m.V, m.parts)
+    assert {"lid_upper_L", "lid_lower_L", "lid_upper_R", "lid_lower_R"} <= set(r.joint_names)

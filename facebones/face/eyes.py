@@ -21,10 +21,17 @@ MIN_GAP_DEG = 2.0
 MIN_OPEN_DEG = 8.0  # a narrower opening means something covers the eye: look again without shells
 OPENING_SIZE = (0.06, 0.3)  # an eye opening spans this share of the face width
 SHELL = 1.13  # skin closer than this many radii to the centre may be a shell on the eyeball
+#: The widest opening lids leave: the widest human palpebral fissure (about 14 mm, eyes wide open,
+#: against 10-12 mm at rest; Farkas) on a 24 mm globe exposes 2·asin(7/12) ≈ 71° of elevation. A
+#: wider gap is a bare eyeball sitting in or on the skin (robots, toys): no skin covers the globe
+#: to make a lid of, so the eye gets no lid bones (rotating the skin around it by the margins'
+#: closing angle would fold it across the face).
+MAX_OPEN_DEG = float(np.degrees(2 * np.arcsin(7 / 12)))
 
 
 def lid_opening(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, float] | None:
-    """Upper and lower margin elevations (radians) of the eye opening, or None if not found.
+    """Upper and lower margin elevations (radians) of the eye opening, or None if not found (or
+    wider than ``MAX_OPEN_DEG``: a bare eyeball with no lid skin).
 
     Parameters
     ----------
@@ -41,6 +48,8 @@ def lid_opening(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, flo
     if found is None or found[0] - found[1] < np.radians(MIN_OPEN_DEG):
         # thin shells hugging the eyeball (tear line, occlusion meshes) fill the opening: skip them
         found = _widest_gap(d[base & (dist > SHELL * r)])
+    if found is not None and found[0] - found[1] > np.radians(MAX_OPEN_DEG):
+        return None  # a bare eyeball: nothing to close
     return found
 
 
