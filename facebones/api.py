@@ -132,6 +132,26 @@ class Rig(_pl.Rig):
     mesh: Mesh | None = field(default=None, repr=False)
     arkit: Any = None
 
+    def pose(self, aus=None, arkit=None, emotions=None) -> tuple[np.ndarray, np.ndarray]:
+        """Local joint rotations (b, 4) xyzw and translations (b, 3) for a mix of controls.
+
+        :func:`facebones.expressions.pose`: ``aus={"12": 0.8}``, ``arkit={"jawOpen": 0.3}`` (a rig
+        made with ``arkit=True``), ``emotions={"happiness": 1.0}``, each in [0, 1]; the composition
+        rules are documented there. The clips are made with it.
+
+        Examples
+        --------
+        >>> import facebones
+        >>> from facebones.api import DEMO_MESH
+        >>> r = facebones.rig(DEMO_MESH, bones=12, runs=2, clips=False)
+        >>> rot, tr = r.pose(aus={"26": 1.0})
+        >>> rot.shape, bool(abs(rot[r.joint_names.index("jaw"), 3]) < 1)  # the jaw turned
+        ((21, 4), True)
+        """
+        from .expressions import pose
+
+        return pose(self, aus=aus, arkit=arkit, emotions=emotions)
+
     def arkit_morphs(self) -> list:
         """The 52 ARKit poses baked as morph targets ``[(name, D (n, 3))]`` (empty without ``arkit``)."""
         if self.arkit is None:

@@ -31,6 +31,7 @@ CLIP_TIMES = (0.0, 0.4, 1.1, 1.5)  # rest → apex → hold → rest
 JAW_DROP_DEG = 10.0  # AU26 at intensity 1 (jaw drop; a wider opening is AU27)
 LIPS_PART_DEG = 4.0  # AU25 at intensity 1
 ACTIVE_SHARE = 0.05  # a facial bone moves in an AU when its weighted share of the field is above this
+CORE_SHARE = 0.5  # ... and the skin the bone leads lies inside the field's half maximum (its usual extent)
 FIT_RIDGE = 1e-3  # ridge of the bone fit, relative to the mean diagonal of WᵀW
 LID_RAISE = 0.35  # AU5: upper lid raised by this share of its closing angle
 LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
@@ -174,9 +175,11 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     # its peak, stays put, so a brow unit leaves the chin still (a cheek bone whose skin reaches up
     # to the eye corner would otherwise take a share of a brow unit and drag the jaw line)
     reach = A.T @ np.linalg.norm(T, axis=1)
-    at_bone = np.linalg.norm(au_field(rig, aus, rig.frame.to_frame(rig.joint_positions[fac])), axis=1)
-    mag = np.linalg.norm(T, axis=1).max()
-    active = (reach > ACTIVE_SHARE * reach.max()) & (at_bone > ACTIVE_SHARE * mag)
+    mag = np.linalg.norm(T, axis=1)
+    core = A.argmax(1)  # each face vertex's strongest facial bone
+    at_core = np.zeros(len(fac))
+    np.maximum.at(at_core, core, mag)
+    active = (reach > ACTIVE_SHARE * reach.max()) & (at_core > CORE_SHARE * mag.max())
     sub = np.ix_(active, active)
     off[fac[active]] = np.linalg.solve(G[sub], A[:, active].T @ T)
     return off, jaw
@@ -257,9 +260,97 @@ def brow_motions(rig, aus: dict) -> dict:
     return out
 
 
+#: An action unit's total intensity after composition: a unit cannot be more than fully on.
+MAX_INTENSITY = 1.0
+
+
+def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict | None = None):
+    """The one pose function: local joint rotations (b, 4) xyzw and translations (b, 3) for a mix of
+    controls (what clips, sliders and ``Rig.pose`` use).
+
+    Composition rules:
+
+    1. Emotions expand into action units through their EMFACS recipes (``data/emfacs.json``):
+       emotion weight × recipe intensity, added to ``aus``. Each unit's total is clipped to
+       [0, ``MAX_INTENSITY``].
+    2. The AU pose (:func:`pose_arrays`: the AU fields fitted to the facial bones, the jaw drop, the
+       lid bones) and the ARKit pose (:meth:`facebones.arkit.ArkitPoses.compose`) add per joint in
+       the joint's local space: rotation vectors add (the result is turned back into a unit
+       quaternion) and translation offsets from the rest add.
+    3. Antagonists (AU12 lip corner puller against AU15 depressor, AU5 lid raiser against AU45 blink)
+       are not resolved by a priority: their fields add linearly, so equal intensities cancel along
+       the directions they oppose and keep what they share (AU12 + AU15: the corner goes back and
+       out, neither up nor down).
+
+    Parameters
+    ----------
+    rig : Rig
+    aus : dict, optional
+        ``{"12": 0.8, ...}`` (keys ``"12"``, ``12`` or ``"AU12"``), intensities in [0, 1].
+    arkit : dict, optional
+        ``{"jawOpen": 0.3, ...}``; needs the rig's ARKit poses (``rig(..., arkit=True)``).
+    emotions : dict, optional
+        ``{"happiness": 1.0, ...}``.
+
+    Returns
+    -------
+    rotations : (b, 4) float
+    translations : (b, 3) float
+        Absolute local translations, as glTF nodes store them.
+
+    Raises
+    ------
+    FacebonesError
+        An unknown name, an intensity outside [0, 1], or ARKit weights on a rig without ARKit poses.
+    """
+    from scipy.spatial.transform import Rotation
+
+    total = {k: _unit(w, f"aus[{k!r}]") for k, w in _au_keys(aus or {}).items()}
+    recipes = load_recipes()["emotions"]
+    for e, w in (emotions or {}).items():
+        if e not in recipes:
+            raise FacebonesError(f"pose: unknown emotion {e!r}; allowed: {', '.join(EMOTIONS)}")
+        w = _unit(w, f"emotions[{e!r}]")
+        for au, i in recipes[e]["aus"].items():
+            total[au] = total.get(au, 0.0) + w * float(i)
+    total = {k: min(max(v, 0.0), MAX_INTENSITY) for k, v in total.items() if v > 0}
+    rot, tr = pose_arrays(rig, total)
+    if not arkit:
+        return rot, tr
+    from .arkit import ARKIT_NAMES
+
+    poses = getattr(rig, "arkit", None)
+    if poses is None:
+        raise FacebonesError("pose: ARKit weights need a rig made with arkit=True (facebones rig --arkit)")
+    w = np.zeros(len(ARKIT_NAMES))
+    for name, v in arkit.items():
+        if name not in ARKIT_NAMES:
+            raise FacebonesError(f"pose: unknown ARKit shape {name!r}; allowed: {', '.join(ARKIT_NAMES)}")
+        w[ARKIT_NAMES.index(name)] = _unit(v, f"arkit[{name!r}]")
+    rv = Rotation.from_quat(rot).as_rotvec() + np.einsum("k,kbc->bc", w, poses.rotvec)
+    return Rotation.from_rotvec(rv).as_quat(), tr + np.einsum("k,kbc->bc", w, poses.offset)
+
+
+def _unit(w, what: str) -> float:
+    number = isinstance(w, (int, float, np.number)) and not isinstance(w, bool)
+    if not number or not np.isfinite(w) or not 0 <= w <= 1:
+        raise FacebonesError(f"pose: {what} must be a number in [0, 1], got {w!r}")
+    return float(w)
+
+
+def _au_keys(aus: dict) -> dict:
+    out = {}
+    for au, w in aus.items():
+        key = str(au).upper().removeprefix("AU").lstrip("0") or "0"
+        if key not in AU_FIELDS:
+            raise FacebonesError(f"pose: unknown action unit {au!r}; allowed: {', '.join(AUS)}")
+        out[key] = w
+    return out
+
+
 def clip_for(rig, name: str, aus: dict) -> Clip:
-    """rest → apex → hold → rest (``CLIP_TIMES``) for one AU combination."""
-    rot, tr = pose_arrays(rig, aus)
+    """rest → apex → hold → rest (``CLIP_TIMES``) for one AU combination (:func:`pose`)."""
+    rot, tr = pose(rig, aus)
     rest_rot, rest_tr = pose_arrays(rig, {})
     keys = [0.0, 1.0, 1.0, 0.0]
     R = np.stack([rest_rot + k * (rot - rest_rot) for k in keys])
@@ -311,7 +402,7 @@ def parse_expressions(data: dict, where: str = "expressions") -> dict:
                 )
             au, wt = arkit_to_au[base]
             aus[au] = aus.get(au, 0.0) + _intensity(w, where, name, shp) / wt
-        out[name] = {k: min(v, 2.0) for k, v in aus.items()}
+        out[name] = {k: min(v, MAX_INTENSITY) for k, v in aus.items()}
     return out
 
 

@@ -46,8 +46,9 @@ def _cli(*args, cwd=None):
 
 def test_all_names_resolve_and_are_typed():
     assert sorted(facebones.__all__) == sorted(
-        ["rig", "load_mesh", "read_rig", "Rig", "Mesh", "RigFile", "FacebonesError", "__version__"]
-    )
+        ["rig", "batch", "load_mesh", "read_rig", "retarget", "Rig", "Mesh", "RigFile", "FacebonesError",
+         "__version__"]
+    )  # fmt: skip
     for name in facebones.__all__:
         assert getattr(facebones, name) is not None
     assert facebones.Rig is api.Rig and facebones.RigFile is api.RigFile
@@ -56,7 +57,8 @@ def test_all_names_resolve_and_are_typed():
     ns: dict = {}
     exec("from facebones import *", ns)
     assert set(facebones.__all__) <= set(ns)
-    for fn in (facebones.rig, facebones.read_rig, facebones.load_mesh, api.Rig.save, api.Rig.report):
+    fns = (facebones.rig, facebones.read_rig, facebones.load_mesh, facebones.retarget, facebones.batch)
+    for fn in (*fns, api.Rig.save, api.Rig.report, api.Rig.pose):
         hints = fn.__annotations__
         assert "return" in hints, fn
     assert (REPO / "facebones" / "py.typed").exists()

@@ -199,3 +199,47 @@ def test_each_au_moves_its_region_not_the_others(ict_rig, au):
     assert d.max() > 0
     assert d[near].max() > 0.3 * d.max()  # it moves its own region
     assert d[far].max() < STILL_SHARE * d.max(), (au, d[far].max() / d.max())
+
+
+def test_pose_composes_controls_by_the_documented_rules(suz_rig):
+    """expressions.pose: emotions expand to AUs (clipped to 1), antagonists add, bad input is one error."""
+    from facebones.expressions import load_recipes, pose
+    from facebones.kinematics import rest_offsets
+
+    r = suz_rig
+    rest = rest_offsets(r.joint_positions, r.skeleton.parents)
+    rot, tr = pose(r)
+    assert np.array_equal(tr, rest) and np.allclose(rot, [0, 0, 0, 1.0], atol=0)
+    recipe = load_recipes()["emotions"]["happiness"]["aus"]
+    a, b = pose(r, emotions={"happiness": 1.0}), pose(r, aus=recipe)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    # AU12 at 1 from both the emotion and the explicit unit is still AU12 at 1 (clipped)
+    a = pose(r, aus={"AU12": 1.0}, emotions={"happiness": 1.0})
+    b = pose(r, aus={**recipe, "12": 1.0})
+    assert np.array_equal(a[1], b[1])
+    # antagonists: AU15 pulls the corner down against AU12's up; together the corner moves up less
+    corner = np.argmax(np.linalg.norm(_displacement(r, *pose(r, aus={"12": 1.0})), axis=1))
+    up = {}
+    for key, aus in (("12", {"12": 1.0}), ("15", {"15": 1.0}), ("both", {"12": 1.0, "15": 1.0})):
+        D = _displacement(r, *pose(r, aus=aus)) @ r.frame.R.T
+        up[key] = D[corner, 1]
+    assert up["15"] < up["both"] < up["12"]
+    bads = ({"aus": {"13": 1.0}}, {"aus": {"12": 1.5}}, {"emotions": {"joy": 1}}, {"arkit": {"jawOpen": 1}})
+    for bad in bads:
+        with pytest.raises(FacebonesError, match="pose: "):
+            pose(r, **bad)
+
+
+def test_pose_adds_arkit_shapes_on_the_sphere():
+    import facebones
+    from facebones.arkit import ARKIT_NAMES
+    from facebones.kinematics import rest_offsets
+
+    r = facebones.rig(corpus_file("mediapipe-canonical/canonical_face_model.obj"), arkit=True, clips=False)
+    rest = rest_offsets(r.joint_positions, r.skeleton.parents)
+    w = np.zeros(52)
+    w[[ARKIT_NAMES.index("jawOpen"), ARKIT_NAMES.index("mouthSmileLeft")]] = [0.7, 0.4]
+    q, t = r.arkit.compose(w, rest)
+    rot, tr = r.pose(arkit={"jawOpen": 0.7, "mouthSmileLeft": 0.4})
+    np.testing.assert_allclose(np.abs((rot * q).sum(1)), 1.0, atol=1e-12)  # same rotations
+    np.testing.assert_allclose(tr, t, atol=1e-12)
