@@ -9,10 +9,11 @@ from __future__ import annotations
 import logging
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import proxy as px_mod
 from . import topology as tp
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, KMEANS_RUNS, MOBILITY_GAIN, WELD_TOL
 from .errors import FacebonesError
@@ -28,6 +29,8 @@ log = logging.getLogger(__name__)
 
 FACE_EVIDENCE = 1.4  # below this roughness contrast (a sphere 1.18, a capsule 1.25, ICT 1.57) no face
 STAGES = ("frame", "parts", "grouping", "features", "placement", "skeleton", "weights")
+#: Extra timings of a rig solved on a proxy (not reported to ``progress``).
+PROXY_STAGES = ("proxy", "carry")
 #: Feature overrides accepted by ``--landmarks`` besides the named points.
 FEATURE_KEYS = ("mouth", "eye_L", "eye_R")
 
@@ -65,6 +68,10 @@ class Rig:
         Seconds per stage.
     face : Face
         The face stage's answer (frame, detection, features, named landmarks).
+    proxy : facebones.proxy.Proxy or None
+        For a large input rigged on a proxy: the proxy mesh and, per input vertex, its proxy
+        vertex (``cluster``), proxy triangle (``tri``) and barycentrics (``bary``); the features in
+        ``face`` index the proxy's welded vertices then. None when the input was rigged itself.
     """
 
     V: np.ndarray
@@ -82,6 +89,7 @@ class Rig:
     landmarks: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     face: Face | None = None
+    proxy: px_mod.Proxy | None = None
 
     @property
     def joint_names(self) -> list:
@@ -204,6 +212,7 @@ def rig(
     where: str = "mesh",
     landmarks: dict | None = None,
     detector: bool = True,
+    proxy_above: int | None = px_mod.PROXY_ABOVE,
 ) -> Rig:
     """Rig a head: Lin & Cheng's bone placement with surface-diffusion skinning.
 
@@ -235,6 +244,12 @@ def rig(
         coordinates.
     detector : bool
         Use the face detector on rendered views (False: geometric cues only).
+    proxy_above : int or None
+        Above this many input vertices the stages run on a proxy of about
+        ``facebones.proxy.PROXY_VERTICES`` vertices (at most half this bound) and the weights are
+        carried back to every input
+        vertex (:mod:`facebones.proxy`); None never uses a proxy. At or below it the rig is the
+        input's own.
 
     Returns
     -------
@@ -243,8 +258,17 @@ def rig(
     k = resolve_bones(n_bones, density)
     V, F = validate_mesh(V, parts, where)
     given = check_landmarks(landmarks, V, where)
-    timer = _Timer(progress)
+    opts = dict(
+        k=k, seed=seed, up=up, forward=forward, n_init=n_init, mobility_gain=mobility_gain, where=where
+    )
+    if proxy_above is not None and len(V) > proxy_above:
+        target = min(px_mod.PROXY_VERTICES, max(proxy_above // 2, 1))
+        return _rig_on_proxy(V, parts, given, _Timer(progress), detector, opts, target)
+    return _solve(V, F, parts, given, _Timer(progress), detector, **opts)[0]
 
+
+def _solve(V, F, parts, given, timer, detector, *, k, seed, up, forward, n_init, mobility_gain, where):
+    """The stages on one mesh → (Rig, Parts)."""
     with timer("frame"):  # where is the face: frame (and the detector's landmarks)
         draw = tp.detector_faces(parts)
         face = find_frame(V, F, up=up, forward=forward, seed=seed, detector=detector, draw=draw)
@@ -275,7 +299,7 @@ def rig(
         jw, ww, facial_group = skin_weights(
             pa, groups, face.features, sk, facial_order, km.cluster_centers_, frame.kind
         )
-    return Rig(
+    r = Rig(
         V=V,
         parts=parts,
         frame=frame,
@@ -292,6 +316,36 @@ def rig(
         timings=timer.timings,
         face=face,
     )
+    return r, pa
+
+
+def _rig_on_proxy(V, parts, given, timer, detector, opts, target) -> Rig:
+    """The stages on a surface-uniform proxy (:mod:`facebones.proxy`), the results carried back to
+    every input vertex: weights by barycentric blending at the closest proxy point, group labels
+    from the nearest proxy corner. ``Rig.proxy`` holds the proxy and the map."""
+    with timer("proxy", quiet=True):
+        px = px_mod.build_proxy(V, parts, target)
+        Vp, Fp = validate_mesh(px.V, px.parts, opts["where"])
+    r, pa = _solve(Vp, Fp, px.parts, given, timer, detector, **opts)
+    with timer("carry", quiet=True):
+        tri, bary = px_mod.locate(V, px)
+        joints, weights = px_mod.carry_influences(tri, bary, r.joints, r.weights)
+        near = px_mod.nearest_corner(tri, bary)
+        lm = dict(r.landmarks)
+        lm["mouth_parts_vertices"] = int(np.isin(pa.rep[near], r.face.features.mouth_parts).sum())
+    return replace(
+        r,
+        V=V,
+        parts=parts,
+        joints=joints,
+        weights=weights,
+        depth_group=r.depth_group[near],
+        middle_group=r.middle_group[near],
+        facial_group=r.facial_group[near],
+        landmarks=lm,
+        timings=timer.timings,
+        proxy=replace(px, tri=tri, bary=bary),
+    )
 
 
 class _Timer:
@@ -301,8 +355,8 @@ class _Timer:
         self.progress, self.timings, self._t = progress, {}, None
 
     @contextmanager
-    def __call__(self, name: str):
-        if self.progress is not None:
+    def __call__(self, name: str, quiet: bool = False):
+        if self.progress is not None and not quiet:
             self.progress(name)
         t = time.perf_counter()
         yield

@@ -189,16 +189,17 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
     area = vertex_areas(U, Fw)
     comp_area = np.bincount(comp, weights=area, minlength=ncomp)
     comp_n = np.bincount(comp, minlength=ncomp)
+    members = _members(comp, comp_n)
     role = np.full(len(U), OTHER, np.int64)
     big = int(np.argmax(comp_area)) if ncomp else 0
     skin = comp_area >= SKIN_AREA_SHARE * comp_area[big]
     centre = 0.5 * (U.min(0) + U.max(0))
     # eyeballs: near-spheres of eye size in the upper front half, on either side
     balls = []
-    for c in range(ncomp):
-        if c == big or comp_n[c] < 12:
+    for c in np.flatnonzero(comp_n >= 12):
+        if c == big:
             continue
-        pts = U[comp == c]
+        pts = U[members(c)]
         cc, r, rms = fit_sphere(pts)
         if (
             EYE_RADIUS[0] * size <= r <= EYE_RADIUS[1] * size
@@ -220,33 +221,48 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
         radii[side] = r0
         for c, cc, _ in mine:
             if np.linalg.norm(cc - cc0) < 0.6 * r0:
-                role[comp == c] = rl
+                role[members(c)] = rl
                 skin[c] = False
     if len(eyes) == 1:  # one eye only (cyclops or a failed fit): treat as a generic part
         role[(role == EYE_L) | (role == EYE_R)] = OTHER
         eyes, radii = {}, {}
     # mouth parts: inner components below the eyes, near the mid-plane, in front of the centre
     eye_y = min((e[1] for e in eyes.values()), default=centre[1] + 0.1 * size)
-    outer = U[comp == big]
-    for c in range(ncomp):
-        if c == big or (role[comp == c] != OTHER).any():
-            continue
-        m = U[comp == c].mean(0)
-        if (
-            m[1] < eye_y - 0.02 * size
-            and abs(m[0] - centre[0]) < 0.12 * size
-            and m[2] > centre[2]
-            and _inside_skin(m, outer)
-        ):
-            role[comp == c] = MOUTH
+    comp_role = np.full(ncomp, OTHER, np.int64)  # a component's role (all its vertices share it)
+    if ncomp:
+        comp_role[comp] = role  # eyes only so far
+    cand, means = [], []
+    for c in np.flatnonzero(comp_role == OTHER):
+        m = U[members(c)].mean(0)
+        if c != big and _mouth_place(m, eye_y, centre, size):
+            cand.append(c)
+            means.append(m)
+    inside = _inside_skin(np.reshape(means, (-1, 3)), U[members(big)])
+    for c, ok in zip(cand, inside, strict=True):
+        if ok:
+            role[members(c)] = MOUTH
             skin[c] = False
     for c in np.flatnonzero(skin):
-        role[comp == c] = SKIN
-    brows = _brow_parts(U, comp, role, eyes, radii, centre)
+        role[members(c)] = SKIN
+    brows = _brow_parts(U, comp, role, eyes, radii, centre, members)
     return Parts(rep=rep, U=U, Fw=Fw, comp=comp, role=role, eye_centres=eyes, eye_radii=radii, brows=brows)
 
 
-def _brow_parts(U, comp, role, eyes, radii, centre) -> dict:
+def _members(comp: np.ndarray, comp_n: np.ndarray):
+    """``members(c)``: the vertices of component c in increasing order (``flatnonzero(comp == c)``),
+    from one stable sort, so a loop over components costs O(vertices + components)."""
+    order = np.argsort(comp, kind="stable")
+    start = np.concatenate([[0], np.cumsum(comp_n)])
+    return lambda c: order[start[c] : start[c + 1]]
+
+
+def _mouth_place(m: np.ndarray, eye_y: float, centre: np.ndarray, size: float) -> bool:
+    """Is a component's centre ``m`` where teeth, gums and tongue sit (below the eyes, near the
+    mid-plane, in front of the head's centre)?"""
+    return bool(m[1] < eye_y - 0.02 * size and abs(m[0] - centre[0]) < 0.12 * size and m[2] > centre[2])
+
+
+def _brow_parts(U, comp, role, eyes, radii, centre, members) -> dict:
     """Separate brow parts: an elongated, side-to-side component above each eyeball (sets its role).
 
     Above the eye by ``BROW_ABOVE`` eyeball radii (lashes and lids hug the ball closer), over it
@@ -260,7 +276,7 @@ def _brow_parts(U, comp, role, eyes, radii, centre) -> dict:
         e, r = eyes[side], radii[side]
         best = None
         for c in np.unique(comp[role == OTHER]):
-            P = U[comp == c]
+            P = U[members(c)]
             if len(P) < 4:
                 continue
             m = P.mean(0)
@@ -274,23 +290,67 @@ def _brow_parts(U, comp, role, eyes, radii, centre) -> dict:
             if best is None or len(P) > best[1]:
                 best = (c, len(P))
         if best is not None:
-            P = U[comp == best[0]]
-            role[comp == best[0]] = rl
+            P = U[members(best[0])]
+            role[members(best[0])] = rl
             ends = P[[int(np.argmin(sgn * P[:, 0])), int(np.argmax(sgn * P[:, 0]))]]
             out[side] = (ends[0], ends[1])
     return out
 
 
-def _inside_skin(p: np.ndarray, S: np.ndarray) -> bool:
-    """Is ``p`` enclosed by the skin? Skin points exist above, below, left, right and in front of it."""
-    if len(S) == 0:
-        return False
-    d = S - p
-    r = np.linalg.norm(d, axis=1) + 1e-30
-    u = d / r[:, None]
-    near = r < 0.5 * np.ptp(S, axis=0).max()
-    u = u[near]
-    if len(u) == 0:
-        return False
-    need = [np.array(v, float) for v in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1))]
-    return all((u @ v > 0.7).any() for v in need)
+INSIDE_DIRS = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0))  # left, right, up, down, front
+INSIDE_COS = 0.7  # a skin point counts for a direction when d / |d| has a component above this on it
+INSIDE_CELLS = 8  # cells per half skin extent in the pruning grid of ``_inside_skin``
+
+
+def _inside_skin(Q: np.ndarray, S: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
+    """Is each point of ``Q`` (k, 3) enclosed by the skin ``S``? Skin points within half the skin's
+    extent exist above, below, left, right and in front of it (``INSIDE_DIRS``, ``INSIDE_COS``).
+
+    Exact (each point pair is decided by the same arithmetic as a brute-force scan), without
+    scanning all k · |S| pairs: the skin points are binned in a grid, and for each query and
+    direction a cell whose box lies wholly in the query's cone settles it at once, a cell whose box
+    misses the cone is skipped; only points of cells on the cone's boundary are tested one by one.
+    The bounds carry a relative margin of 1e-9, far above rounding.
+    """
+    Q = np.asarray(Q, float).reshape(-1, 3)
+    out = np.zeros(len(Q), bool)
+    if len(S) == 0 or len(Q) == 0:
+        return out
+    R = 0.5 * np.ptp(S, axis=0).max()
+    g = max(R / INSIDE_CELLS, 1e-300)
+    cell = np.floor((S - S.min(0)) / g).astype(np.int64)
+    key = (cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]) * (cell[:, 2].max() + 1) + cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    S = S[order]
+    first = np.flatnonzero(np.r_[True, key[order][1:] != key[order][:-1]])
+    count = np.diff(np.r_[first, len(S)])
+    lo, hi = np.minimum.reduceat(S, first), np.maximum.reduceat(S, first)
+    eps = 1e-9
+    step = max(1, chunk // len(first))
+    for a0 in range(0, len(Q), step):
+        P = Q[a0 : a0 + step]
+        below, above = lo[None] - P[:, None], P[:, None] - hi[None]  # (q, cells, 3)
+        near_d = np.linalg.norm(np.maximum(np.maximum(below, above), 0.0), axis=2)  # |p − box|
+        far_d = np.linalg.norm(np.maximum(np.abs(below), np.abs(above)), axis=2)  # farthest corner
+        ok = np.ones(len(P), bool)
+        for axis, sgn in INSIDE_DIRS:
+            if not ok.any():
+                break
+            # the range of sgn · d_axis over the box: [bot, top]
+            top = -above[:, :, axis] if sgn > 0 else -below[:, :, axis]
+            bot = below[:, :, axis] if sgn > 0 else above[:, :, axis]
+            maybe = (near_d < R * (1 + eps)) & (top > INSIDE_COS * near_d * (1 - eps)) & ok[:, None]
+            sure = (far_d < R * (1 - eps)) & (bot > INSIDE_COS * far_d * (1 + eps)) & maybe
+            found = sure.any(1)
+            q, c = np.nonzero(maybe & ~found[:, None])
+            if len(q):  # boundary cells: every point of them, exactly
+                n = count[c]
+                qq = np.repeat(q, n)
+                rows = np.repeat(first[c] - np.cumsum(n) + n, n) + np.arange(n.sum())
+                d = S[rows] - P[qq]
+                r = np.linalg.norm(d, axis=1) + 1e-30
+                hit = (r < R) & (sgn * d[:, axis] / r > INSIDE_COS)
+                found |= np.bincount(qq[hit], minlength=len(P)) > 0
+            ok &= found
+        out[a0 : a0 + step] = ok
+    return out

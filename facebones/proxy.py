@@ -1,0 +1,371 @@
+"""A surface-uniform proxy of a large mesh, and the carry of the proxy rig's results back to it.
+
+Above ``PROXY_ABOVE`` input vertices the rig's decisions (frame, parts, grouping, k-means,
+weights) are made on a proxy of about ``PROXY_VERTICES`` vertices, then every input vertex takes
+the weights of its closest point on the proxy surface (barycentric on the proxy triangle, the 12
+influences of the three corners merged, the ``MAX_INFLUENCES`` largest kept and renormalised).
+The input's vertices are never reordered or merged: the proxy and the mapping are returned.
+
+The proxy is vertex clustering (Rossignac-Borrel) on octree cells refined until each holds at most
+m welded input vertices, so the proxy keeps the input's vertex density (the paper's average
+linkage and k-means count vertices: a surface-uniform resampling moved ICT's neck split by 20 % of
+the head), split by surface connectivity: a cluster is a piece of the welded input surface lying in
+one cell and connected by edges inside that cell. So separate parts (teeth, eyeballs, lashes) and
+the two lips of a mouth slit never share a proxy vertex even when they share a cell; a thin part (a lash card) may
+collapse to no triangle, and then its input vertices follow the weights of the proxy vertex they
+cluster to. m is set from the count so the proxy has about ``PROXY_VERTICES`` cells. The octree
+lives in the principal axes of the input, centred on its box there: a rotated input gives the same
+cells, a mirror image the mirrored cells (vertices on a mid-plane get cells of their own); clusters
+are numbered by their first input vertex. Everything is
+a fixed number of passes over the arrays: cost linear in the input's size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .constants import MAX_INFLUENCES, WEIGHT_CLIP, WELD_TOL
+from .topology import weld
+
+#: Input vertices above which the rig is solved on a proxy (at or below: on the input itself).
+PROXY_ABOVE = 60_000
+#: Target vertex count of the proxy (the ICT head, 26.7k vertices, rigs in about a second).
+PROXY_VERTICES = 30_000
+CHUNK = 1 << 18  # input vertices per block in the carry (bounds the temporary arrays)
+LOCATE_CHUNK = 8192  # input vertices per block of closest-point tests (~60k pairs: stays in cache)
+
+
+@dataclass(frozen=True, eq=False)
+class Proxy:
+    """A proxy mesh and the map from the input's vertices onto it.
+
+    Attributes
+    ----------
+    V : (p, 3) float
+        Proxy positions, input coordinates (the mean of each cluster's welded input positions).
+    parts : list of (str, (m_i, 3) int)
+        The input's parts (same names, same order), on the proxy's vertices.
+    cluster : (n,) int
+        Proxy vertex of each input vertex.
+    spacing : float
+        The most input vertices a cell may hold (the octree's refinement bound m).
+    tri : (n, 3) int or None
+        Proxy triangle (its three corners) holding each input vertex's closest point; set by
+        :func:`carry` (a vertex whose cluster lost every triangle: its cluster three times).
+    bary : (n, 3) float or None
+        Barycentric coordinates of that closest point on ``tri``.
+    """
+
+    V: np.ndarray
+    parts: list
+    cluster: np.ndarray
+    spacing: float
+    tri: np.ndarray | None = None
+    bary: np.ndarray | None = None
+
+    @property
+    def F(self) -> np.ndarray:
+        return np.concatenate([f for _, f in self.parts]) if self.parts else np.zeros((0, 3), np.int64)
+
+
+def _face_area(U: np.ndarray, F: np.ndarray) -> float:
+    """Total area of the triangles F, from at most ~200k of them (evenly strided) scaled up."""
+    step = max(1, len(F) // 200_000)
+    t = U[F[::step]]
+    return step * 0.5 * float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum())
+
+
+def _weld_packed(V: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`facebones.topology.weld` (same rounding, same groups, same first vertices) through one
+    packed int64 key: a 1-D sort instead of a 3-column lexsort. Falls back to ``weld`` when the
+    grid has more than 2²¹ steps along an axis."""
+    key = np.round(V / max(tol, 1e-300)).astype(np.int64)
+    key -= key.min(0)
+    span = key.max(0) + 1
+    if (span >= 1 << 21).any():
+        return weld(V, tol)
+    code = (key[:, 0] << 42) | (key[:, 1] << 21) | key[:, 2]
+    _, first, rep = np.unique(code, return_index=True, return_inverse=True)
+    return rep.ravel(), V[first]
+
+
+MORTON_BITS = 20  # finest octree level (cells of a millionth of the box)
+
+
+def _spread(x: np.ndarray) -> np.ndarray:
+    """Bits of x (< 2**21) moved to every third position (the usual magic-number steps)."""
+    x = x & 0x1FFFFF
+    x = (x | (x << 32)) & 0x1F00000000FFFF
+    x = (x | (x << 16)) & 0x1F0000FF0000FF
+    x = (x | (x << 8)) & 0x100F00F00F00F00F
+    x = (x | (x << 4)) & 0x10C30C30C30C30C3
+    return (x | (x << 2)) & 0x1249249249249249
+
+
+def _morton(q: np.ndarray) -> np.ndarray:
+    """Interleave the bits of (n, 3) non-negative ints below 2**MORTON_BITS → (n,) int64 (x highest)."""
+    return (_spread(q[:, 0]) << 2) | (_spread(q[:, 1]) << 1) | _spread(q[:, 2])
+
+
+def _octree_cells(code_sorted: np.ndarray, m: float) -> np.ndarray:
+    """Cells of an octree refined until each holds at most m vertices → (n,) label per sorted vertex
+    (the sorted position of its cell's first vertex). Morton-sorted codes keep every cell at every
+    level contiguous, so a level costs one pass over the vertices still being refined."""
+    n = len(code_sorted)
+    label = np.empty(n, np.int64)
+    live = np.arange(n)
+    for level in range(1, MORTON_BITS + 1):
+        key = code_sorted[live] >> (3 * (MORTON_BITS - level))
+        new = np.ones(len(live), bool)
+        new[1:] = (key[1:] != key[:-1]) | (live[1:] != live[:-1] + 1)
+        start = np.flatnonzero(new)
+        size = np.diff(np.append(start, len(live)))
+        run = np.cumsum(new) - 1
+        done = (size <= m)[run] if level < MORTON_BITS else np.ones(len(live), bool)
+        label[live[done]] = live[start][run[done]]
+        live = live[~done]
+        if len(live) == 0:
+            break
+    return label
+
+
+def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Proxy:
+    """Cluster the input to about ``target`` vertices (see the module notes).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    parts : list of (str, (m_i, 3) int)
+    target : int
+    """
+    V = np.asarray(V, float)
+    sizes = [len(np.asarray(f).reshape(-1, 3)) for _, f in parts]
+    F = np.concatenate([np.asarray(f).reshape(-1, 3) for _, f in parts]).astype(np.int64, copy=False)
+    part_of = np.repeat(np.arange(len(parts), dtype=np.int32), sizes)
+    lo, hi = V.min(0), V.max(0)
+    size = float(np.linalg.norm(hi - lo))
+    rep, U = _weld_packed(V, WELD_TOL * size)
+    Fw = rep[F]
+    del F
+    keep = (Fw[:, 0] != Fw[:, 1]) & (Fw[:, 1] != Fw[:, 2]) & (Fw[:, 2] != Fw[:, 0])
+    Fw, part_of = Fw[keep], part_of[keep]
+    # octree cells in the principal axes of the welded points (a rotated input gives the same
+    # cells), centred on the box there (mirror-symmetric about its mid-planes), finest 2**-20 of it
+    X = U - U.mean(0)
+    X = X @ np.linalg.eigh(X[:: max(1, len(X) // 200_000)].T @ X[:: max(1, len(X) // 200_000)])[1]
+    xlo, xhi = X.min(0), X.max(0)
+    half = 0.5 * float((xhi - xlo).max()) * (1 + 1e-9) or 1.0
+    t = (X - 0.5 * (xlo + xhi)) / (2 * half)
+    del X
+    q = np.floor(t * (1 << MORTON_BITS)).astype(np.int64) + (1 << (MORTON_BITS - 1))
+    q = np.clip(q, 0, (1 << MORTON_BITS) - 1)
+    code = _morton(q)
+    # vertices on a mid-plane (common: a modelled head's centre line) would fall on one side of it,
+    # and their mirror images on the same side: they get cells of their own instead
+    mid = np.abs(t) < 1e-9
+    for ax in range(3):
+        code |= mid[:, ax].astype(np.int64) << (3 * MORTON_BITS + ax)
+    del t, mid
+    order = np.argsort(code, kind="stable")
+    cs = code[order]
+    # cells of at most m vertices keep the input's vertex density (what the vertex-counting
+    # decisions see: average linkage, k-means); m from the count, corrected once
+    m = 2.5 * len(U) / max(target, 1)
+    for _ in range(3):
+        cell_sorted = _octree_cells(cs, m)
+        n_cells = int((cell_sorted == np.arange(len(cs))).sum())
+        if abs(n_cells - target) < 0.05 * target or m <= 1:
+            break
+        m = max(1.0, m * n_cells / target)
+    cell = np.empty(len(U), np.int64)
+    cell[order] = cell_sorted
+    del q, code, order, cs, cell_sorted
+    # clusters: the connected pieces of the surface inside each cell
+    KF = cell[Fw]
+    rows, cols = [], []
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        mk = KF[:, i] == KF[:, j]
+        rows.append(Fw[mk, i])
+        cols.append(Fw[mk, j])
+    del KF
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    A = sp.csr_matrix((np.ones(len(r), np.int8), (r, c)), shape=(len(U), len(U)))
+    del r, c, rows, cols
+    n_p, label = connected_components(A, directed=False)
+    del A
+    # number the clusters in the order of their first input vertex (not the weld's sorted order):
+    # the proxy then depends on the input's vertex order only, which mirroring or moving keeps
+    _, first_in = np.unique(label[rep], return_index=True)
+    rank = np.empty(n_p, np.int64)
+    rank[np.argsort(first_in, kind="stable")] = np.arange(n_p)
+    label = rank[label]
+    counts = np.bincount(label, minlength=n_p).astype(float)
+    P = np.stack([np.bincount(label, weights=U[:, k], minlength=n_p) for k in range(3)], axis=1)
+    P /= counts[:, None]
+    Fp = label[Fw]
+    ok = (Fp[:, 0] != Fp[:, 1]) & (Fp[:, 1] != Fp[:, 2]) & (Fp[:, 2] != Fp[:, 0])
+    Fp, part_of = Fp[ok].astype(np.int64), part_of[ok]
+    s = np.sort(Fp, axis=1)
+    code = (s[:, 0] * n_p + s[:, 1]) * n_p + s[:, 2]  # n_p < 2**21: fits in int64
+    _, first = np.unique(code, return_index=True)
+    first.sort()  # the first input face of each proxy triangle, in input order
+    Fp, part_of = Fp[first], part_of[first]
+    order = np.argsort(part_of, kind="stable")
+    bounds = np.searchsorted(part_of[order], np.arange(len(parts) + 1))
+    pparts = [(name, Fp[order[bounds[i] : bounds[i + 1]]]) for i, (name, _) in enumerate(parts)]
+    return Proxy(V=P, parts=pparts, cluster=label[rep], spacing=float(m))
+
+
+# ----------------------------------------------------------------------------- closest points
+
+
+class _Triangles:
+    """Per-triangle constants of the closest-point test, as 1-D arrays (fast gathers): corner A,
+    edges e0 = B − A and e1 = C − A (each ``(3, m)``), their Gram matrix and |C − B|²."""
+
+    def __init__(self, P: np.ndarray, F: np.ndarray):
+        A, B, C = P[F[:, 0]], P[F[:, 1]], P[F[:, 2]]
+        e0, e1 = B - A, C - A
+        self.A, self.e0, self.e1 = A.T.copy(), e0.T.copy(), e1.T.copy()
+        self.g00 = np.einsum("ij,ij->i", e0, e0)
+        self.g01 = np.einsum("ij,ij->i", e0, e1)
+        self.g11 = np.einsum("ij,ij->i", e1, e1)
+        self.g22 = self.g00 - 2 * self.g01 + self.g11
+        det = self.g00 * self.g11 - self.g01**2
+        self.ok = det > 1e-12 * np.maximum(self.g00 * self.g11, 1e-300)  # not degenerate
+        self.idet = np.where(self.ok, 1.0 / np.where(self.ok, det, 1.0), 0.0)
+
+
+def _safe_div(a, b):
+    return np.where(b > 0, a / np.where(b > 0, b, 1.0), 0.0)
+
+
+def closest_on_triangles(X: np.ndarray, T: _Triangles, f: np.ndarray):
+    """Closest point of each X (k, 3) on triangle f (k,) of T → (k, 3) barycentrics, (k,) d².
+
+    The nearest of four candidates: the projection onto the triangle's plane when it falls
+    inside, and the clamped projections onto the three edges (every distance from dot products
+    with the precomputed edges, so a pair costs a few dozen flops). Degenerate triangles: edges only.
+    """
+    d1 = np.zeros(len(f))
+    d2 = np.zeros(len(f))
+    pp = np.zeros(len(f))
+    for ax in range(3):
+        ap = X[:, ax] - T.A[ax][f]
+        d1 += ap * T.e0[ax][f]
+        d2 += ap * T.e1[ax][f]
+        pp += ap * ap
+    g00, g01, g11, g22 = T.g00[f], T.g01[f], T.g11[f], T.g22[f]
+    # the plane: solve the 2 × 2 Gram system for (u, v) along (e0, e1)
+    idet = T.idet[f]
+    u = (g11 * d1 - g01 * d2) * idet
+    v = (g00 * d2 - g01 * d1) * idet
+    inside = T.ok[f] & (u >= 0) & (v >= 0) & (u + v <= 1)
+    plane = pp - 2 * (u * d1 + v * d2) + (u * u * g00 + 2 * u * v * g01 + v * v * g11)
+    best = np.where(inside, plane, np.inf)
+    bary = np.stack([1.0 - u - v, u, v], axis=1)
+    # the edges AB, AC and BC: |ap − t e|² = |ap|² − 2 t (ap·e) + t² |e|²
+    d3 = d2 - d1 - g01 + g00  # (X − B)·(C − B)
+    edges = ((d1, g00, pp, (0, 1)), (d2, g11, pp, (0, 2)), (d3, g22, pp - 2 * d1 + g00, (1, 2)))
+    for dot, ee, base, (i, j) in edges:
+        t = np.clip(_safe_div(dot, ee), 0.0, 1.0)
+        dist = base - 2 * t * dot + t * t * ee
+        better = dist < best
+        best = np.where(better, dist, best)
+        row = np.zeros((int(better.sum()), 3))
+        row[:, i], row[:, j] = 1.0 - t[better], t[better]
+        bary[better] = row
+    return bary, np.maximum(best, 0.0)
+
+
+def locate(V: np.ndarray, proxy: Proxy) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point of every input vertex on the proxy triangles around its own cluster.
+
+    Returns
+    -------
+    tri : (n, 3) int
+        Corners of the chosen proxy triangle; a vertex whose cluster has no triangle gets
+        ``(c, c, c)``.
+    bary : (n, 3) float
+        Its barycentric coordinates (≥ 0, sum 1).
+    """
+    n = len(V)
+    Fp = proxy.F
+    T = _Triangles(proxy.V, Fp)
+    deg = np.bincount(Fp.ravel(), minlength=len(proxy.V))
+    start = np.concatenate([[0], np.cumsum(deg)])
+    ring = np.argsort(Fp.ravel(), kind="stable") // 3  # faces around each proxy vertex, CSR
+    tri = np.repeat(proxy.cluster[:, None], 3, axis=1)
+    bary = np.zeros((n, 3))
+    bary[:, 0] = 1.0
+    for a in range(0, n, LOCATE_CHUNK):
+        rows = np.arange(a, min(a + LOCATE_CHUNK, n))
+        c = proxy.cluster[rows]
+        k = deg[c]
+        has = k > 0
+        rows, c, k = rows[has], c[has], k[has]
+        if len(rows) == 0:
+            continue
+        q = np.repeat(np.arange(len(rows)), k)
+        seg = np.cumsum(k) - k
+        f = ring[np.repeat(start[c] - seg, k) + np.arange(k.sum())]
+        b, d2 = closest_on_triangles(V[rows][q], T, f)
+        # the nearest candidate of each vertex (ties: the first, the lowest face number)
+        hit = np.flatnonzero(d2 == np.minimum.reduceat(d2, seg)[q])
+        pick = hit[np.r_[True, q[hit][1:] != q[hit][:-1]]]
+        tri[rows] = Fp[f[pick]]
+        bary[rows] = np.clip(b[pick], 0.0, 1.0)
+    bary /= bary.sum(1, keepdims=True)
+    return tri, bary
+
+
+def carry_influences(
+    tri: np.ndarray, bary: np.ndarray, joints: np.ndarray, weights: np.ndarray, k: int = MAX_INFLUENCES
+) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric blend of the corners' influences → (n, k) joints and weights.
+
+    The three corners' rows (each up to k influences) scaled by the barycentrics are merged per
+    joint; the k largest are kept, weights below ``WEIGHT_CLIP`` dropped, the row renormalised
+    (largest first, unused slots joint 0 weight 0, as :func:`facebones.weights.top_influences`).
+    """
+    n = len(tri)
+    out_j = np.zeros((n, k), np.int64)
+    out_w = np.zeros((n, k))
+    for a in range(0, n, CHUNK):
+        t, b = tri[a : a + CHUNK], bary[a : a + CHUNK]
+        J = joints[t].reshape(len(t), -1)  # (r, 3k)
+        W = (weights[t] * b[:, :, None]).reshape(len(t), -1)
+        o = np.argsort(J, axis=1, kind="stable")
+        J, W = np.take_along_axis(J, o, 1), np.take_along_axis(W, o, 1)
+        # merge equal joints: each run's total goes to its first slot, the rest to 0
+        run = np.ones(J.shape, bool)
+        run[:, 1:] = J[:, 1:] != J[:, :-1]
+        cs = np.cumsum(W, axis=1)
+        ends = np.ones(J.shape, bool)
+        ends[:, :-1] = run[:, 1:]
+        tot = np.where(ends, cs, 0.0)
+        # run total = cumsum at its end − cumsum before its start; placed on the run's last slot
+        before = np.where(run, cs - W, 0.0)
+        start_cs = np.maximum.accumulate(np.where(run, np.arange(J.shape[1])[None], 0), axis=1)
+        base = np.take_along_axis(before, start_cs, 1)
+        Wm = np.where(ends, tot - base, 0.0)
+        top = np.argsort(-Wm, axis=1, kind="stable")[:, :k]
+        w = np.take_along_axis(Wm, top, 1)
+        j = np.take_along_axis(J, top, 1)
+        w = np.where(w >= WEIGHT_CLIP, w, 0.0)
+        s = w.sum(1, keepdims=True)
+        w[:, :1] = np.where(s > 0, w[:, :1], 1.0)
+        w = w / w.sum(1, keepdims=True)
+        out_w[a : a + CHUNK] = w
+        out_j[a : a + CHUNK] = np.where(w > 0, j, 0)
+    return out_j, out_w
+
+
+def nearest_corner(tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """(n,) the corner of ``tri`` with the largest barycentric (the proxy vertex an input vertex
+    takes its group labels from)."""
+    return tri[np.arange(len(tri)), np.argmax(bary, axis=1)]
