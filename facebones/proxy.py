@@ -11,13 +11,13 @@ m welded input vertices, so the proxy keeps the input's vertex density (the pape
 linkage and k-means count vertices: a surface-uniform resampling moved ICT's neck split by 20 % of
 the head), split by surface connectivity: a cluster is a piece of the welded input surface lying in
 one cell and connected by edges inside that cell. So separate parts (teeth, eyeballs, lashes) and
-the two lips of a mouth slit never share a proxy vertex even when they share a cell; a thin part (a lash card) may
-collapse to no triangle, and then its input vertices follow the weights of the proxy vertex they
-cluster to. m is set from the count so the proxy has about ``PROXY_VERTICES`` cells. The octree
-lives in the principal axes of the input, centred on its box there: a rotated input gives the same
-cells, a mirror image the mirrored cells (vertices on a mid-plane get cells of their own); clusters
-are numbered by their first input vertex. Everything is
-a fixed number of passes over the arrays: cost linear in the input's size.
+the two lips of a mouth slit never share a proxy vertex even when they share a cell; a thin part (a
+lash card) may collapse to no triangle, and then its input vertices follow the weights of the proxy
+vertex they cluster to. m is set from the count so the proxy has about ``PROXY_VERTICES`` cells.
+The octree lives in the principal axes of the input, centred on its box there: a rotated input
+gives the same cells, a mirror image the mirrored cells (vertices on a mid-plane get cells of their
+own); clusters are numbered by their first input vertex. Everything is a fixed number of passes
+over the arrays: cost linear in the input's size.
 """
 
 from __future__ import annotations
