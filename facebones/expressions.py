@@ -33,6 +33,7 @@ LIPS_PART_DEG = 4.0  # AU25 at intensity 1
 ACTIVE_SHARE = 0.05  # a facial bone moves in an AU when its weighted share of the field is above this
 CORE_SHARE = 0.5  # ... and the skin the bone leads lies inside the field's half maximum (its usual extent)
 FIT_RIDGE = 1e-3  # ridge of the bone fit, relative to the mean diagonal of WᵀW
+FIT_ROWS = 60_000  # at most this many face vertices in the bone fit (a stride through the rest)
 LID_RAISE = 0.35  # AU5: upper lid raised by this share of its closing angle
 LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
 
@@ -196,6 +197,8 @@ def _au_system(rig):
     face = np.flatnonzero(rig.facial_group >= 0)
     if len(face) == 0 or len(fac) == 0:
         return None
+    if len(face) > FIT_ROWS:  # a dense scan: every k-th face vertex fits the bones as well
+        face = face[:: -(-len(face) // FIT_ROWS)]
     P = rig.frame.to_frame(rig.V[face])
     Wf = np.zeros((len(face), len(sk.names)))
     np.add.at(
@@ -240,7 +243,6 @@ def brow_motions(rig, aus: dict) -> dict:
     if f is None or not f.brows or not aus:
         return out
     R = rig.frame.R
-    P_all = rig.frame.to_frame(rig.V)
     for side in f.brows:
         name = f"brow_{side}"
         if name not in rig.skeleton.names:
@@ -250,8 +252,9 @@ def brow_motions(rig, aus: dict) -> dict:
         if mine.sum() < 3:
             continue
         pos = rig.frame.to_frame(rig.joint_positions[j][None])[0]
-        X = P_all[mine] - pos
-        Y = X + au_field(rig, aus, P_all[mine])
+        P_mine = rig.frame.to_frame(rig.V[mine])
+        X = P_mine - pos
+        Y = X + au_field(rig, aus, P_mine)
         xc, yc = X.mean(0), Y.mean(0)
         rot, _ = Rotation.align_vectors(Y - yc, X - xc)  # rot · (x − x̄) ≈ y − ȳ
         t_f = yc - rot.apply(xc)
@@ -281,6 +284,12 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
        are not resolved by a priority: their fields add linearly, so equal intensities cancel along
        the directions they oppose and keep what they share (AU12 + AU15: the corner goes back and
        out, neither up nor down).
+    4. Limits last (:mod:`facebones.limits`): the composed pose is clamped per joint to the rig's
+       limits (:func:`facebones.limits.clamp`: Euler angles and translation components clipped to
+       their boxes). Antagonists are composed by rule 3 first, so AU12 + AU15 is clamped only where
+       their sum leaves the box; two synergists (AU12 + AU20 on the corners) add, and the sum is
+       clamped to the furthest single control's reach plus the margin; the blink plus AU7 stops at
+       the closed margin instead of turning the lids through each other.
 
     Parameters
     ----------
@@ -315,8 +324,13 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
             total[au] = total.get(au, 0.0) + w * float(i)
     total = {k: min(max(v, 0.0), MAX_INTENSITY) for k, v in total.items() if v > 0}
     rot, tr = pose_arrays(rig, total)
+    # --- limits (facebones.limits, issue 13): every pose, whatever the mix, is clamped to the rig's
+    # joint limits (jaw 0-30° about the hinge, lids never past the closed margin, facial bones inside
+    # the boxes of the single controls' extents), after rules 1-3 have composed it.
+    from .limits import clamp, rig_limits
+
     if not arkit:
-        return rot, tr
+        return clamp(rot, tr, rig_limits(rig))
     from .arkit import ARKIT_NAMES
 
     poses = getattr(rig, "arkit", None)
@@ -328,7 +342,8 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
             raise FacebonesError(f"pose: unknown ARKit shape {name!r}; allowed: {', '.join(ARKIT_NAMES)}")
         w[ARKIT_NAMES.index(name)] = _unit(v, f"arkit[{name!r}]")
     rv = Rotation.from_quat(rot).as_rotvec() + np.einsum("k,kbc->bc", w, poses.rotvec)
-    return Rotation.from_rotvec(rv).as_quat(), tr + np.einsum("k,kbc->bc", w, poses.offset)
+    rot, tr = Rotation.from_rotvec(rv).as_quat(), tr + np.einsum("k,kbc->bc", w, poses.offset)
+    return clamp(rot, tr, rig_limits(rig))
 
 
 def _unit(w, what: str) -> float:
