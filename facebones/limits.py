@@ -1,0 +1,372 @@
+"""Joint limits: the range each bone of a face rig may move in, derived for the given head.
+
+Every pose goes through :func:`facebones.expressions.pose`, which composes the controls and then
+applies :func:`clamp` with the rig's limits (:func:`rig_limits`), so any mix of controls in [0, 1]
+gives a pose inside them. The same limits are written to every output and enforced by every client:
+the GLB (``extras.limits`` on each joint node), USD (custom attributes on the Skeleton prim,
+:func:`usd_arrays`), Blender (Limit Rotation / Limit Location constraints, owner space local) and
+the three.js viewer.
+
+Schema (one entry per joint, in the joint's LOCAL frame: the parent joint's axes, which at rest are
+the axes of the file, since every rest rotation is the identity)::
+
+    {
+      "rotation": {"min": [x, y, z], "max": [x, y, z], "unit": "rad", "order": "XYZ",
+                   "cone": 0.74} | null,
+      "translation": {"min": [x, y, z], "max": [x, y, z]} | null
+    }
+
+- ``rotation``: bounds of the Euler angles of the joint's local rotation. ``order`` ``"XYZ"`` is
+  Blender's convention: extrinsic x, then y, then z, ``R = Rz(z) · Ry(y) · Rx(x)`` (scipy
+  ``Rotation.as_euler("xyz")``; three.js ``Euler`` order ``"ZYX"``). ``cone`` (optional, radians):
+  the largest angle of the rotation as a whole (the eyes: the eye-look range), applied after the
+  box by shortening the rotation vector. ``null``: no rotation limit.
+- ``translation``: bounds of the joint's local translation, the glTF node ``translation`` itself
+  (rest offset from the parent included), in the units of the file. ``null``: no limit.
+- Clamping (:func:`clamp`) is per component: Euler angles to their bounds (then the cone),
+  translation components to theirs; a pose already inside is returned unchanged to the last bit.
+
+How the limits are derived (:func:`derive`; h is the AU amplitude span, the physiognomic face height
+of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomical distances):
+
+- **jaw**: rotation about the hinge (the head's x axis) from 0 (teeth in occlusion) to
+  ``JAW_OPEN_DEG`` = 30° opening: the maximal incisal opening of an adult is about 50 mm (normal
+  40-60 mm; Okeson, *Management of Temporomandibular Disorders and Occlusion*), i.e. a turn of about
+  2·asin(25 / 100) ≈ 29° of a mandible whose incisors sit ~100 mm from the condyles; the small
+  lateral turn and roll of a lateral excursion (``JAW_YAW_DEG``, ``JAW_ROLL_DEG``); translation:
+  protrusion up to ``JAW_PROTRUSION_MM`` (≈ 9 mm maximal protrusion), 1 mm retrusion, lateral slide
+  ``JAW_LATERAL_MM`` each way (lateral excursion 8-12 mm), ``JAW_VERTICAL_MM`` up/down.
+- **lids** (``lid_upper_*``, ``lid_lower_*``): the turn about the head's x axis through the eyeball
+  centre, from the most open pose of any control (AU5's raise, the lid following an upward look) to
+  the closed margin (``upper_close_deg`` / ``lower_close_deg`` of ``landmarks["lids"]``: the angle at
+  which the margins meet in a blink), never past it: no margin on the closing side.
+- **eyes**: the eye-look range of :data:`facebones.arkit.EYE_LOOK_DEG` (25° up, 30° down, in and
+  out) as a box, and a cone of hypot(30°, 30°) ≈ 42° (a diagonal look at full weight; the
+  oculomotor range is ±45-50°).
+- **neck / head**: half each of the adult cervical range of motion (flexion 50°, extension 60°,
+  lateral flexion 45°, axial rotation 80° each side); no translation limit (the root places the
+  character).
+- **facial bones** and **brows**: translation boxes (and, where a control turns them, rotation
+  boxes) from the extents of every single control at intensity 0..1: each AU of
+  :data:`facebones.expressions.AUS`, each emotion and, when the rig has them, each ARKit pose, plus
+  ``MARGIN`` of the extent per axis and ``MARGIN_FLOOR`` · h (≈ 0.4 mm) either side. A bone no control
+  turns gets a zero rotation box (facial bones translate only). Mixes beyond the furthest single
+  control are clamped to it: two pullers in the same direction do not add past what the strongest
+  one reaches.
+
+Where the head frame is not the file's axes (a tilted head), the head-frame ranges above are turned
+into the local frame and bounded by their smallest Euler (or translation) box.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .errors import FacebonesError
+
+__all__ = [
+    "derive",
+    "rig_limits",
+    "clamp",
+    "check",
+    "violations",
+    "limits_list",
+    "validate",
+    "usd_arrays",
+    "from_usd_arrays",
+]
+
+ORDER = "XYZ"  # Blender's extrinsic x-y-z; scipy "xyz"
+JAW_OPEN_DEG = 30.0
+JAW_YAW_DEG = 6.0  # a 10 mm lateral excursion at ~100 mm from the condyles
+JAW_ROLL_DEG = 3.0
+JAW_PROTRUSION_MM = 9.0
+JAW_RETRUSION_MM = 1.0
+JAW_LATERAL_MM = 10.0
+JAW_VERTICAL_MM = 2.0
+FACE_MM = 200.0  # h in millimetres (the AU fields' own convention, expressions.AU_FIELDS)
+CERVICAL_DEG = {"flexion": 50.0, "extension": 60.0, "lateral": 45.0, "rotation": 80.0}
+NECK_SHARE = 0.5  # the neck and the head joint take half of the cervical range each
+MARGIN = 0.1
+MARGIN_FLOOR = 0.002
+ROT_MARGIN_FLOOR_DEG = 0.5
+LOCKED = 1e-9  # a joint that turns less than this (radians) under every control gets a zero box
+
+
+def _euler(q: np.ndarray) -> np.ndarray:
+    return Rotation.from_quat(np.asarray(q, float).reshape(-1, 4)).as_euler("xyz")
+
+
+def _box_of_head_rotations(R: np.ndarray, lo, hi, n: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Euler box (local = input axes) of the head-frame rotation vectors in [lo, hi] (a grid)."""
+    axes = [np.linspace(a, b, n) if b > a else np.array([a]) for a, b in zip(lo, hi, strict=True)]
+    G = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    E = Rotation.from_rotvec(G @ R).as_euler("xyz")  # head-frame vector v is Rᵀv in input coordinates
+    return E.min(0), E.max(0)
+
+
+def _box_of_head_offsets(R: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    C = np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), -1).reshape(-1, 3) @ R
+    return C.min(0), C.max(0)
+
+
+def _control_poses(rig):
+    """Local rotations (k, b, 4) and translations (k, b, 3) of every single control at 1 (unclamped)."""
+    from .expressions import AUS, EMOTIONS, load_recipes, pose_arrays
+
+    recipes = load_recipes()["emotions"]
+    specs = [{au: 1.0} for au in AUS]
+    specs += [{au: min(float(i), 1.0) for au, i in recipes[e]["aus"].items()} for e in EMOTIONS]
+    rots, trs = zip(*(pose_arrays(rig, s) for s in specs), strict=True)
+    rots, trs = np.stack(rots), np.stack(trs)
+    poses = getattr(rig, "arkit", None)
+    if poses is not None:
+        rest_rot, rest_tr = pose_arrays(rig, {})
+        k, b = poses.rotvec.shape[:2]
+        q = Rotation.from_rotvec(poses.rotvec.reshape(-1, 3)).as_quat().reshape(k, b, 4)
+        rots = np.concatenate([rots, q])
+        trs = np.concatenate([trs, rest_tr[None] + poses.offset])
+    return rots, trs
+
+
+def derive(rig) -> dict[str, dict]:
+    """The limits of every joint of ``rig``, ``{joint name: entry}`` in joint order (module notes).
+
+    Uses ``rig.skeleton``, ``rig.frame.R``, ``rig.joint_positions``, ``rig.landmarks`` and, when set,
+    ``rig.arkit`` (its poses widen the boxes); computes the pose of every single control once.
+    """
+    from .arkit import EYE_LOOK_DEG
+    from .expressions import face_anchors
+    from .kinematics import rest_offsets
+
+    sk = rig.skeleton
+    names = list(sk.names)
+    R = np.asarray(rig.frame.R, float)
+    rest = rest_offsets(rig.joint_positions, sk.parents)
+    try:
+        h = float(face_anchors(rig)[1])
+    except (KeyError, TypeError, ValueError):
+        h = float(getattr(rig.frame, "size", 1.0)) * 0.5
+    mm = h / FACE_MM
+    rots, trs = _control_poses(rig)
+    E = _euler(rots).reshape(rots.shape[0], rots.shape[1], 3)
+    E_lo = np.minimum(E.min(0), 0.0)
+    E_hi = np.maximum(E.max(0), 0.0)
+    T_lo = np.minimum(trs.min(0), rest)
+    T_hi = np.maximum(trs.max(0), rest)
+    # head-frame x angle of each joint under each control (lids and jaw turn about it)
+    pitch = Rotation.from_quat(rots.reshape(-1, 4)).as_rotvec().reshape(E.shape) @ R[0]
+    lids = rig.landmarks.get("lids") or {}
+    out: dict[str, dict] = {}
+    for j, name in enumerate(names):
+        rot: dict | None
+        tr: dict | None
+        if name in ("neck", "head"):
+            c = {k: NECK_SHARE * np.radians(v) for k, v in CERVICAL_DEG.items()}
+            lo, hi = _box_of_head_rotations(
+                R,
+                [-c["extension"], -c["rotation"], -c["lateral"]],
+                [c["flexion"], c["rotation"], c["lateral"]],
+            )
+            rot, tr = _rot(lo, hi), None
+        elif name == "jaw":
+            yaw, roll = np.radians(JAW_YAW_DEG), np.radians(JAW_ROLL_DEG)
+            lo, hi = _box_of_head_rotations(R, [0.0, -yaw, -roll], [np.radians(JAW_OPEN_DEG), yaw, roll])
+            dlo = [-JAW_LATERAL_MM * mm, -JAW_VERTICAL_MM * mm, -JAW_RETRUSION_MM * mm]
+            dhi = [JAW_LATERAL_MM * mm, JAW_VERTICAL_MM * mm, JAW_PROTRUSION_MM * mm]
+            tlo, thi = _box_of_head_offsets(R, dlo, dhi)
+            rot, tr = _rot(lo, hi), _tr(rest[j] + tlo, rest[j] + thi)
+        elif name.startswith("lid_") and name[-1] in lids:
+            kind = "upper" if name.startswith("lid_upper") else "lower"
+            close = float(np.radians(lids[name[-1]][f"{kind}_close_deg"]))
+            p = pitch[:, j]
+            if close >= 0:  # closes by a positive turn: open side from the controls, closed margin exactly
+                a, b = min(0.0, p.min()), close
+                a -= MARGIN * (b - a)
+            else:
+                a, b = close, max(0.0, p.max())
+                b += MARGIN * (b - a)
+            lo, hi = _box_of_head_rotations(R, [a, 0.0, 0.0], [b, 0.0, 0.0], n=9)
+            rot, tr = _rot(lo, hi), _tr(rest[j], rest[j])
+        elif name.startswith("eye_"):
+            up, down = np.radians(EYE_LOOK_DEG["Up"]), np.radians(EYE_LOOK_DEG["Down"])
+            side = np.radians(max(EYE_LOOK_DEG["In"], EYE_LOOK_DEG["Out"]))
+            lo, hi = _box_of_head_rotations(R, [-up, -side, 0.0], [down, side, 0.0], n=7)
+            lo, hi = np.minimum(lo, E_lo[j]), np.maximum(hi, E_hi[j])
+            cone = float(np.hypot(max(up, down), side))
+            rot, tr = _rot(lo, hi, cone=cone), _tr(rest[j], rest[j])
+        else:
+            if max(np.abs(E_lo[j]).max(), np.abs(E_hi[j]).max()) < LOCKED:
+                rot = _rot(np.zeros(3), np.zeros(3))
+            else:
+                m = MARGIN * (E_hi[j] - E_lo[j]) + np.radians(ROT_MARGIN_FLOOR_DEG)
+                rot = _rot(E_lo[j] - m, E_hi[j] + m)
+            m = MARGIN * (T_hi[j] - T_lo[j]) + MARGIN_FLOOR * h
+            tr = _tr(T_lo[j] - m, T_hi[j] + m)
+        out[name] = {"rotation": rot, "translation": tr}
+    return out
+
+
+def _rot(lo, hi, cone: float | None = None) -> dict:
+    d = {"min": [float(x) for x in lo], "max": [float(x) for x in hi], "unit": "rad", "order": ORDER}
+    if cone is not None:
+        d["cone"] = float(cone)
+    return d
+
+
+def _tr(lo, hi) -> dict:
+    return {"min": [float(x) for x in lo], "max": [float(x) for x in hi]}
+
+
+def rig_limits(rig) -> dict[str, dict]:
+    """:func:`derive` once per rig (cached on it; derived again when ``rig.arkit`` is replaced)."""
+    key = id(getattr(rig, "arkit", None))
+    cached = rig.__dict__.get("_limits")
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    lim = derive(rig)
+    rig.__dict__["_limits"] = (key, lim)
+    return lim
+
+
+def limits_list(limits, names: Sequence[str] | None = None) -> list:
+    """Limits as a list aligned with the joints: from a list (returned as is) or ``{name: entry}``
+    (in ``names`` order when given, else the mapping's order; a missing joint gets None)."""
+    if isinstance(limits, Mapping):
+        if names is None:
+            return list(limits.values())
+        return [limits.get(n) for n in names]
+    return list(limits)
+
+
+def validate(limits, names: Sequence[str]) -> dict[str, dict]:
+    """Check a limits document against the schema; returns ``{name: entry}``. Raises FacebonesError."""
+    if not isinstance(limits, Mapping):
+        raise FacebonesError(f"limits must be an object {{joint name: entry}}, got {type(limits).__name__}")
+    out = {}
+    for name, e in limits.items():
+        if name not in names:
+            raise FacebonesError(f"limits: unknown joint {name!r}")
+        if e is None:
+            out[name] = None
+            continue
+        if not isinstance(e, Mapping) or not set(e) <= {"rotation", "translation"}:
+            raise FacebonesError(f"limits[{name!r}] must have 'rotation' and/or 'translation', got {e!r}")
+        for key in ("rotation", "translation"):
+            v = e.get(key)
+            if v is None:
+                continue
+            lo, hi = np.asarray(v.get("min"), float), np.asarray(v.get("max"), float)
+            if lo.shape != (3,) or hi.shape != (3,) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+                raise FacebonesError(f"limits[{name!r}][{key!r}] needs finite 3-vectors min and max")
+            if (lo > hi).any():
+                raise FacebonesError(f"limits[{name!r}][{key!r}]: min exceeds max")
+            if key == "rotation" and (v.get("unit", "rad") != "rad" or v.get("order", ORDER) != ORDER):
+                raise FacebonesError(f"limits[{name!r}]['rotation'] must be in rad, order {ORDER}")
+        out[name] = {"rotation": e.get("rotation"), "translation": e.get("translation")}
+    return out
+
+
+def _arrays(limits, b: int):
+    L = limits_list(limits)
+    if len(L) != b:
+        raise FacebonesError(f"limits for {len(L)} joints, the pose has {b}")
+    rlo, rhi = np.full((b, 3), -np.inf), np.full((b, 3), np.inf)
+    tlo, thi = np.full((b, 3), -np.inf), np.full((b, 3), np.inf)
+    cone = np.full(b, np.inf)
+    for j, e in enumerate(L):
+        if not e:
+            continue
+        if e.get("rotation"):
+            rlo[j], rhi[j] = e["rotation"]["min"], e["rotation"]["max"]
+            cone[j] = e["rotation"].get("cone", np.inf)
+        if e.get("translation"):
+            tlo[j], thi[j] = e["translation"]["min"], e["translation"]["max"]
+    return rlo, rhi, cone, tlo, thi
+
+
+def clamp(rot: np.ndarray, tr: np.ndarray, limits) -> tuple[np.ndarray, np.ndarray]:
+    """A pose (local rotations (b, 4) xyzw, local translations (b, 3)) brought inside ``limits``.
+
+    ``limits``: one entry per joint (a list, or ``{name: entry}`` in joint order; see the module
+    notes for the schema). Euler angles (order XYZ) are clipped to their box, then the rotation
+    vector is shortened to the cone; translations are clipped per component. Joints already inside
+    are returned bit for bit.
+    """
+    rot = np.asarray(rot, float).reshape(-1, 4)
+    tr = np.asarray(tr, float).reshape(-1, 3)
+    rlo, rhi, cone, tlo, thi = _arrays(limits, len(rot))
+    out_r, out_t = rot.copy(), np.clip(tr, tlo, thi)
+    E = _euler(rot)
+    Ec = np.clip(E, rlo, rhi)
+    moved = (Ec != E).any(1)
+    if moved.any():
+        out_r[moved] = Rotation.from_euler("xyz", Ec[moved]).as_quat()
+    rv = Rotation.from_quat(out_r).as_rotvec()
+    ang = np.linalg.norm(rv, axis=1)
+    over = ang > cone
+    if over.any():
+        out_r[over] = Rotation.from_rotvec(rv[over] * (cone[over] / ang[over])[:, None]).as_quat()
+    return out_r, out_t
+
+
+def violations(rot: np.ndarray, tr: np.ndarray, limits, tol_rad: float = 1e-6, tol: float = 0.0) -> list:
+    """Joints (indices) of a pose outside ``limits`` by more than the tolerances."""
+    rot = np.asarray(rot, float).reshape(-1, 4)
+    tr = np.asarray(tr, float).reshape(-1, 3)
+    rlo, rhi, cone, tlo, thi = _arrays(limits, len(rot))
+    E = _euler(rot)
+    ang = np.linalg.norm(Rotation.from_quat(rot).as_rotvec(), axis=1)
+    bad = (E < rlo - tol_rad).any(1) | (E > rhi + tol_rad).any(1) | (ang > cone + tol_rad)
+    bad |= (tr < tlo - tol).any(1) | (tr > thi + tol).any(1)
+    return [int(j) for j in np.flatnonzero(bad)]
+
+
+def check(rot, tr, limits, tol_rad: float = 1e-6, tol: float = 0.0) -> bool:
+    """True when the pose lies inside ``limits`` (:func:`violations` is empty)."""
+    return not violations(rot, tr, limits, tol_rad, tol)
+
+
+#: USD custom attributes on the Skeleton prim (one element per joint, joint order).
+USD_ATTRS = (
+    "facebones:limits:hasRotation",
+    "facebones:limits:rotationMin",
+    "facebones:limits:rotationMax",
+    "facebones:limits:rotationCone",
+    "facebones:limits:hasTranslation",
+    "facebones:limits:translationMin",
+    "facebones:limits:translationMax",
+)
+
+
+def usd_arrays(limits, names: Sequence[str]) -> dict:
+    """The limits as per-joint arrays for USD: ``has*`` (b,) bool, ``*Min``/``*Max`` (b, 3) float
+    (zeros where absent), ``rotationCone`` (b,) float (-1: none). Keys are :data:`USD_ATTRS`."""
+    L = limits_list(limits, names)
+    b = len(names)
+    hr, ht = np.zeros(b, bool), np.zeros(b, bool)
+    rmin, rmax, tmin, tmax = (np.zeros((b, 3)) for _ in range(4))
+    cone = np.full(b, -1.0)
+    for j, e in enumerate(L):
+        e = e or {}
+        if e.get("rotation"):
+            hr[j] = True
+            rmin[j], rmax[j] = e["rotation"]["min"], e["rotation"]["max"]
+            cone[j] = e["rotation"].get("cone", -1.0)
+        if e.get("translation"):
+            ht[j] = True
+            tmin[j], tmax[j] = e["translation"]["min"], e["translation"]["max"]
+    return dict(zip(USD_ATTRS, (hr, rmin, rmax, cone, ht, tmin, tmax), strict=True))
+
+
+def from_usd_arrays(arrays: Mapping, names: Sequence[str]) -> dict[str, dict]:
+    """Inverse of :func:`usd_arrays`."""
+    hr, rmin, rmax, cone, ht, tmin, tmax = (np.asarray(arrays[k]) for k in USD_ATTRS)
+    out = {}
+    for j, n in enumerate(names):
+        rot = _rot(rmin[j], rmax[j], float(cone[j]) if cone[j] >= 0 else None) if hr[j] else None
+        out[n] = {"rotation": rot, "translation": _tr(tmin[j], tmax[j]) if ht[j] else None}
+    return out
