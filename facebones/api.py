@@ -152,6 +152,15 @@ class Rig(_pl.Rig):
 
         return pose(self, aus=aus, arkit=arkit, emotions=emotions)
 
+    @property
+    def limits(self) -> dict:
+        """Joint limits ``{joint name: {"rotation": ..., "translation": ...}}`` derived for this head
+        (:func:`facebones.limits.derive`, schema there); :meth:`pose` clamps to them, and :meth:`save`
+        / :meth:`to_glb` write them (GLB joint-node ``extras.limits``, USD Skeleton attributes)."""
+        from .limits import rig_limits
+
+        return rig_limits(self)
+
     def arkit_morphs(self) -> list:
         """The 52 ARKit poses baked as morph targets ``[(name, D (n, 3))]`` (empty without ``arkit``)."""
         if self.arkit is None:
@@ -225,6 +234,7 @@ class Rig(_pl.Rig):
             extras=self.glb_extras(),
             **({"assets": assets} if assets is not None else {}),
             **({"morphs": self.arkit_morphs()} if self.arkit is not None else {}),
+            **({"limits": self.limits} if self.clips else {}),
         )
 
     def save(self, path: PathLike) -> Path:
@@ -253,7 +263,8 @@ class Rig(_pl.Rig):
         if kind == "usd":
             from .usd import write_usd
 
-            write_usd(self, out, list(self.clips), morphs=self.arkit_morphs() or None)
+            limits = self.limits if self.clips else None
+            write_usd(self, out, list(self.clips), morphs=self.arkit_morphs() or None, limits=limits)
             return out
         from .io import write_bytes
 

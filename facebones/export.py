@@ -775,6 +775,7 @@ def build_glb(
     extras: Mapping | None = None,
     assets=None,
     morphs=(),
+    limits=None,
 ) -> bytes:
     """Write a skinned mesh, its skeleton and animation clips as one GLB file.
 
@@ -810,6 +811,11 @@ def build_glb(
         (same coordinates and units, bind space), one target each on every primitive (see
         *Morph targets* in the module docstring; checked by :func:`check_morphs`). None given
         gives exactly the file written without them.
+    limits : dict or sequence, optional
+        Joint limits (:mod:`facebones.limits`): ``{joint name: entry}`` or one entry per joint,
+        written as ``extras.limits`` on each joint node (the entry verbatim, JSON ``null`` for an
+        absent rotation or translation; a joint with no entry gets no extras). None (or empty)
+        gives exactly the file written without them.
 
     Returns
     -------
@@ -838,6 +844,7 @@ def build_glb(
         raise FacebonesError(f"clip names must be unique, got {clip_names}")
     extras_json = _json_extras(extras)
     targets = check_morphs(morphs, V32)
+    node_extras = _limits_extras(limits, names)
 
     gltf = gl.GLTF2()
     gltf.asset = gl.Asset(generator=f"facebones {__version__}", version="2.0")
@@ -925,10 +932,32 @@ def build_glb(
     data = blob.data()
     gltf.buffers.append(gl.Buffer(byteLength=len(data)))
     gltf.set_binary_blob(data)
-    return _to_glb(gltf, data, extras_json, mesh_extras)
+    return _to_glb(gltf, data, extras_json, mesh_extras, node_extras)
 
 
-def _to_glb(gltf: gl.GLTF2, data: bytes, extras: dict, mesh_extras: dict | None = None) -> bytes:
+def _limits_extras(limits, names: list) -> dict:
+    """``{node index: {"limits": entry}}`` for :func:`build_glb` (joint node i is joint i)."""
+    if not limits:
+        return {}
+    if isinstance(limits, Mapping):
+        unknown = sorted(set(limits) - set(names))
+        if unknown:
+            raise FacebonesError(f"limits name joints the skeleton lacks: {unknown[:5]}")
+        entries = [limits.get(n) for n in names]
+    else:
+        entries = list(limits)
+        if len(entries) != len(names):
+            raise FacebonesError(f"limits: {len(entries)} entries for {len(names)} joints")
+    return {i: {"limits": _json_extras(e)} for i, e in enumerate(entries) if e is not None}
+
+
+def _to_glb(
+    gltf: gl.GLTF2,
+    data: bytes,
+    extras: dict,
+    mesh_extras: dict | None = None,
+    node_extras: dict | None = None,
+) -> bytes:
     """Assemble the GLB container (header, JSON chunk padded with spaces, BIN chunk).
 
     pygltflib drops empty and ``None`` values recursively, also inside ``extras``; the
@@ -940,6 +969,8 @@ def _to_glb(gltf: gl.GLTF2, data: bytes, extras: dict, mesh_extras: dict | None 
         doc["scenes"][0]["extras"] = extras
     if mesh_extras:
         doc["meshes"][0]["extras"] = mesh_extras
+    for i, ex in (node_extras or {}).items():  # joint limits (issue 13), JSON nulls kept
+        doc["nodes"][i]["extras"] = ex
     js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
     js += b" " * (-len(js) % 4)
     total = 12 + 8 + len(js) + 8 + len(data)

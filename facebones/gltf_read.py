@@ -273,7 +273,8 @@ def read_glb(data: bytes) -> dict:
         ``n_in = vertex_map.max() + 1``, the first written copy of each input vertex; else the
         ``n`` written vertices), named by ``mesh.extras.targetNames`` (else ``target<i>``), in
         target order; ``[]`` without targets. This is the ``morphs=`` input of
-        :func:`facebones.export.build_glb`.
+        :func:`facebones.export.build_glb`; ``limits`` ``{joint name: entry}`` from the joint
+        nodes' ``extras.limits`` (:mod:`facebones.limits`), None when the file has none.
 
     Raises
     ------
@@ -419,7 +420,18 @@ def read_glb(data: bytes) -> dict:
         "vertex_map": vmap,
         "mesh_extras": mesh_extras,
         "morphs": morphs,
+        "limits": _limits(raw, joint_nodes),
     }
+
+
+def _limits(raw: dict, joint_nodes: list) -> dict | None:
+    """``{joint name: entry}`` from the joint nodes' ``extras.limits`` (:mod:`facebones.limits`),
+    None when no joint node has any; a joint without an entry maps to None."""
+    nodes = raw.get("nodes") or []
+    entries = [((nodes[nd].get("extras") or {}).get("limits")) for nd in joint_nodes]
+    if all(e is None for e in entries):
+        return None
+    return {nodes[nd].get("name", f"joint{nd}"): e for nd, e in zip(joint_nodes, entries, strict=True)}
 
 
 def _target_positions(prim: gl.Primitive) -> list:

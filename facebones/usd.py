@@ -455,6 +455,7 @@ def write_usd(
     bind_clip: str | None = None,
     assets=None,
     morphs=None,
+    limits=None,
 ) -> Path:
     """Write a UsdSkel rig.
 
@@ -494,6 +495,16 @@ def write_usd(
         :func:`facebones.export.build_glb` takes them), written as UsdSkel BlendShapes (see the
         module docstring). Default: the rig's own ``morphs`` if it has any (a read_glb dict's,
         through its ``vertex_map``); ``()`` writes none.
+    limits : dict, optional
+        Joint limits ``{joint name: entry}`` (:mod:`facebones.limits`; default: the rig's own
+        ``limits`` when it has them, a read_glb dict's too): written as custom attributes on the
+        Skeleton prim, one element per joint in the Skeleton's joint order
+        (:data:`facebones.limits.USD_ATTRS`: ``bool[] facebones:limits:hasRotation``,
+        ``double3[] facebones:limits:rotationMin`` / ``rotationMax`` (Euler XYZ, radians, the joint's
+        local frame), ``double[] facebones:limits:rotationCone`` (-1: none),
+        ``bool[] facebones:limits:hasTranslation``, ``double3[] facebones:limits:translationMin`` /
+        ``translationMax`` (the joint's local translation)). None given and none on the rig: the
+        file is what it was before limits existed.
 
     Returns
     -------
@@ -600,6 +611,23 @@ def write_usd(
     skel.CreateBindTransformsAttr(_mats_usd(bind[order], Vt))
     skel.CreateRestTransformsAttr(_mats_usd(rest[order], Vt))
     skel.GetPrim().SetCustomDataByKey("facebones:jointNames", Vt.StringArray([names[i] for i in order]))
+    if limits is None:
+        limits = _get(rig, "limits")
+    if limits:  # joint limits (issue 13) as custom attributes, in the Skeleton's joint order
+        from .limits import USD_ATTRS, usd_arrays
+
+        arrays = usd_arrays(limits, [names[i] for i in order])
+        for key in USD_ATTRS:
+            a = arrays[key]
+            if a.dtype == bool:
+                attr = skel.GetPrim().CreateAttribute(key, Sdf.ValueTypeNames.BoolArray, custom=True)
+                attr.Set(Vt.BoolArray([bool(x) for x in a]))
+            elif a.ndim == 1:
+                attr = skel.GetPrim().CreateAttribute(key, Sdf.ValueTypeNames.DoubleArray, custom=True)
+                attr.Set(Vt.DoubleArray([float(x) for x in a]))
+            else:
+                attr = skel.GetPrim().CreateAttribute(key, Sdf.ValueTypeNames.Double3Array, custom=True)
+                attr.Set(Vt.Vec3dArray([Gf.Vec3d(*map(float, r)) for r in a]))
     UsdSkel.BindingAPI.Apply(root.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
 
     mesh = UsdGeom.Mesh.Define(stage, "/Rig/Head")
@@ -736,6 +764,12 @@ def read_usd(path) -> dict:
     names = list(orig) if orig is not None and len(orig) == b else [str(Sdf.Path(j).name) for j in joints_tok]
     bind = _rows_to_cols(skel.GetBindTransformsAttr().Get())
     rest = _rows_to_cols(skel.GetRestTransformsAttr().Get())
+    from .limits import USD_ATTRS, from_usd_arrays
+
+    lim_attrs = {k: skel.GetPrim().GetAttribute(k) for k in USD_ATTRS}
+    limits = None
+    if all(a and a.HasAuthoredValue() for a in lim_attrs.values()):
+        limits = from_usd_arrays({k: np.asarray(a.Get()) for k, a in lim_attrs.items()}, names)
 
     V = np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float32).reshape(-1, 3)
     nrm = mesh.GetNormalsAttr().Get()
@@ -830,6 +864,7 @@ def read_usd(path) -> dict:
         "morphs": morphs,
         "mesh_path": str(mprim.GetPath()),
         "skeleton_path": str(skel.GetPath()),
+        "limits": limits,
     }
 
 
