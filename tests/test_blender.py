@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CORPUS, REPO, require
+from conftest import CORPUS, REPO, corpus_file, require
 
 from facebones.errors import FacebonesError
 from facebones.gltf_read import read_glb
@@ -244,7 +244,11 @@ CHECK_ADDON = textwrap.dedent(
             tot[v.index] = sum(g.weight for g in v.groups)
         out["weight_sum"] = [float(tot.min()), float(tot.max())]
         out["modifiers"] = [(m.type, m.object.name if m.object else None) for m in obj.modifiers]
-        out["actions"] = sorted(a.name for a in bpy.data.actions)
+        out["actions"] = sorted(a.name for a in bpy.data.actions if not a.name.startswith("fbc."))
+        out["controls"] = list(arm.get("facebones_controls", []))
+        out["limit_constraints"] = sum(
+            c.type in ("LIMIT_ROTATION", "LIMIT_LOCATION") for pb in arm.pose.bones for c in pb.constraints
+        )
         out["world_change"] = float(np.abs(np.array(obj.matrix_world) - W0).max())
         ad = arm.animation_data
         out["active_action"] = ad.action.name if ad and ad.action else None
@@ -264,7 +268,9 @@ CHECK_ADDON = textwrap.dedent(
             "modifiers": [(m.type, m.object.name if m.object else None) for m in obj.modifiers],
             "groups": sorted(g.name for g in obj.vertex_groups),
             "bones": sorted(b.name for b in arm.data.bones),
-            "actions": sorted(a.name for a in bpy.data.actions),
+            "actions": sorted(a.name for a in bpy.data.actions if not a.name.startswith("fbc.")),
+            "control_actions": sum(a.name.startswith("fbc.") for a in bpy.data.actions),
+            "controls": len(arm.get("facebones_controls", [])),
             "world_change": float(np.abs(np.array(obj.matrix_world) - W0).max()),
             "rest_vs_input": float(np.abs(evaluated_world(obj) - R0).max()),
             "jaw": jaw_metrics(arm, obj, up),
@@ -602,6 +608,8 @@ def test_addon_installs_and_rigs_in_place(rigs, tmp_path):
     assert abs(d["weight_sum"][0] - 1) < 1e-3 and abs(d["weight_sum"][1] - 1) < 1e-3
     assert d["modifiers"] == [["ARMATURE", d["arm"]["name"]]]
     assert set(d["actions"]) == CLIPS and d["active_action"] is None
+    assert {"jaw_open", "blink", "happiness", "AU12", "AU12_L", "AU12_R"} <= set(d["controls"])  # issue 13
+    assert d["limit_constraints"] >= len(r["joints"])
     assert d["world_change"] < 1e-6  # rigged in place
     size = d["jaw"]["size"]
     assert d["rest_vs_input"] < 1e-4 * size
@@ -612,6 +620,9 @@ def test_addon_installs_and_rigs_in_place(rigs, tmp_path):
     assert rr["armatures"] == rr["armature_data"] == 1
     assert rr["modifiers"] == [["ARMATURE", rr["arm"]]]
     assert rr["groups"] == rr["bones"] and set(rr["actions"]) == CLIPS
+    assert (
+        rr["control_actions"] == rr["controls"] == len(d["controls"])
+    )  # the old controls went with the old rig
     assert rr["world_change"] < 1e-6 and rr["rest_vs_input"] < 1e-4 * size
     assert_jaw(rr["jaw"], "add-on, rigged again")
     for case in ("tri", "no_faces", "not_mesh"):
@@ -692,3 +703,171 @@ def test_morph_targets_import_as_shape_keys(tmp_path):
     np.testing.assert_allclose(
         np.asarray(d["evaluated_first"]), to_blender(g["morphs"][0][1])[nearest], atol=1e-5 * size
     )
+
+
+# ----------------------------------------------------------------------------- controls and limits (issue 13)
+CHECK_CONTROLS = textwrap.dedent(
+    """
+    glb, addon_dir = sys.argv[1], sys.argv[2]
+    sys.path.insert(0, addon_dir)
+    from addon import controls
+    from mathutils import Matrix
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    arm, info = controls.import_glb(glb)
+    obj = next(o for o in bpy.data.objects if o.type == "MESH")
+    ad = arm.animation_data or arm.animation_data_create()
+    for t in ad.nla_tracks:
+        t.mute = True
+    ad.action = None
+    reset_pose(arm)
+
+    def update():
+        arm.update_tag()
+        bpy.context.view_layer.update()
+        bpy.context.scene.frame_set(0)
+
+    def set_controls(values):
+        for name in info["controls"]:
+            arm[name] = float(values.get(name, 0.0))
+        update()
+
+    def local_pose():
+        out = {}
+        for pb in arm.pose.bones:
+            M = arm.convert_space(pose_bone=pb, matrix=pb.matrix, from_space="POSE", to_space="LOCAL")
+            out[pb.name] = {"euler": list(M.to_euler("XYZ")), "loc": list(M.to_translation())}
+        return out
+
+    update()
+    R = rest_world(obj)
+    out = {"controls": info["controls"], "limits": info["limits"], "constraints": {}}
+    for pb in arm.pose.bones:
+        cons = []
+        for c in pb.constraints:
+            if c.type == "LIMIT_ROTATION":
+                cons.append({"type": c.type, "space": c.owner_space, "order": c.euler_order,
+                             "min": [c.min_x, c.min_y, c.min_z], "max": [c.max_x, c.max_y, c.max_z],
+                             "use": [c.use_limit_x, c.use_limit_y, c.use_limit_z]})
+            elif c.type == "LIMIT_LOCATION":
+                cons.append({"type": c.type, "space": c.owner_space,
+                             "min": [c.min_x, c.min_y, c.min_z], "max": [c.max_x, c.max_y, c.max_z]})
+            else:
+                cons.append({"type": c.type})
+        out["constraints"][pb.name] = cons
+    # the jaw_open clip's apex, played as the clip
+    act = find_action("jaw_open")
+    ad.action = act
+    if ad.action_slot is None and len(act.slots):
+        ad.action_slot = act.slots[0]
+    bpy.context.scene.frame_set(int(round(sum(act.frame_range) / 2)))
+    apex = evaluated_world(obj)
+    ad.action = None
+    reset_pose(arm)
+    set_controls({"jaw_open": 1.0})
+    out["size"] = float(np.linalg.norm(np.ptp(R, 0)))
+    out["jaw_control_vs_apex"] = float(np.abs(evaluated_world(obj) - apex).max())
+    out["jaw_apex_move"] = float(np.abs(apex - R).max())
+    set_controls({"AU12_L": 1.0, "AU12_R": 1.0})
+    both = evaluated_world(obj)
+    set_controls({"AU12": 1.0})
+    out["au12_sides_vs_au12"] = float(np.abs(evaluated_world(obj) - both).max())
+    set_controls({"AU12_L": 1.0})
+    D = evaluated_world(obj) - R
+    t = 0.15 * float(np.ptp(R[:, 0]))  # off the mid-line (mid-line bones take half of each side)
+    out["au12_left_moves"] = [float(np.abs(D[R[:, 0] > t]).max()), float(np.abs(D[R[:, 0] < -t]).max())]
+    # a smile plus a blink combine
+    set_controls({"happiness": 1.0})
+    smile = evaluated_world(obj) - R
+    set_controls({"blink": 1.0})
+    blink = evaluated_world(obj) - R
+    set_controls({"happiness": 1.0, "blink": 1.0})
+    combo = evaluated_world(obj) - R
+    out["smile_blink_vs_sum"] = float(np.abs(combo - smile - blink).max())
+    out["smile_move"] = float(np.abs(smile).max())
+    # everything at once, and random mixes: the evaluated local pose of every bone
+    rng = np.random.default_rng(5)
+    mixes = [{n: 1.0 for n in info["controls"]}]
+    mixes += [{n: float(rng.random()) for n in info["controls"]} for _ in range(3)]
+    out["poses"] = []
+    for m in mixes:
+        set_controls(m)
+        out["poses"].append(local_pose())
+    set_controls({})
+    out["rest_after"] = float(np.abs(evaluated_world(obj) - R).max())
+    emit(out)
+    """
+)
+
+
+@pytest.fixture(scope="module")
+def arkit_glb(tmp_path_factory):
+    import facebones
+
+    out = tmp_path_factory.mktemp("controls") / "ict_arkit.glb"
+    r = facebones.rig(corpus_file("ict-facekit/generic_neutral_mesh.obj"), arkit=True)
+    r.save(out)
+    return out, r
+
+
+@needs_blender
+def test_blender_import_has_limit_constraints_and_controls(arkit_glb):
+    """The bpy import path (addon/controls.py, what the add-on runs too): a Limit Rotation and a Limit
+    Location constraint (owner space local, last) per limited joint holding the GLB's limits less the
+    rest offset; one 0..1 property per single-peak clip, per mirrored AU side and per ARKit shape;
+    jaw_open at 1 gives the jaw_open clip's apex (1e-4 of the size); AU12_L + AU12_R = AU12, AU12_L
+    moves the left side only; a smile plus a blink combine; with every control at 1 (and random
+    mixes) every bone stays inside its limits."""
+    from facebones.arkit import ARKIT_NAMES
+    from facebones.expressions import EMOTIONS
+
+    glb, r = arkit_glb
+    d = read_glb(glb.read_bytes())
+    (out,) = run_blender(CHECK_CONTROLS, str(glb), str(REPO / "facebones" / "blender"), timeout=600)
+    ctrl = set(out["controls"])
+    assert set(EMOTIONS) | {"blink", "jaw_open"} | {au_clip_name(a) for a in AUS} <= ctrl
+    assert {"AU12_L", "AU12_R", "AU45_L", "AU45_R", "AU01_L"} <= ctrl and "AU26_L" not in ctrl
+    assert set(ARKIT_NAMES) - set(r.arkit.noop) <= ctrl
+    limits, rest = d["limits"], dict(zip(d["joint_names"], d["rest_local_translations"], strict=True))
+    assert out["limits"] == sum(
+        (e["rotation"] is not None) + (e["translation"] is not None) for e in limits.values()
+    )
+    for name, e in limits.items():
+        cons = out["constraints"][name]
+        kinds = [c["type"] for c in cons]
+        want = [k for k, key in (("LIMIT_ROTATION", "rotation"), ("LIMIT_LOCATION", "translation")) if e[key]]
+        assert kinds[-len(want) :] == want and set(kinds[: -len(want)]) <= {"ACTION"}, (name, kinds)
+        for c in cons:
+            if c["type"] == "LIMIT_ROTATION":
+                assert c["space"] == "LOCAL" and c["order"] == "XYZ" and all(c["use"])
+                np.testing.assert_allclose(c["min"], e["rotation"]["min"], atol=1e-6)
+                np.testing.assert_allclose(c["max"], e["rotation"]["max"], atol=1e-6)
+            if c["type"] == "LIMIT_LOCATION":
+                assert c["space"] == "LOCAL"
+                np.testing.assert_allclose(
+                    c["min"], np.subtract(e["translation"]["min"], rest[name]), atol=1e-6
+                )
+                np.testing.assert_allclose(
+                    c["max"], np.subtract(e["translation"]["max"], rest[name]), atol=1e-6
+                )
+    size = out["size"]
+    assert out["jaw_apex_move"] > 0.01 * size
+    assert out["jaw_control_vs_apex"] < 1e-4 * size, out["jaw_control_vs_apex"] / size
+    assert out["au12_sides_vs_au12"] < 1e-5 * size
+    left, right = out["au12_left_moves"]
+    assert left > 0.005 * size and right < 0.1 * left, (left, right)
+    assert out["smile_move"] > 0.005 * size and out["smile_blink_vs_sum"] < 0.02 * out["smile_move"]
+    assert out["rest_after"] < 1e-5 * size
+    for pose in out["poses"]:
+        for name, e in limits.items():
+            p = pose[name]
+            if e["rotation"]:
+                lo, hi = np.asarray(e["rotation"]["min"]), np.asarray(e["rotation"]["max"])
+                assert np.all(np.asarray(p["euler"]) >= lo - 1e-4) and np.all(
+                    np.asarray(p["euler"]) <= hi + 1e-4
+                ), (name, p["euler"], lo, hi)
+            if e["translation"]:
+                t = np.asarray(p["loc"]) + rest[name]
+                tol = 1e-5 * size
+                lo, hi = np.asarray(e["translation"]["min"]), np.asarray(e["translation"]["max"])
+                assert np.all(t >= lo - tol) and np.all(t <= hi + tol), (name, t, lo, hi)

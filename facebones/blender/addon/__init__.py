@@ -8,6 +8,10 @@ back: Blender's glTF importer builds the armature and one action per clip (happi
 sadness, fear, disgust, surprise, blink, jaw_open, showcase), the imported mesh is discarded, and
 the selected object gets one vertex group per joint (weights read straight from the GLB, vertex i
 is vertex i), an Armature modifier and the armature as parent. Its world placement does not change.
+The armature also gets the rig's controls and limits (``controls.py``): one custom property per
+single-peak clip (emotions, blink, jaw_open, AU01 … AU45, mirrored AU…_L / AU…_R halves) and per ARKit
+shape, each driving Action constraints baked from the clip's apex, and Limit Rotation / Limit Location
+constraints from the joints' ``extras.limits``.
 
 Installs as a Blender 4.2+ extension (``blender_manifest.toml``) or as a legacy add-on (``bl_info``).
 """
@@ -30,7 +34,7 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 from mathutils import Matrix  # noqa: E402
 
-from . import core  # noqa: E402
+from . import controls, core  # noqa: E402
 
 DENSITY_ITEMS = (
     ("sparse", "Sparse", "20 facial bones"),
@@ -187,6 +191,9 @@ def rig_object(
             missing = [n for n in joint_names if n not in arm.data.bones]
             if missing:
                 raise core.RigError(f"facebones: error: imported armature lacks bones {missing[:5]}")
+            # controls (a property per AU / emotion / ARKit shape driving Action constraints) and the
+            # joint limits (Limit Rotation / Location constraints), from the GLB (controls.py)
+            controls.setup(arm, glb)
         except Exception:
             _remove_new(before_objects, before_data)
             raise
@@ -263,7 +270,8 @@ def rig_object(
         _drop_armature(old)
         for a in new_actions:  # "happiness.001" → "happiness" once the old clip is gone
             base = re.sub(r"\.\d{3}$", "", a.name)
-            if base != a.name and base in clip_names and bpy.data.actions.get(base) is None:
+            known = base in clip_names or base.startswith(controls.PREFIX)
+            if base != a.name and known and bpy.data.actions.get(base) is None:
                 a.name = base
         arm[RIG_TAG + "_actions"] = [a.name for a in new_actions]
     arm.name = f"{obj.name}_rig"

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import shutil
 import struct
 import subprocess
@@ -201,3 +202,126 @@ def read_clip_names(glb_path: str) -> list[str]:
     """Names of the GLB's animations (the clips)."""
     doc, _ = _read_glb(glb_path)
     return [a.get("name", f"animation{i}") for i, a in enumerate(doc.get("animations") or [])]
+
+
+# ----------------------------------------------------------------------------- controls and limits
+# (issue 13) What the add-on puts on the armature besides bones and clips, read from the GLB alone:
+# the joint limits (joint nodes' extras.limits, schema in facebones.limits) and one control per
+# single-peak clip (rest → apex → hold → rest: the emotions, blink, jaw_open, AU01 … AU45, custom
+# clips), per bilateral AU side (AU12_L / AU12_R, mirror images that add up to AU12) and per ARKit
+# shape when the extras have the poses (facebones.arkit). A control's pose is the clip's apex, the
+# very key the clip plays, so a control at 1 is the clip's apex.
+
+CONTROL_EPS = 1e-9
+_AU_CLIP = re.compile(r"^AU\d\d$")
+
+
+def _quat_xyzw_from_rotvec(rv: np.ndarray) -> np.ndarray:
+    rv = np.asarray(rv, np.float64).reshape(-1, 3)
+    ang = np.linalg.norm(rv, axis=1)
+    half = 0.5 * ang
+    s = np.where(ang > 1e-12, np.sin(half) / np.maximum(ang, 1e-300), 0.5)
+    return np.concatenate([rv * s[:, None], np.cos(half)[:, None]], axis=1)
+
+
+def read_rig_controls(glb_path: str) -> dict:
+    """Limits, rest translations and controls of a facebones GLB (no bpy needed).
+
+    Returns ``{"joints": [names], "rest": {joint: (3,) local rest translation}, "limits": {joint: entry}
+    (empty without), "controls": [(name, {joint: (quat xyzw (4,), translation offset (3,))}), ...]}``,
+    the offsets from the rest translation, every joint that moves.
+    """
+    doc, blob = _read_glb(glb_path)
+    nodes = doc.get("nodes") or []
+    skin = (doc.get("skins") or [{}])[0]
+    jnodes = list(skin.get("joints") or [])
+    names = [nodes[n].get("name", f"joint{n}") for n in jnodes]
+    rest = {
+        names[i]: np.asarray(nodes[n].get("translation", [0.0, 0.0, 0.0]), np.float64)
+        for i, n in enumerate(jnodes)
+    }
+    limits = {}
+    for i, n in enumerate(jnodes):
+        e = (nodes[n].get("extras") or {}).get("limits")
+        if e is not None:
+            limits[names[i]] = e
+    node_joint = {n: names[i] for i, n in enumerate(jnodes)}
+    controls = []
+    for anim in doc.get("animations") or []:
+        pose: dict = {}
+        single = True
+        for ch in anim.get("channels", []):
+            joint = node_joint.get(ch["target"].get("node"))
+            path = ch["target"].get("path")
+            if joint is None or path not in ("rotation", "translation"):
+                continue
+            smp = anim["samplers"][ch["sampler"]]
+            t = _accessor(doc, blob, smp["input"]).reshape(-1)
+            v = _accessor(doc, blob, smp["output"]).astype(np.float64)
+            if len(t) != 4 or not (np.allclose(v[0], v[3], atol=1e-7) and np.allclose(v[1], v[2], atol=1e-7)):
+                single = False
+                break
+            q, d = pose.get(joint, (np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3)))
+            if path == "rotation":
+                q = v[1] / np.linalg.norm(v[1])
+                if q[3] < 0:
+                    q = -q
+            else:
+                d = v[1] - v[0]
+            pose[joint] = (q, d)
+        if not single:
+            continue
+        pose = {
+            j: (q, d)
+            for j, (q, d) in pose.items()
+            if np.abs(q[:3]).max() > CONTROL_EPS or np.abs(d).max() > CONTROL_EPS
+        }
+        if not pose:
+            continue
+        name = anim.get("name", f"animation{len(controls)}")
+        controls.append((name, pose))
+        if _AU_CLIP.match(name) and any(j.endswith("_L") for j in pose):
+            for side, other in (("L", "R"), ("R", "L")):
+                half = {}
+                for j, (q, d) in pose.items():
+                    if j.endswith("_" + other):
+                        continue
+                    if j.endswith("_" + side):
+                        half[j] = (q, d)
+                    else:  # a mid-line joint: half the turn and half the offset from each side
+                        half[j] = (_quat_xyzw_from_rotvec(0.5 * _rotvec(q))[0], 0.5 * d)
+                controls.append((f"{name}_{side}", half))
+    meta = ((doc.get("scenes") or [{}])[doc.get("scene", 0)].get("extras") or {}).get("facebones") or {}
+    ark = meta.get("arkit")
+    if ark:
+        idx = list(ark.get("joints") or [])
+        rv = np.asarray(ark.get("rotvec") or np.zeros((len(ark["names"]), 0, 3)), np.float64)
+        off = np.asarray(ark.get("offset") or np.zeros((len(ark["names"]), 0, 3)), np.float64)
+        for k, shape in enumerate(ark["names"]):
+            pose = {}
+            for c, joint in enumerate(idx):
+                if np.abs(rv[k, c]).max() > CONTROL_EPS or np.abs(off[k, c]).max() > CONTROL_EPS:
+                    pose[joint] = (_quat_xyzw_from_rotvec(rv[k, c])[0], off[k, c].copy())
+            if pose:
+                controls.append((shape, pose))
+    return {"joints": names, "rest": rest, "limits": limits, "controls": controls}
+
+
+def _rotvec(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, np.float64)
+    q = q / np.linalg.norm(q)
+    if q[3] < 0:
+        q = -q
+    s = np.linalg.norm(q[:3])
+    if s < 1e-15:
+        return np.zeros(3)
+    return q[:3] / s * 2.0 * np.arctan2(s, q[3])
+
+
+def control_keys(q: np.ndarray, d: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` + 1 keys of a control from rest (0) to its pose (1): rotations along the rotation
+    vector (``exp(u · log q)``, so the half-way key is the half turn), offsets linear. Returns quats
+    (n + 1, 4) in Blender's (w, x, y, z) order and offsets (n + 1, 3)."""
+    u = np.linspace(0.0, 1.0, n + 1)
+    Q = _quat_xyzw_from_rotvec(u[:, None] * _rotvec(q)[None])
+    return Q[:, [3, 0, 1, 2]], u[:, None] * np.asarray(d, np.float64)[None]
