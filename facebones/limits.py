@@ -54,8 +54,9 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   control are clamped to it: two pullers in the same direction do not add past what the strongest
   one reaches.
 
-Where the head frame is not the file's axes (a tilted head), the head-frame ranges above are turned
-into the local frame and bounded by their smallest Euler (or translation) box.
+The anatomical ranges are Euler boxes (XYZ) in the head frame (x toward the character's left, y up,
+z forward); where the head frame is not the file's axes (a tilted head) they are turned into the local
+frame and bounded by their smallest Euler (or translation) box.
 """
 
 from __future__ import annotations
@@ -101,10 +102,15 @@ def _euler(q: np.ndarray) -> np.ndarray:
 
 
 def _box_of_head_rotations(R: np.ndarray, lo, hi, n: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """Euler box (local = input axes) of the head-frame rotation vectors in [lo, hi] (a grid)."""
+    """Euler box (local = input axes) of the head-frame Euler box [lo, hi] (XYZ): the same box when
+    the head frame is the file's axes, else the bounds of a grid of it turned into the file's axes
+    (a head-frame rotation M is Rᵀ M R in input coordinates)."""
     axes = [np.linspace(a, b, n) if b > a else np.array([a]) for a, b in zip(lo, hi, strict=True)]
     G = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    E = Rotation.from_rotvec(G @ R).as_euler("xyz")  # head-frame vector v is Rᵀv in input coordinates
+    if np.allclose(R, np.eye(3), atol=1e-12):
+        return np.asarray(lo, float), np.asarray(hi, float)
+    M = Rotation.from_euler("xyz", G).as_matrix()
+    E = Rotation.from_matrix(R.T @ M @ R).as_euler("xyz")
     return E.min(0), E.max(0)
 
 
