@@ -35,7 +35,9 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   2·asin(25 / 100) ≈ 29° of a mandible whose incisors sit ~100 mm from the condyles; the small
   lateral turn and roll of a lateral excursion (``JAW_YAW_DEG``, ``JAW_ROLL_DEG``); translation:
   protrusion up to ``JAW_PROTRUSION_MM`` (≈ 9 mm maximal protrusion), 1 mm retrusion, lateral slide
-  ``JAW_LATERAL_MM`` each way (lateral excursion 8-12 mm), ``JAW_VERTICAL_MM`` up/down.
+  ``JAW_LATERAL_MM`` each way (lateral excursion 8-12 mm), ``JAW_VERTICAL_MM`` up/down; widened to
+  the controls' own jaw poses (+ margin), since the jaw joint is not the condyle and a fitted opening
+  (ARKit ``jawOpen``) carries an offset of the joint too; the opening is never above 30°.
 - **lids** (``lid_upper_*``, ``lid_lower_*``): the turn about the head's x axis through the eyeball
   centre, from the most open pose of any control (AU5's raise, the lid following an upward look) to
   the closed margin (``upper_close_deg`` / ``lower_close_deg`` of ``landmarks["lids"]``: the angle at
@@ -184,7 +186,12 @@ def derive(rig) -> dict[str, dict]:
             dlo = [-JAW_LATERAL_MM * mm, -JAW_VERTICAL_MM * mm, -JAW_RETRUSION_MM * mm]
             dhi = [JAW_LATERAL_MM * mm, JAW_VERTICAL_MM * mm, JAW_PROTRUSION_MM * mm]
             tlo, thi = _box_of_head_offsets(R, dlo, dhi)
-            rot, tr = _rot(lo, hi), _tr(rest[j] + tlo, rest[j] + thi)
+            # the controls' own jaw poses (an ARKit jawOpen fitted about the joint, which is not the
+            # condyle, carries an offset too) widen the boxes; the opening stays capped at 30°
+            m = MARGIN * (T_hi[j] - T_lo[j]) + MARGIN_FLOOR * h
+            tlo, thi = np.minimum(rest[j] + tlo, T_lo[j] - m), np.maximum(rest[j] + thi, T_hi[j] + m)
+            lo, hi = np.minimum(lo, E_lo[j]), np.minimum(np.maximum(hi, E_hi[j]), hi.max())
+            rot, tr = _rot(lo, hi), _tr(tlo, thi)
         elif name.startswith("lid_") and name[-1] in lids:
             kind = "upper" if name.startswith("lid_upper") else "lower"
             close = float(np.radians(lids[name[-1]][f"{kind}_close_deg"]))
