@@ -495,3 +495,173 @@ def test_clip_controls_still_work_with_morphs(morph_check):
     assert res["poseOnShape"] > MORPH_MIN  # a pose still moves the face with a shape applied
     assert res["playing"] == "happiness"
     assert res["afterReset"] == 0 and set(res["weightsAfterReset"].values()) == {0}  # reset clears shapes too
+
+
+# ----------------------------------------------------------------------------- controls and limits (issue 13)
+
+# Opens the page, and reports: the limited bones, the sliders, pixel changes for a smile, a blink and
+# both, and the bones' local states (boneStates) for mixes of sliders with the limits on and off.
+LIMITS_CHECK = """
+import { createRequire } from 'node:module';
+const require = createRequire(process.env.FB_TOOLS + '/');
+const { chromium } = require('playwright-core');
+const FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
+               '--use-angle=swiftshader', '--no-first-run', '--disable-background-networking'];
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: FLAGS });
+let out = {};
+try {
+  const page = await browser.newPage({ viewport: { width: 640, height: 640 }, deviceScaleFactor: 1 });
+  const errors = [];
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  await page.goto(process.argv[2], { waitUntil: 'load', timeout: 120000 });
+  const done = () => { const v = window.facebonesViewer; return v && (v.ready || v.failed); };
+  await page.waitForFunction(done, null, { timeout: 120000, polling: 100 });
+  out = await page.evaluate(() => {
+    const v = window.facebonesViewer;
+    const diff = (a, b) => {
+      let n = 0;
+      for (let i = 0; i < a.data.length; i += 4) {
+        const d = Math.max(Math.abs(a.data[i] - b.data[i]), Math.abs(a.data[i + 1] - b.data[i + 1]),
+                           Math.abs(a.data[i + 2] - b.data[i + 2]));
+        if (d > 16) n++;
+      }
+      return n / (a.width * a.height);
+    };
+    const set = (w) => {
+      v.resetPose();
+      for (const [k, x] of Object.entries(w)) v.setPose(k, x, false);
+      v.renderNow();
+    };
+    v.resetPose();
+    const rest = v.capture();
+    set({ happiness: 1 });
+    const smile = v.capture();
+    set({ blink: 1 });
+    const blink = v.capture();
+    set({ happiness: 1, blink: 1 });
+    const both = v.capture();
+    const r = { ready: v.ready, errors: v.errors, limited: v.limited, sliders: v.sliders,
+                poseSliders: v.poseSliders, status: document.getElementById('status').textContent,
+                smileMoves: diff(rest, smile), blinkMoves: diff(rest, blink),
+                bothVsSmile: diff(smile, both), bothVsBlink: diff(blink, both), states: {} };
+    const all = Object.fromEntries(v.sliders.map((n) => [n, 1]));
+    const lids = { blink: 1, AU07: 1, AU06: 1 };
+    const rng = (() => { let s = 7; return () => (s = (s * 16807) % 2147483647) / 2147483647; })();
+    const mixes = { all, lids, jaw: { jaw_open: 1 } };
+    for (let k = 0; k < 3; k++) mixes[`random${k}`] = Object.fromEntries(v.sliders.map((n) => [n, rng()]));
+    for (const on of [true, false]) {
+      v.setLimits(on);
+      for (const [name, w] of Object.entries(mixes)) {
+        set(w);
+        r.states[`${name}_${on ? 'on' : 'off'}`] = v.boneStates();
+      }
+    }
+    v.setLimits(true);
+    set(all);
+    r.allMoves = diff(rest, v.capture());
+    v.resetPose();
+    r.afterReset = diff(rest, v.capture());
+    return r;
+  });
+  out.consoleErrors = errors;
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + '\\n');
+"""
+
+
+@pytest.fixture(scope="module")
+def limits_check(tmp_path_factory):
+    require(Path(CHROMIUM).exists(), f"{CHROMIUM} missing: run scripts/setup_browser.sh (as root)")
+    require(
+        shutil.which("node") is not None and (REPO / "tools" / "node_modules" / "playwright-core").is_dir(),
+        "node or tools/node_modules/playwright-core missing: run scripts/setup.sh",
+    )
+    tmp = tmp_path_factory.mktemp("viewer_limits")
+    glb = tmp / "ict_arkit.glb"
+    src = corpus_file("ict-facekit/generic_neutral_mesh.obj")
+    res = subprocess.run(
+        [sys.executable, "-m", "facebones.cli", "rig", str(src), "-o", str(glb), "--quiet", "--arkit"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr
+    script = tmp / "limits_check.mjs"
+    script.write_text(LIMITS_CHECK)
+    server, url = view.serve(glb, open_browser=False)
+    try:
+        run = subprocess.run(
+            ["node", str(script), url],
+            capture_output=True,
+            text=True,
+            timeout=900,
+            env={**os.environ, "CHROMIUM": CHROMIUM, "FB_TOOLS": str(REPO / "tools")},
+        )
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads(run.stdout.strip().splitlines()[-1]), read_glb(glb.read_bytes())
+
+
+def _outside(state, lim, tol_rad=1e-5, tol=1e-5):
+    """How far a bone's local state lies outside its limits (0 inside)."""
+    import numpy as np
+
+    worst = 0.0
+    if lim["rotation"]:
+        e = np.asarray(state["euler"])
+        lo, hi = np.asarray(lim["rotation"]["min"]), np.asarray(lim["rotation"]["max"])
+        worst = max(worst, float(np.max(np.maximum(lo - e, e - hi))) - tol_rad)
+        if lim["rotation"].get("cone") is not None:
+            from scipy.spatial.transform import Rotation
+
+            ang = np.linalg.norm(Rotation.from_euler("xyz", e).as_rotvec())
+            worst = max(worst, ang - lim["rotation"]["cone"] - tol_rad)
+    if lim["translation"]:
+        p = np.asarray(state["position"])
+        lo, hi = np.asarray(lim["translation"]["min"]), np.asarray(lim["translation"]["max"])
+        worst = max(worst, float(np.max(np.maximum(lo - p, p - hi))) - tol)
+    return max(worst, 0.0)
+
+
+def test_viewer_sliders_move_the_mesh_and_the_limits_hold(limits_check):
+    """The page reads every joint's extras.limits and clamps after each update: with every slider at 1
+    (emotions, AUs, AU halves, ARKit bone poses) and random mixes no bone leaves its limits, while the
+    same mixes without the clamp do; a smile plus a blink combine (the pair differs from each); the
+    lids stop at the closed margin; jaw_open at 1 is the clip's apex; reset is the rest pose."""
+    import numpy as np
+
+    res, g = limits_check
+    assert res["ready"] and res["errors"] == [] and res["consoleErrors"] == [], res.get("errors")
+    limits = g["limits"]
+    assert sorted(res["limited"]) == sorted(n for n, e in limits.items() if e["rotation"] or e["translation"])
+    assert "limited bones" in res["status"]
+    assert {"AU12_L", "AU12_R", "jawOpen", "eyeBlinkLeft"} <= set(res["poseSliders"])
+    assert {"happiness", "blink", "jaw_open", "AU12", "AU12_L", "eyeBlinkLeft"} <= set(res["sliders"])
+    assert res["smileMoves"] > 0.005 and res["blinkMoves"] > 0.0005
+    assert res["bothVsSmile"] > 0.0005 and res["bothVsBlink"] > 0.005  # combined, not one or the other
+    scale = float(np.linalg.norm(np.ptp(g["V"], 0)))
+    outside_off = 0.0
+    for key, states in res["states"].items():
+        for name, st in states.items():
+            out = _outside(st, limits[name], tol=1e-6 * scale)
+            if key.endswith("_on"):
+                assert out == 0, (key, name, st, limits[name])
+            else:
+                outside_off = max(outside_off, out)
+    assert outside_off > 1e-3  # without the clamp the same sliders leave the limits
+    lid = res["states"]["lids_on"]["lid_upper_L"]["euler"][0]
+    assert lid == pytest.approx(limits["lid_upper_L"]["rotation"]["max"][0], abs=1e-5)
+    assert res["states"]["lids_off"]["lid_upper_L"]["euler"][0] > lid + 1e-3  # blink + AU7 past the margin
+    # jaw_open at 1 is the jaw_open clip's apex key
+    jaw = g["joint_names"].index("jaw")
+    clip = g["clips"]["jaw_open"]
+    from scipy.spatial.transform import Rotation
+
+    apex = Rotation.from_quat(clip["rotations"][1, list(clip["joints"]).index(jaw)]).as_euler("xyz")
+    np.testing.assert_allclose(res["states"]["jaw_on"]["jaw"]["euler"], apex, atol=1e-5)
+    assert res["allMoves"] > 0.01 and res["afterReset"] == 0

@@ -5,7 +5,15 @@
 // playTime(), setPose(name, w), resetPose(), poses, sliders, apex, morphs (target names),
 // setMorph(name, w), morphWeights, morphDictionaries() -> the names in each mesh's
 // morphTargetDictionary (in target order), showBones(on), renderNow(),
-// capture() -> {width, height, data}, regions() -> {mouth, top} rectangles in canvas pixels}.
+// capture() -> {width, height, data}, regions() -> {mouth, top} rectangles in canvas pixels,
+// limited (names of the bones with extras.limits), setLimits(on), limitsOn, boneStates() ->
+// {bone: {euler: [x, y, z] (Blender XYZ = three.js order 'ZYX'), position: [x, y, z]}},
+// poseSliders (the sliders made here: AU…_L / AU…_R halves and ARKit bone poses)}.
+//
+// Limits (issue 13, schema in facebones/limits.py): every bone whose glTF node has extras.limits
+// (three.js: bone.userData.limits) is clamped after each mixer update: the Euler angles of its local
+// rotation (order XYZ of the schema = three.js 'ZYX') to their box, then the rotation to the cone, the
+// local position to its box. So any mix of sliders (a smile plus a blink) and any clip stays inside.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
@@ -25,6 +33,9 @@ const api = {
   errors: [],
   morphs: [],
   morphWeights: {},
+  limited: [],
+  limitsOn: true,
+  poseSliders: [],
 };
 window.facebonesViewer = api;
 
@@ -69,6 +80,7 @@ let helper = null;
 let jawPoints = [];
 let mouthPoints = []; // the rig's named mouth landmarks (scene extras), world = mesh coordinates
 const entries = new Map(); // clip name -> {clip, action, pose, apex, peaks, slider, out, buttons}
+let limited = []; // [{bone, rot: {min, max, cone} | null, tr: {min, max} | null}]
 const morphs = new Map(); // morph target name -> {targets: [[mesh, index], ...], slider, out}
 let morphMeshes = []; // the meshes that have morph targets (one per glTF primitive)
 
@@ -98,6 +110,7 @@ function tick(now) {
   const moving = controls ? controls.update() : false;
   if (mixer && (api.playing || settle)) {
     mixer.update(api.playing ? dt : 0);
+    applyLimits();
     settle = false;
     dirty = true;
   }
@@ -169,8 +182,79 @@ function apexOf(clip) {
   return { time: best, peaks };
 }
 
+// ------------------------------------------------------------------ limits
+const _euler = new THREE.Euler();
+const _q = new THREE.Quaternion();
+
+function clampLimits(bone, rot, tr) {
+  if (rot) {
+    _euler.setFromQuaternion(bone.quaternion, 'ZYX');
+    const e = [_euler.x, _euler.y, _euler.z];
+    let moved = false;
+    for (let k = 0; k < 3; k++) {
+      const c = Math.min(rot.max[k], Math.max(rot.min[k], e[k]));
+      if (c !== e[k]) {
+        e[k] = c;
+        moved = true;
+      }
+    }
+    if (moved) bone.quaternion.setFromEuler(_euler.set(e[0], e[1], e[2], 'ZYX'));
+    if (rot.cone !== undefined && rot.cone !== null) {
+      const q = bone.quaternion;
+      const w = Math.min(1, Math.abs(q.w));
+      const angle = 2 * Math.acos(w);
+      if (angle > rot.cone) {
+        const s = Math.sqrt(Math.max(0, 1 - w * w));
+        const sign = q.w < 0 ? -1 : 1;
+        const axis = new THREE.Vector3(q.x, q.y, q.z).multiplyScalar(sign / Math.max(s, 1e-12));
+        bone.quaternion.copy(_q.setFromAxisAngle(axis, rot.cone));
+      }
+    }
+  }
+  if (tr) {
+    const p = bone.position;
+    p.set(
+      Math.min(tr.max[0], Math.max(tr.min[0], p.x)),
+      Math.min(tr.max[1], Math.max(tr.min[1], p.y)),
+      Math.min(tr.max[2], Math.max(tr.min[2], p.z)),
+    );
+  }
+}
+
+function applyLimits() {
+  if (!api.limitsOn) return;
+  for (const { bone, rot, tr } of limited) clampLimits(bone, rot, tr);
+}
+
+function collectLimits(bones) {
+  limited = [];
+  for (const bone of bones) {
+    const lim = bone.userData && bone.userData.limits;
+    if (!lim) continue;
+    const rot = lim.rotation && Array.isArray(lim.rotation.min) ? lim.rotation : null;
+    const tr = lim.translation && Array.isArray(lim.translation.min) ? lim.translation : null;
+    if (rot || tr) limited.push({ bone, rot, tr });
+  }
+  api.limited = limited.map((l) => l.bone.name);
+}
+
+function boneStates() {
+  const out = {};
+  for (const { bone } of limited) {
+    _euler.setFromQuaternion(bone.quaternion, 'ZYX');
+    out[bone.name] = { euler: [_euler.x, _euler.y, _euler.z], position: bone.position.toArray() };
+  }
+  return out;
+}
+
+function setLimits(on) {
+  api.limitsOn = !!on;
+  renderNow();
+}
+
 function renderNow() {
   if (mixer) mixer.update(0);
+  applyLimits();
   if (controls) controls.update();
   renderer.render(scene, camera);
   dirty = false;
@@ -342,6 +426,111 @@ function buildClips(animations) {
   $('emotions-section').hidden = emotions.length === 0;
   $('aus-section').hidden = aus.length === 0;
   $('others-section').hidden = others.length === 0;
+}
+
+function poseClip(name, pose) {
+  // A two-key clip rest (t = 0) → pose (t = 1) from {bone name: {q: [x, y, z, w], p: [x, y, z]}}
+  // (local rotation, local translation), blended additively like the clip sliders.
+  const tracks = [];
+  for (const [bone, { q, p }] of Object.entries(pose)) {
+    const node = root.getObjectByName(bone);
+    if (!node) continue;
+    const r = node.position.toArray();
+    tracks.push(new THREE.QuaternionKeyframeTrack(`${node.name}.quaternion`, [0, 1], [0, 0, 0, 1, ...q]));
+    tracks.push(new THREE.VectorKeyframeTrack(`${node.name}.position`, [0, 1], [...r, ...p]));
+  }
+  return tracks.length ? new THREE.AnimationClip(name, 1, tracks) : null;
+}
+
+function addPoseSlider(parent, name, pose) {
+  if (entries.has(name)) return false;
+  const clip = poseClip(name, pose);
+  if (!clip) return false;
+  const rest = new THREE.AnimationClip(`${name}__rest`, 0, clip.tracks.map((t) => new t.constructor(t.name, [0], t.values.slice(0, t.getValueSize()))));
+  const additive = THREE.AnimationUtils.makeClipAdditive(clip.clone(), 0, rest);
+  const action = mixer.clipAction(additive, root, THREE.AdditiveAnimationBlendMode);
+  action.setLoop(THREE.LoopRepeat, Infinity);
+  action.setEffectiveWeight(0);
+  action.play();
+  action.paused = true;
+  action.time = 1;
+  entries.set(name, { clip, action: { stop() {}, reset() {} }, pose: action, apex: 1, peaks: 1, slider: null, out: null, buttons: {}, made: true });
+  api.poses[name] = 0;
+  api.apex[name] = 1;
+  sliderRow(parent, name);
+  api.poseSliders.push(name);
+  return true;
+}
+
+function trackValues(clip, t) {
+  // {bone: {q, p}} of a clip at key time t (its apex), from its quaternion and position tracks.
+  const out = {};
+  for (const tr of clip.tracks) {
+    const parsed = THREE.PropertyBinding.parseTrackName(tr.name);
+    const n = tr.getValueSize();
+    let k = 0;
+    while (k < tr.times.length - 1 && Math.abs(tr.times[k] - t) > 1e-6) k++;
+    const v = Array.from(tr.values.slice(k * n, k * n + n));
+    const node = root.getObjectByName(parsed.nodeName);
+    if (!node) continue;
+    const o = out[node.name] || (out[node.name] = { q: [0, 0, 0, 1], p: node.position.toArray() });
+    if (parsed.propertyName === 'quaternion') o.q = v;
+    if (parsed.propertyName === 'position') o.p = v;
+  }
+  return out;
+}
+
+function buildPoseSliders(userData) {
+  // Mirrored halves of every bilateral AU clip (AU12_L / AU12_R: that side's bones fully, mid-line
+  // bones half; the two add up to AU12) and, with the ARKit poses in the extras, one slider per
+  // ARKit shape posing the bones (rotation vector and offset per joint).
+  api.poseSliders = [];
+  const aus = api.clips.filter((n) => /^AU\d\d$/.test(n) && entries.get(n).peaks === 1);
+  for (const name of aus) {
+    const e = entries.get(name);
+    const apex = trackValues(e.clip, e.apex);
+    const moving = Object.keys(apex).filter((b) => {
+      const node = root.getObjectByName(b);
+      const { q, p } = apex[b];
+      const dp = node ? Math.hypot(p[0] - node.position.x, p[1] - node.position.y, p[2] - node.position.z) : 0;
+      return Math.abs(q[3]) < 1 - 1e-12 || dp > 0;
+    });
+    if (!moving.some((b) => /_L$/.test(b))) continue;
+    for (const [side, other] of [['L', 'R'], ['R', 'L']]) {
+      const half = {};
+      for (const b of moving) {
+        if (b.endsWith(`_${other}`)) continue;
+        const { q, p } = apex[b];
+        if (b.endsWith(`_${side}`)) half[b] = { q, p };
+        else {
+          const node = root.getObjectByName(b);
+          const hq = new THREE.Quaternion().slerp(new THREE.Quaternion().fromArray(q), 0.5);
+          const r = node.position.toArray();
+          half[b] = { q: hq.toArray(), p: p.map((x, k) => r[k] + 0.5 * (x - r[k])) };
+        }
+      }
+      addPoseSlider($('halves'), `${name}_${side}`, half);
+    }
+  }
+  const ark = userData && userData.facebones && userData.facebones.arkit;
+  if (ark && Array.isArray(ark.names) && Array.isArray(ark.joints)) {
+    ark.names.forEach((shape, k) => {
+      const pose = {};
+      ark.joints.forEach((bone, c) => {
+        const rv = ark.rotvec[k][c];
+        const off = ark.offset[k][c];
+        if (!rv.some((x) => x !== 0) && !off.some((x) => x !== 0)) return;
+        const node = root.getObjectByName(bone);
+        if (!node) return;
+        const angle = Math.hypot(rv[0], rv[1], rv[2]);
+        const q = angle > 0 ? new THREE.Quaternion().setFromAxisAngle(new THREE.Vector3(...rv).divideScalar(angle), angle) : new THREE.Quaternion();
+        pose[bone] = { q: q.toArray(), p: node.position.toArray().map((x, i) => x + off[i]) };
+      });
+      if (Object.keys(pose).length) addPoseSlider($('arkit'), shape, pose);
+    });
+  }
+  $('halves-section').hidden = !api.poseSliders.some((n) => /^AU\d\d_[LR]$/.test(n));
+  $('arkit-section').hidden = !api.poseSliders.some((n) => !/^AU\d\d_[LR]$/.test(n));
 }
 
 function morphRow(parent, name) {
@@ -545,6 +734,8 @@ Object.assign(api, {
   capture,
   regions,
   frameView,
+  setLimits,
+  boneStates,
   showBones(on) {
     if (helper) helper.visible = !!on;
     $('show-bones').checked = !!on;
@@ -593,12 +784,15 @@ new GLTFLoader().load(
         .filter((p) => Array.isArray(p) && p.length === 3)
         .map((p) => new THREE.Vector3().fromArray(p.map(Number)));
       frameView();
+      collectLimits(bones);
       buildClips(gltf.animations || []);
+      buildPoseSliders(gltf.scene.userData);
       buildMorphs(meshes);
       const info = (gltf.scene.userData && gltf.scene.userData.facebones) || {};
       $('status').textContent =
         `${vertices} vertices, ${bones.length} bones, ${api.clips.length} clips` +
         (morphs.size ? `, ${morphs.size} shapes` : '') +
+        (limited.length ? `, ${limited.length} limited bones` : '') +
         (info.version ? ` (facebones ${info.version})` : '');
       renderNow();
       api.ready = true;
