@@ -16,6 +16,7 @@ the manifest rewritten whole at most every :data:`MANIFEST_EVERY_S` seconds and 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -580,12 +581,14 @@ def batch(
                 jobs.append({"index": i, "input": row["input"], "output": row["output"], "options": opts})
                 manifest.rows[i] = None
         if jobs:
-            for job, res in eng.run(jobs):
-                i = job["index"]
-                row = _row(job["input"], job["options"], _option_files(job["options"]), job["output"], res)
-                manifest.set(i, row)
-                _report_line(row)
-                bar.update(1)
+            jobs.sort(key=_size, reverse=True)  # largest first: no big head left alone at the end
+            with contextlib.closing(eng.run(jobs)) as results:  # interrupted: the engine stops its workers
+                for job, res in results:
+                    files = _option_files(job["options"])
+                    row = _row(job["input"], job["options"], files, job["output"], res)
+                    manifest.set(job["index"], row)
+                    _report_line(row)
+                    bar.update(1)
     finally:
         bar.close()
         manifest.write()
@@ -602,6 +605,13 @@ def batch(
         manifest.path,
     )
     return rows
+
+
+def _size(job: dict) -> int:
+    try:
+        return os.stat(job["input"]).st_size
+    except OSError:
+        return 0
 
 
 class _NoBar:

@@ -277,3 +277,65 @@ def test_doctests():
     assert callable(facebones.batch)
     res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert res.attempted >= 8 and res.failed == 0, res
+
+
+def test_killed_batch_resumes(heads, tmp_path):
+    """The driver and its workers killed (SIGKILL, as a lost machine) after the first head: the rerun
+    keeps that head (skipped) and rigs the rest."""
+    import signal
+
+    out = tmp_path / "rigs"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    inputs = [str(heads / "sub"), str(heads / "suzanne.obj")]
+    cmd = [*FACEBONES, "batch", *inputs, "-o", str(out), "--workers", "1"]
+    proc = subprocess.Popen(cmd, env=env, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (out / "manifest.jsonl").exists() and any(r["status"] == "done" for r in _rows(out)):
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    first = [r for r in _rows(out) if r["status"] == "done"]
+    assert len(first) >= 1
+    again = _cli("batch", heads / "sub", heads / "suzanne.obj", "-o", out, "--workers", "1")
+    assert again.returncode == 0, again.stderr
+    rows = _rows(out)
+    assert len(rows) == 3 and all(Path(r["output"]).is_file() for r in rows)
+    status = {r["input"]: r["status"] for r in rows}
+    assert all(status[r["input"]] == "skipped" for r in first)
+    assert [r["status"] for r in rows].count("done") == 3 - len(first)
+
+
+def thread_env(job: dict) -> dict:
+    """A stand-in for run_asset: the thread limits its worker runs with."""
+    from facebones.engines.task import THREAD_ENV
+
+    return {"status": "done", "env": {k: os.environ.get(k) for k in THREAD_ENV}}
+
+
+def test_workers_one_blas_thread(ray_session, tmp_path):
+    from ray import cloudpickle
+
+    from facebones.engines.local import LocalEngine
+    from facebones.engines.ray_engine import RayEngine
+    from facebones.engines.task import THREAD_ENV
+
+    jobs = [{"input": str(tmp_path / "a"), "output": str(tmp_path / "a.glb")}]
+    (_, local), = LocalEngine(workers=1).run(jobs, fn=thread_env)
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    try:
+        (_, ray_res), = RayEngine().run(jobs, fn=thread_env)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert local["env"] == ray_res["env"] == THREAD_ENV
+
+
+def test_usd_format(heads, tmp_path):
+    require(importlib.util.find_spec("pxr") is not None, "usd-core is not installed: pip install -e '.[dev]'")
+    import facebones
+
+    rows = facebones.batch([heads / "suzanne.obj"], tmp_path, format="usda", clips=False, progress=False)
+    assert rows[0]["status"] == "done" and rows[0]["output"].endswith("suzanne.usda")
+    back = facebones.read_rig(rows[0]["output"])
+    assert len(back.joint_names) == rows[0]["bones"]

@@ -3,10 +3,11 @@
 ``concurrent.futures.ProcessPoolExecutor`` on a *spawn* context (no forked copy of the caller's
 threads or BLAS state): each worker sets one BLAS thread and imports the rig's modules once
 (:func:`~facebones.engines.task.init_worker`), then runs :func:`~facebones.engines.task.run_asset`
-asset after asset. At most ``workers`` assets are in flight, so the ones running are known: when a
-worker dies (killed, out of memory) the pool breaks, and each asset that was in flight is run again
-alone in a fresh one-process pool; an asset whose lone worker dies ``1 + max_retries`` times is
-recorded as failed (``error_kind`` ``lost``) and the batch goes on.
+asset after asset. At most ``2 × workers`` assets are in flight (one queued behind each running one,
+so no worker waits for the parent to hand it the next): when a worker dies (killed, out of memory)
+the pool breaks, and each asset that was in flight is run again alone in a fresh one-process pool;
+an asset whose lone worker dies ``1 + max_retries`` times is recorded as failed (``error_kind``
+``lost``) and the batch goes on.
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ class LocalEngine:
         running: dict = {}
         try:
             while todo or running:
-                while todo and len(running) < self.workers:
+                while todo and len(running) < 2 * self.workers:  # one queued behind each running
                     job = todo.popleft()
                     running[pool.submit(fn, job)] = job
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
