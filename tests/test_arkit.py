@@ -296,10 +296,9 @@ def test_arkit_usd_has_blend_shapes(mask_rig, tmp_path):
 
 def test_docstring_examples_run():
     import doctest
+    import importlib
 
-    import facebones.arkit
-    import facebones.retarget
-
-    for mod in (facebones.arkit, facebones.retarget):
+    # by name: ``facebones.retarget`` is also the public function of that name
+    for mod in (importlib.import_module("facebones.arkit"), importlib.import_module("facebones.retarget")):
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert res.failed == 0 and res.attempted > 0, mod.__name__
