@@ -55,6 +55,12 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   turns gets a zero rotation box (facial bones translate only). Mixes beyond the furthest single
   control are clamped to it: two pullers in the same direction do not add past what the strongest
   one reaches.
+- **no folds**: before the boxes are taken, each control's pose is scaled down to the largest share
+  of its motion (bisection to 1/128) that turns no face-mask triangle by more than 90° outside the
+  fold zones, where folds are real (skin the lid bones move, and within ``CORNER_ZONE`` of the half
+  mouth width of the mouth corners: ICT-FaceKit's own ``eyeBlink_L`` and ``jawOpen`` flip triangles
+  only there). The jaw keeps its anatomical opening (a wide opening folds skin on real faces too).
+  A control that folds nothing keeps its full reach, so on most heads no clip changes.
 
 The anatomical ranges are Euler boxes (XYZ) in the head frame (x toward the character's left, y up,
 z forward); where the head frame is not the file's axes (a tilted head) they are turned into the local
@@ -97,6 +103,10 @@ MARGIN = 0.1
 MARGIN_FLOOR = 0.002
 ROT_MARGIN_FLOOR_DEG = 0.5
 LOCKED = 1e-9  # a joint that turns less than this (radians) under every control gets a zero box
+FOLD_CAP = True  # cap each control's reach where it starts to fold skin outside the fold zones
+CORNER_ZONE = 0.35  # mouth-corner fold zone: this share of the half mouth width around each corner
+FOLD_STEPS = 7  # bisection steps of a control's flip-free share (1/128)
+FOLD_MAX_TRIANGLES = 60_000  # face triangles checked (a stride through a denser face)
 
 
 def _euler(q: np.ndarray) -> np.ndarray:
@@ -160,6 +170,10 @@ def derive(rig) -> dict[str, dict]:
         h = float(getattr(rig.frame, "size", 1.0)) * 0.5
     mm = h / FACE_MM
     rots, trs = _control_poses(rig)
+    scale = np.ones(len(rots))
+    if FOLD_CAP:
+        scale = _fold_scales(rig, rots, trs, rest)
+        rots, trs = _scaled(rots, trs, rest, scale)
     E = _euler(rots).reshape(rots.shape[0], rots.shape[1], 3)
     E_lo = np.minimum(E.min(0), 0.0)
     E_hi = np.maximum(E.max(0), 0.0)
@@ -221,6 +235,76 @@ def derive(rig) -> dict[str, dict]:
             tr = _tr(T_lo[j] - m, T_hi[j] + m)
         out[name] = {"rotation": rot, "translation": tr}
     return out
+
+
+def _scaled(rots, trs, rest, scale):
+    """Control poses with their motion from rest scaled by ``scale`` (k,): rotation vectors and
+    offsets."""
+    k, b = rots.shape[:2]
+    rv = Rotation.from_quat(rots.reshape(-1, 4)).as_rotvec().reshape(k, b, 3) * scale[:, None, None]
+    q = Rotation.from_rotvec(rv.reshape(-1, 3)).as_quat().reshape(k, b, 4)
+    return q, rest[None] + scale[:, None, None] * (trs - rest[None])
+
+
+def fold_zone(rig) -> tuple[np.ndarray, np.ndarray]:
+    """Skin triangles (m, 3) of the face mask and whether each lies in a fold zone, where folds are
+    real: touching skin the lid bones move (weight > 0.05), or within ``CORNER_ZONE`` of the half
+    mouth width of a mouth-corner landmark."""
+    skin = np.asarray(rig.facial_group) >= 0
+    F = np.concatenate([np.asarray(F, np.int64).reshape(-1, 3) for _, F in rig.parts])
+    F = F[skin[F].all(1)]
+    names = list(rig.skeleton.names)
+    lid_j = [j for j, n in enumerate(names) if n.startswith("lid_")]
+    zone_v = np.zeros(len(rig.V), bool)
+    if lid_j:
+        lid_w = (np.isin(rig.joints, lid_j) * rig.weights).sum(1)
+        zone_v |= lid_w > 0.05
+    pts = rig.landmarks.get("points") or {}
+    ml, mr = pts.get("mouth_L"), pts.get("mouth_R")
+    if ml is not None and mr is not None:
+        ml, mr = np.asarray(ml, float), np.asarray(mr, float)
+        r = CORNER_ZONE * 0.5 * np.linalg.norm(ml - mr)
+        zone_v |= (np.linalg.norm(rig.V - ml, axis=1) < r) | (np.linalg.norm(rig.V - mr, axis=1) < r)
+    return F, zone_v[F].any(1)
+
+
+def _fold_scales(rig, rots, trs, rest) -> np.ndarray:
+    """Per control, the largest share s in [0, 1] of its motion (bisection, ``FOLD_STEPS``) that
+    turns no face-mask triangle outside the fold zones (:func:`fold_zone`) by more than 90°."""
+    from .expressions import pose_displacement
+
+    scale = np.ones(len(rots))
+    if not len(rots) or not hasattr(rig, "parts"):
+        return scale
+    F, zone = fold_zone(rig)
+    F = F[~zone]
+    if len(F) > FOLD_MAX_TRIANGLES:
+        F = F[:: -(-len(F) // FOLD_MAX_TRIANGLES)]
+    if not len(F):
+        return scale
+    rows, Fi = np.unique(F, return_inverse=True)
+    Fi = Fi.reshape(F.shape)
+    V0 = np.asarray(rig.V, float)[rows]
+
+    def normals(V):
+        return np.cross(V[Fi[:, 1]] - V[Fi[:, 0]], V[Fi[:, 2]] - V[Fi[:, 0]])
+
+    n0 = normals(V0)
+
+    def flips(k, sc):
+        q, t = _scaled(rots[k : k + 1], trs[k : k + 1], rest, np.array([sc]))
+        V = V0 + pose_displacement(rig, q[0], t[0], rows)
+        return bool((np.einsum("ij,ij->i", n0, normals(V)) < 0).any())
+
+    for k in range(len(rots)):
+        if not flips(k, 1.0):
+            continue
+        a, b = 0.0, 1.0
+        for _ in range(FOLD_STEPS):
+            m = 0.5 * (a + b)
+            a, b = (m, b) if not flips(k, m) else (a, m)
+        scale[k] = a
+    return scale
 
 
 def _rot(lo, hi, cone: float | None = None) -> dict:
