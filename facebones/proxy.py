@@ -35,8 +35,8 @@ from .topology import weld
 PROXY_ABOVE = 60_000
 #: Target vertex count of the proxy (the ICT head, 26.7k vertices, rigs in about a second).
 PROXY_VERTICES = 30_000
-CHUNK = 1 << 18  # input vertices per block in the carry (bounds the temporary arrays)
-LOCATE_CHUNK = 8192  # input vertices per block of closest-point tests (~60k pairs: stays in cache)
+CHUNK = 1 << 14  # input vertices per block of the influence merge (its columns stay in cache)
+LOCATE_CHUNK = 2048  # input vertices per block of closest-point tests (~15k pairs: stays in cache)
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +79,20 @@ def _face_area(U: np.ndarray, F: np.ndarray) -> float:
     return step * 0.5 * float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum())
 
 
+def _unique_first(code: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(code, return_index=True, return_inverse=True)[1:]`` (groups in code order, each
+    group's lowest index) from one unstable argsort: the lowest index comes from a reduction."""
+    o = np.argsort(code)
+    cs = code[o]
+    new = np.empty(len(cs), bool)
+    new[:1] = True
+    np.not_equal(cs[1:], cs[:-1], out=new[1:])
+    first = np.minimum.reduceat(o, np.flatnonzero(new))
+    inv = np.empty(len(code), np.intp)
+    inv[o] = np.cumsum(new) - 1
+    return first, inv
+
+
 def _weld_packed(V: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`facebones.topology.weld` (same rounding, same groups, same first vertices) through one
     packed int64 key: a 1-D sort instead of a 3-column lexsort. Falls back to ``weld`` when the
@@ -89,8 +103,9 @@ def _weld_packed(V: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     if (span >= 1 << 21).any():
         return weld(V, tol)
     code = (key[:, 0] << 42) | (key[:, 1] << 21) | key[:, 2]
-    _, first, rep = np.unique(code, return_index=True, return_inverse=True)
-    return rep.ravel(), V[first]
+    del key
+    first, rep = _unique_first(code)
+    return rep, V[first]
 
 
 MORTON_BITS = 20  # finest octree level (cells of a millionth of the box)
@@ -112,25 +127,60 @@ def _morton(q: np.ndarray) -> np.ndarray:
 
 
 def _octree_cells(code_sorted: np.ndarray, m: float) -> np.ndarray:
-    """Cells of an octree refined until each holds at most m vertices → (n,) label per sorted vertex
-    (the sorted position of its cell's first vertex). Morton-sorted codes keep every cell at every
-    level contiguous, so a level costs one pass over the vertices still being refined."""
+    """Cells of an octree refined until each holds at most m vertices → the sorted position of
+    every cell's first vertex, ascending (a cell is the run of sorted codes up to the next start).
+
+    Morton-sorted codes keep every cell at every level contiguous: a cell's eight children are
+    found by binary search for their smallest codes, so a level costs O(cells · log n), not a pass
+    over the vertices. Level 1 splits by the top 3 bits of the code and any bits above them.
+    """
     n = len(code_sorted)
-    label = np.empty(n, np.int64)
-    live = np.arange(n)
+    key = code_sorted >> (3 * (MORTON_BITS - 1))
+    cut = np.flatnonzero(key[1:] != key[:-1]) + 1
+    lo, hi = np.concatenate([[0], cut]), np.concatenate([cut, [n]])
+    pre = key[lo]
+    done = []
+    eight = np.arange(8, dtype=np.int64)
     for level in range(1, MORTON_BITS + 1):
-        key = code_sorted[live] >> (3 * (MORTON_BITS - level))
-        new = np.ones(len(live), bool)
-        new[1:] = (key[1:] != key[:-1]) | (live[1:] != live[:-1] + 1)
-        start = np.flatnonzero(new)
-        size = np.diff(np.append(start, len(live)))
-        run = np.cumsum(new) - 1
-        done = (size <= m)[run] if level < MORTON_BITS else np.ones(len(live), bool)
-        label[live[done]] = live[start][run[done]]
-        live = live[~done]
-        if len(live) == 0:
+        fin = (hi - lo <= m) if level < MORTON_BITS else np.ones(len(lo), bool)
+        done.append(lo[fin])
+        lo, hi, pre = lo[~fin], hi[~fin], pre[~fin]
+        if len(lo) == 0:
             break
-    return label
+        child = ((pre[:, None] << 3) | eight).ravel()  # the children's prefixes at level + 1
+        inner = np.searchsorted(code_sorted, child.reshape(-1, 8)[:, 1:] << (3 * (MORTON_BITS - level - 1)))
+        bounds = np.concatenate([lo[:, None], inner, hi[:, None]], axis=1)
+        lo, hi = bounds[:, :-1].ravel(), bounds[:, 1:].ravel()
+        ne = hi > lo
+        lo, hi, pre = lo[ne], hi[ne], child[ne]
+    return np.sort(np.concatenate(done))
+
+
+def _pieces(Fw: np.ndarray, cell: np.ndarray, n: int) -> tuple[int, np.ndarray]:
+    """Connected pieces of the surface inside each cell → (count, (n,) label).
+
+    The graph joins the corners of every face that lie in one cell, through a node per face
+    (a face's row lists those corners: no edge list to sort); the face nodes come after the n
+    vertices, so the vertices' labels are those of the vertex graph (numbered by first vertex).
+    """
+    KF = cell[Fw]
+    e01, e12, e20 = KF[:, 0] == KF[:, 1], KF[:, 1] == KF[:, 2], KF[:, 2] == KF[:, 0]
+    del KF
+    full = e01 & e12
+    groups = [Fw[full]]
+    for mk, cols in ((e01, [0, 1]), (e12, [1, 2]), (e20, [2, 0])):
+        groups.append(Fw[mk & ~full][:, cols])
+    del e01, e12, e20, full
+    counts = [len(g) for g in groups]
+    indices = np.concatenate([g.ravel() for g in groups]).astype(np.int32, copy=False)
+    del groups
+    nodes = sum(counts)
+    indptr = np.empty(n + nodes + 1, np.int64 if len(indices) >= 1 << 31 else np.int32)
+    indptr[: n + 1] = 0
+    np.cumsum(np.repeat(np.array([3, 2, 2, 2]), counts), out=indptr[n + 1 :])
+    A = sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n + nodes, n + nodes))
+    k, label = connected_components(A, directed=False)
+    return int(k), label[:n]
 
 
 def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Proxy:
@@ -143,16 +193,18 @@ def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Pro
     target : int
     """
     V = np.asarray(V, float)
-    sizes = [len(np.asarray(f).reshape(-1, 3)) for _, f in parts]
-    F = np.concatenate([np.asarray(f).reshape(-1, 3) for _, f in parts]).astype(np.int64, copy=False)
-    part_of = np.repeat(np.arange(len(parts), dtype=np.int32), sizes)
     lo, hi = V.min(0), V.max(0)
     size = float(np.linalg.norm(hi - lo))
     rep, U = _weld_packed(V, WELD_TOL * size)
-    Fw = rep[F]
-    del F
+    rep = rep.astype(np.int32 if len(U) < 1 << 31 else np.int64, copy=False)
+    faces = [np.asarray(f).reshape(-1, 3) for _, f in parts]
+    Fw = np.concatenate([rep[f] for f in faces])
+    part_of = np.repeat(np.arange(len(parts), dtype=np.int32), [len(f) for f in faces])
+    del faces
     keep = (Fw[:, 0] != Fw[:, 1]) & (Fw[:, 1] != Fw[:, 2]) & (Fw[:, 2] != Fw[:, 0])
-    Fw, part_of = Fw[keep], part_of[keep]
+    if not keep.all():
+        Fw, part_of = Fw[keep], part_of[keep]
+    del keep
     # octree cells in the principal axes of the welded points (a rotated input gives the same
     # cells), centred on the box there (mirror-symmetric about its mid-planes), finest 2**-20 of it
     X = U - U.mean(0)
@@ -164,60 +216,55 @@ def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Pro
     q = np.floor(t * (1 << MORTON_BITS)).astype(np.int64) + (1 << (MORTON_BITS - 1))
     q = np.clip(q, 0, (1 << MORTON_BITS) - 1)
     code = _morton(q)
+    del q
     # vertices on a mid-plane (common: a modelled head's centre line) would fall on one side of it,
     # and their mirror images on the same side: they get cells of their own instead
     mid = np.abs(t) < 1e-9
     for ax in range(3):
         code |= mid[:, ax].astype(np.int64) << (3 * MORTON_BITS + ax)
     del t, mid
-    order = np.argsort(code, kind="stable")
+    order = np.argsort(code)  # equal codes share every cell: their order does not matter
     cs = code[order]
+    del code
     # cells of at most m vertices keep the input's vertex density (what the vertex-counting
     # decisions see: average linkage, k-means); m from the count, corrected once
     m = 2.5 * len(U) / max(target, 1)
     for _ in range(3):
-        cell_sorted = _octree_cells(cs, m)
-        n_cells = int((cell_sorted == np.arange(len(cs))).sum())
+        starts = _octree_cells(cs, m)
+        n_cells = len(starts)
         if abs(n_cells - target) < 0.05 * target or m <= 1:
             break
         m = max(1.0, m * n_cells / target)
-    cell = np.empty(len(U), np.int64)
-    cell[order] = cell_sorted
-    del q, code, order, cs, cell_sorted
+    cell = np.empty(len(U), np.int32 if len(U) < 1 << 31 else np.int64)
+    cell[order] = np.repeat(starts, np.diff(np.append(starts, len(cs))))
+    del order, cs, starts
     # clusters: the connected pieces of the surface inside each cell
-    KF = cell[Fw]
-    rows, cols = [], []
-    for i, j in ((0, 1), (1, 2), (2, 0)):
-        mk = KF[:, i] == KF[:, j]
-        rows.append(Fw[mk, i])
-        cols.append(Fw[mk, j])
-    del KF
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    A = sp.csr_matrix((np.ones(len(r), np.int8), (r, c)), shape=(len(U), len(U)))
-    del r, c, rows, cols
-    n_p, label = connected_components(A, directed=False)
-    del A
+    n_p, label = _pieces(Fw, cell, len(U))
+    del cell
     # number the clusters in the order of their first input vertex (not the weld's sorted order):
     # the proxy then depends on the input's vertex order only, which mirroring or moving keeps
-    _, first_in = np.unique(label[rep], return_index=True)
+    cluster = label[rep]
+    first_in = np.full(n_p, len(V), np.int64)
+    np.minimum.at(first_in, cluster, np.arange(len(V)))
     rank = np.empty(n_p, np.int64)
-    rank[np.argsort(first_in, kind="stable")] = np.arange(n_p)
+    rank[np.argsort(first_in)] = np.arange(n_p)  # first_in: distinct
     label = rank[label]
+    cluster = rank[cluster]
     counts = np.bincount(label, minlength=n_p).astype(float)
     P = np.stack([np.bincount(label, weights=U[:, k], minlength=n_p) for k in range(3)], axis=1)
     P /= counts[:, None]
     Fp = label[Fw]
+    del Fw
     ok = (Fp[:, 0] != Fp[:, 1]) & (Fp[:, 1] != Fp[:, 2]) & (Fp[:, 2] != Fp[:, 0])
-    Fp, part_of = Fp[ok].astype(np.int64), part_of[ok]
-    s = np.sort(Fp, axis=1)
-    code = (s[:, 0] * n_p + s[:, 1]) * n_p + s[:, 2]  # n_p < 2**21: fits in int64
-    _, first = np.unique(code, return_index=True)
+    Fp, part_of = Fp[ok], part_of[ok]
+    lo_, hi_ = Fp.min(1), Fp.max(1)
+    code = (lo_ * n_p + (Fp.sum(1) - lo_ - hi_)) * n_p + hi_  # the sorted corners; n_p < 2**21
+    first, _ = _unique_first(code)
     first.sort()  # the first input face of each proxy triangle, in input order
-    Fp, part_of = Fp[first], part_of[first]
-    order = np.argsort(part_of, kind="stable")
-    bounds = np.searchsorted(part_of[order], np.arange(len(parts) + 1))
-    pparts = [(name, Fp[order[bounds[i] : bounds[i + 1]]]) for i, (name, _) in enumerate(parts)]
-    return Proxy(V=P, parts=pparts, cluster=label[rep], spacing=float(m))
+    Fp, part_of = Fp[first], part_of[first]  # part_of stays ascending: the parts in input order
+    bounds = np.searchsorted(part_of, np.arange(len(parts) + 1))
+    pparts = [(name, Fp[bounds[i] : bounds[i + 1]]) for i, (name, _) in enumerate(parts)]
+    return Proxy(V=P, parts=pparts, cluster=cluster, spacing=float(m))
 
 
 # ----------------------------------------------------------------------------- closest points
@@ -282,6 +329,32 @@ def closest_on_triangles(X: np.ndarray, T: _Triangles, f: np.ndarray):
     return bary, np.maximum(best, 0.0)
 
 
+def _pair_d2(X: np.ndarray, q: np.ndarray, T: _Triangles, f: np.ndarray) -> np.ndarray:
+    """Squared distance of each X[q] to triangle f → (k,): the arithmetic of
+    :func:`closest_on_triangles` (the same numbers, bit for bit) without the barycentrics."""
+    ap = X[:, 0][q] - T.A[0][f]
+    d1 = ap * T.e0[0][f]
+    d2 = ap * T.e1[0][f]
+    pp = ap * ap
+    for ax in (1, 2):
+        ap = X[:, ax][q] - T.A[ax][f]
+        d1 += ap * T.e0[ax][f]
+        d2 += ap * T.e1[ax][f]
+        pp += ap * ap
+    g00, g01, g11, g22 = T.g00[f], T.g01[f], T.g11[f], T.g22[f]
+    idet = T.idet[f]
+    u = (g11 * d1 - g01 * d2) * idet
+    v = (g00 * d2 - g01 * d1) * idet
+    inside = T.ok[f] & (u >= 0) & (v >= 0) & (u + v <= 1)
+    plane = pp - 2 * (u * d1 + v * d2) + (u * u * g00 + 2 * u * v * g01 + v * v * g11)
+    best = np.where(inside, plane, np.inf)
+    d3 = d2 - d1 - g01 + g00
+    for dot, ee, base in ((d1, g00, pp), (d2, g11, pp), (d3, g22, pp - 2 * d1 + g00)):
+        t = np.clip(_safe_div(dot, ee), 0.0, 1.0)
+        np.minimum(best, base - 2 * t * dot + t * t * ee, out=best)
+    return np.maximum(best, 0.0)
+
+
 def locate(V: np.ndarray, proxy: Proxy) -> tuple[np.ndarray, np.ndarray]:
     """Closest point of every input vertex on the proxy triangles around its own cluster.
 
@@ -313,12 +386,15 @@ def locate(V: np.ndarray, proxy: Proxy) -> tuple[np.ndarray, np.ndarray]:
         q = np.repeat(np.arange(len(rows)), k)
         seg = np.cumsum(k) - k
         f = ring[np.repeat(start[c] - seg, k) + np.arange(k.sum())]
-        b, d2 = closest_on_triangles(V[rows][q], T, f)
+        # the distances of every pair first, the barycentrics of each vertex's nearest only
+        X = V[rows]
+        d2 = _pair_d2(X, q, T, f)
         # the nearest candidate of each vertex (ties: the first, the lowest face number)
         hit = np.flatnonzero(d2 == np.minimum.reduceat(d2, seg)[q])
-        pick = hit[np.r_[True, q[hit][1:] != q[hit][:-1]]]
-        tri[rows] = Fp[f[pick]]
-        bary[rows] = np.clip(b[pick], 0.0, 1.0)
+        f = f[hit[np.r_[True, q[hit][1:] != q[hit][:-1]]]]
+        b, _ = closest_on_triangles(X, T, f)
+        tri[rows] = Fp[f]
+        bary[rows] = np.clip(b, 0.0, 1.0)
     bary /= bary.sum(1, keepdims=True)
     return tri, bary
 
@@ -331,37 +407,51 @@ def carry_influences(
     The three corners' rows (each up to k influences) scaled by the barycentrics are merged per
     joint; the k largest are kept, weights below ``WEIGHT_CLIP`` dropped, the row renormalised
     (largest first, unused slots joint 0 weight 0, as :func:`facebones.weights.top_influences`).
+
+    Packed-key sorts on a block's columns: each row's 3k entries are ordered by one small-integer
+    key (joint, then slot) and merged run by run; the k largest merged weights come from one sort of
+    the weights' bit patterns with the slot in their 4 lowest bits (ties, and weights equal to
+    2⁻⁴⁸ relative: the lower joint first).
     """
     n = len(tri)
+    m = 3 * joints.shape[1]  # entries per row
+    JT = np.ascontiguousarray(joints.T)
+    WT = np.ascontiguousarray(weights.T, dtype=float)
+    nb = int(joints.max()) + 1 if joints.size else 1
+    sb = max(1, (m - 1).bit_length())  # bits of a slot
+    low = (1 << sb) - 1
+    kdt = np.int16 if nb << sb < 1 << 15 else np.int32 if nb << sb < 1 << 31 else np.int64
+    slots = np.arange(m, dtype=kdt)[:, None]
+    rank = (low - np.arange(m, dtype=np.int64))[:, None]  # larger for a lower slot
     out_j = np.zeros((n, k), np.int64)
     out_w = np.zeros((n, k))
     for a in range(0, n, CHUNK):
-        t, b = tri[a : a + CHUNK], bary[a : a + CHUNK]
-        J = joints[t].reshape(len(t), -1)  # (r, 3k)
-        W = (weights[t] * b[:, :, None]).reshape(len(t), -1)
-        o = np.argsort(J, axis=1, kind="stable")
-        J, W = np.take_along_axis(J, o, 1), np.take_along_axis(W, o, 1)
-        # merge equal joints: each run's total goes to its first slot, the rest to 0
-        run = np.ones(J.shape, bool)
-        run[:, 1:] = J[:, 1:] != J[:, :-1]
-        cs = np.cumsum(W, axis=1)
-        ends = np.ones(J.shape, bool)
-        ends[:, :-1] = run[:, 1:]
-        tot = np.where(ends, cs, 0.0)
-        # run total = cumsum at its end − cumsum before its start; placed on the run's last slot
-        before = np.where(run, cs - W, 0.0)
-        start_cs = np.maximum.accumulate(np.where(run, np.arange(J.shape[1])[None], 0), axis=1)
-        base = np.take_along_axis(before, start_cs, 1)
-        Wm = np.where(ends, tot - base, 0.0)
-        top = np.argsort(-Wm, axis=1, kind="stable")[:, :k]
-        w = np.take_along_axis(Wm, top, 1)
-        j = np.take_along_axis(J, top, 1)
+        tT = np.ascontiguousarray(tri[a : a + CHUNK].T)
+        r = tT.shape[1]
+        cols = np.arange(r)
+        J = np.take(JT, tT, axis=1).reshape(m, r)  # (m, r): entry i·3 + corner
+        W = (np.take(WT, tT, axis=1) * bary[a : a + CHUNK].T).reshape(m, r)
+        key = np.sort(((J.astype(kdt) << sb) | slots).T, axis=1).T  # by joint, then slot
+        Ws = W.ravel()[(key & low).astype(np.intp) * r + cols]
+        Js = key >> sb
+        # merge equal joints: each run's total on its last slot, 0 on the others
+        Wm = np.empty((m, r))
+        acc = Ws[0]
+        for s in range(1, m):
+            same = Js[s] == Js[s - 1]
+            Wm[s - 1] = np.where(same, 0.0, acc)
+            acc = np.where(same, acc + Ws[s], Ws[s])
+        Wm[m - 1] = acc
+        # the k largest (Wm ≥ 0: its bit pattern orders like the number)
+        top = np.sort(((Wm.view(np.int64) & ~low) | rank).T, axis=1)[:, : -k - 1 : -1]
+        pos = (low - (top & low)).T * r + cols  # (k, r) flat positions in Wm / Js
+        w = Wm.ravel()[pos]
+        j = Js.ravel()[pos].astype(np.int64)
         w = np.where(w >= WEIGHT_CLIP, w, 0.0)
-        s = w.sum(1, keepdims=True)
-        w[:, :1] = np.where(s > 0, w[:, :1], 1.0)
-        w = w / w.sum(1, keepdims=True)
-        out_w[a : a + CHUNK] = w
-        out_j[a : a + CHUNK] = np.where(w > 0, j, 0)
+        w[0] = np.where(w.sum(0) > 0, w[0], 1.0)
+        w = w / w.sum(0)
+        out_w[a : a + CHUNK] = w.T
+        out_j[a : a + CHUNK] = np.where(w > 0, j, 0).T
     return out_j, out_w
 
 
