@@ -53,8 +53,14 @@ def case(path: str) -> dict:
     parts = [(str(n), d[f"f{i}"]) for i, n in enumerate(d["names"])]
     V = d["V"]
     del d
+    # the API's modules (facebones.rig is imported lazily, to_glb imports the exporter): paid once
+    # per process, timed apart from the head's own cost
+    ti = time.perf_counter()
+    rig = facebones.rig
+    import facebones.export  # noqa: F401
+
     t0 = time.perf_counter()
-    r = facebones.rig((V, parts))
+    r = rig((V, parts))
     t1 = time.perf_counter()
     data = r.to_glb()
     t2 = time.perf_counter()
@@ -62,6 +68,7 @@ def case(path: str) -> dict:
         "vertices": len(V),
         "proxy": None if r.proxy is None else len(r.proxy.V),
         **{f"{k}_s": v for k, v in r.timings.items()},
+        "import_s": t0 - ti,
         "rig_s": t1 - t0,
         "write_s": t2 - t1,
         "total_s": t2 - t0,
@@ -126,16 +133,17 @@ def main():
         f"Load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (2 cores, shared); one run"
         " each.",
         "Rig with clips (`facebones.rig`), then the GLB bytes (`Rig.to_glb`, export.py). Below 60k vertices",
-        "the rig is the input's own (bit-identical to before); above, it is solved on a ~30k-vertex proxy.",
+        "the rig is the input's own (bit-identical to before); above, it is solved on a ~28k-vertex proxy.",
+        "total = rig + write per head; the API's import (once per process) is its own column, not in total.",
         "",
-        "| vertices | proxy | total | peak | " + " | ".join(stages) + " | write |",
-        "|---|---|---|---|" + "---|" * (len(stages) + 1),
+        "| vertices | proxy | total | peak | import | " + " | ".join(stages) + " | write |",
+        "|---|---|---|---|---|" + "---|" * (len(stages) + 1),
     ]
     for r in rows:
         cells = [f"{r.get(s + '_s', 0.0):.2f}" for s in stages]
         lines.append(
             f"| {r['vertices']:,} | {r['proxy'] or '-'} | {r['total_s']:.2f} s | "
-            f"{r['peak_mb'] / 1024:.2f} GB | "
+            f"{r['peak_mb'] / 1024:.2f} GB | {r.get('import_s', 0.0):.2f} | "
             + " | ".join(cells)
             + f" | {r['write_s']:.2f} |"
         )

@@ -13,7 +13,8 @@ the head), split by surface connectivity: a cluster is a piece of the welded inp
 one cell and connected by edges inside that cell. So separate parts (teeth, eyeballs, lashes) and
 the two lips of a mouth slit never share a proxy vertex even when they share a cell; a thin part (a
 lash card) may collapse to no triangle, and then its input vertices follow the weights of the proxy
-vertex they cluster to. m is set from the count so the proxy has about ``PROXY_VERTICES`` cells.
+vertex they cluster to. m is set from the count of clusters so the proxy has about ``PROXY_VERTICES``
+vertices (within 5 %; clustered again, at most three times, while it is off by more).
 The octree lives in the principal axes of the input, centred on its box there: a rotated input
 gives the same cells, a mirror image the mirrored cells (vertices on a mid-plane get cells of their
 own); clusters are numbered by their first input vertex. Everything is a fixed number of passes
@@ -33,8 +34,12 @@ from .topology import weld
 
 #: Input vertices above which the rig is solved on a proxy (at or below: on the input itself).
 PROXY_ABOVE = 60_000
-#: Target vertex count of the proxy (the ICT head, 26.7k vertices, rigs in about a second).
-PROXY_VERTICES = 30_000
+#: Target vertex count of the proxy, ±5 % (the ICT head, 26.7k vertices, rigs in about a second).
+#: The neck split is a fragile decision: on ICT subdivided once, proxies of 28.6k, 32.3k, 34.6k,
+#: 37.1k and 39.9k vertices put the neck joint within 2.3 % of the head size of the plain rig's,
+#: one of 30.4k 9.8 % away (tests/test_scale.py allows 8 %); ICT subdivided twice: 30.1k, 31.5k and
+#: 33.2k all within 2.2 %.
+PROXY_VERTICES = 28_000
 CHUNK = 1 << 14  # input vertices per block of the influence merge (its columns stay in cache)
 LOCATE_CHUNK = 2048  # input vertices per block of closest-point tests (~15k pairs: stays in cache)
 
@@ -207,8 +212,11 @@ def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Pro
     del keep
     # octree cells in the principal axes of the welded points (a rotated input gives the same
     # cells), centred on the box there (mirror-symmetric about its mid-planes), finest 2**-20 of it
+    # (einsum, not BLAS: a tall (n, 3) product through a threaded BLAS costs seconds on a busy machine)
     X = U - U.mean(0)
-    X = X @ np.linalg.eigh(X[:: max(1, len(X) // 200_000)].T @ X[:: max(1, len(X) // 200_000)])[1]
+    S = X[:: max(1, len(X) // 200_000)]
+    X = np.einsum("ij,jk->ik", X, np.linalg.eigh(np.einsum("ij,ik->jk", S, S))[1])
+    del S
     xlo, xhi = X.min(0), X.max(0)
     half = 0.5 * float((xhi - xlo).max()) * (1 + 1e-9) or 1.0
     t = (X - 0.5 * (xlo + xhi)) / (2 * half)
@@ -227,20 +235,29 @@ def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Pro
     cs = code[order]
     del code
     # cells of at most m vertices keep the input's vertex density (what the vertex-counting
-    # decisions see: average linkage, k-means); m from the count, corrected once
+    # decisions see: average linkage, k-means). m from the count of clusters: cells aimed at
+    # target / (clusters per cell), that ratio measured by the split itself (1 at first): a
+    # split again (at most three in all) while the count is off by more than 5 %
     m = 2.5 * len(U) / max(target, 1)
-    for _ in range(3):
-        starts = _octree_cells(cs, m)
-        n_cells = len(starts)
-        if abs(n_cells - target) < 0.05 * target or m <= 1:
-            break
-        m = max(1.0, m * n_cells / target)
+    ratio = 1.0
     cell = np.empty(len(U), np.int32 if len(U) < 1 << 31 else np.int64)
-    cell[order] = np.repeat(starts, np.diff(np.append(starts, len(cs))))
-    del order, cs, starts
-    # clusters: the connected pieces of the surface inside each cell
-    n_p, label = _pieces(Fw, cell, len(U))
-    del cell
+    for _ in range(3):
+        goal = target / ratio
+        for _ in range(3):
+            starts = _octree_cells(cs, m)
+            n_cells = len(starts)
+            if abs(n_cells - goal) < 0.05 * goal or m <= 1:
+                break
+            m = max(1.0, m * n_cells / goal)
+        cell[order] = np.repeat(starts, np.diff(np.append(starts, len(cs))))
+        del starts
+        # clusters: the connected pieces of the surface inside each cell
+        n_p, label = _pieces(Fw, cell, len(U))
+        if abs(n_p - target) < 0.05 * target or m <= 1:
+            break
+        ratio = n_p / n_cells
+        m = max(1.0, m * n_p / target)
+    del order, cs, cell
     # number the clusters in the order of their first input vertex (not the weld's sorted order):
     # the proxy then depends on the input's vertex order only, which mirroring or moving keeps
     cluster = label[rep]
