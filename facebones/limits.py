@@ -60,7 +60,10 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   fold zones, where folds are real (skin the lid bones move, and within ``CORNER_ZONE`` of the half
   mouth width of the mouth corners: ICT-FaceKit's own ``eyeBlink_L`` and ``jawOpen`` flip triangles
   only there). The jaw keeps its anatomical opening (a wide opening folds skin on real faces too).
-  A control that folds nothing keeps its full reach, so on most heads no clip changes.
+  A control that folds nothing keeps its full reach, so on most heads no clip changes. Then each
+  single AU and emotion at 1, clamped to the boxes (what its clip shows), is checked the same way,
+  and while one folds, the translation boxes of the bones that move a folded triangle shrink toward
+  rest by ``SHRINK`` (up to ``FOLD_ITERS`` rounds, each of which must remove folded triangles).
 
 The anatomical ranges are Euler boxes (XYZ) in the head frame (x toward the character's left, y up,
 z forward); where the head frame is not the file's axes (a tilted head) they are turned into the local
@@ -107,6 +110,8 @@ FOLD_CAP = True  # cap each control's reach where it starts to fold skin outside
 CORNER_ZONE = 0.35  # mouth-corner fold zone: this share of the half mouth width around each corner
 FOLD_STEPS = 7  # bisection steps of a control's flip-free share (1/128)
 FOLD_MAX_TRIANGLES = 60_000  # face triangles checked (a stride through a denser face)
+FOLD_ITERS = 8
+SHRINK = 0.8  # a folding bone's translation box shrinks toward rest by this factor per round
 
 
 def _euler(q: np.ndarray) -> np.ndarray:
@@ -170,6 +175,7 @@ def derive(rig) -> dict[str, dict]:
         h = float(getattr(rig.frame, "size", 1.0)) * 0.5
     mm = h / FACE_MM
     rots, trs = _control_poses(rig)
+    raw_rots, raw_trs = rots, trs
     scale = np.ones(len(rots))
     if FOLD_CAP:
         scale = _fold_scales(rig, rots, trs, rest)
@@ -234,7 +240,72 @@ def derive(rig) -> dict[str, dict]:
             m = MARGIN * (T_hi[j] - T_lo[j]) + MARGIN_FLOOR * h
             tr = _tr(T_lo[j] - m, T_hi[j] + m)
         out[name] = {"rotation": rot, "translation": tr}
+    if FOLD_CAP:
+        from .expressions import AUS, EMOTIONS
+
+        k = len(AUS) + len(EMOTIONS)  # the single controls the shipped clips are made of
+        _shrink_for_folds(rig, out, names, rest, raw_rots[:k], raw_trs[:k])
     return out
+
+
+def _fold_check(rig):
+    """(rows, triangles over rows, rest normals) of the face-mask triangles outside the fold zones."""
+    F, zone = fold_zone(rig)
+    F = F[~zone]
+    if len(F) > FOLD_MAX_TRIANGLES:
+        F = F[:: -(-len(F) // FOLD_MAX_TRIANGLES)]
+    rows, Fi = np.unique(F, return_inverse=True)
+    Fi = Fi.reshape(F.shape)
+    V0 = np.asarray(rig.V, float)[rows]
+    return rows, Fi, V0, np.cross(V0[Fi[:, 1]] - V0[Fi[:, 0]], V0[Fi[:, 2]] - V0[Fi[:, 0]])
+
+
+def _shrink_for_folds(rig, out: dict, names: list, rest: np.ndarray, rots, trs) -> None:
+    """A single control at 1, clamped to the boxes (what its clip shows), can still fold the skin
+    when another control widened a bone's box (AU10 inside the box disgust opened). While one does
+    (up to ``FOLD_ITERS`` rounds), the translation boxes of the facial and brow bones that move a
+    folded triangle (weight > 0.1) shrink toward rest by ``SHRINK``, as long as each round removes
+    folded triangles (a round that does not is undone, and the search stops). In place."""
+    from .expressions import pose_displacement
+
+    rows, Fi, V0, n0 = _fold_check(rig)
+    if not len(Fi):
+        return
+    movable = np.array(
+        [n.startswith(("face_", "brow_")) and out[n]["translation"] is not None for n in names]
+    )
+    J, W = np.asarray(rig.joints)[rows], np.asarray(rig.weights)[rows]
+
+    def folds() -> np.ndarray:
+        lim = [out[n] for n in names]
+        folded = np.zeros(len(Fi), bool)
+        for rot, tr in zip(rots, trs, strict=True):
+            q, t = clamp(rot, tr, lim)
+            V = V0 + pose_displacement(rig, q, t, rows)
+            n1 = np.cross(V[Fi[:, 1]] - V[Fi[:, 0]], V[Fi[:, 2]] - V[Fi[:, 0]])
+            folded |= np.einsum("ij,ij->i", n0, n1) < 0
+        return folded
+
+    folded = folds()
+    for _ in range(FOLD_ITERS):
+        if not folded.any():
+            return
+        v = np.unique(Fi[folded])
+        bones = np.unique(J[v][W[v] > 0.1])
+        bones = bones[movable[bones]]
+        if not len(bones):
+            return
+        saved = {j: dict(out[names[j]]["translation"]) for j in bones}
+        for j in bones:
+            box = out[names[j]]["translation"]
+            box["min"] = [float(r + SHRINK * (x - r)) for x, r in zip(box["min"], rest[j], strict=True)]
+            box["max"] = [float(r + SHRINK * (x - r)) for x, r in zip(box["max"], rest[j], strict=True)]
+        now = folds()
+        if now.sum() >= folded.sum():  # shrinking these bones does not help: the fold comes from elsewhere
+            for j, box in saved.items():
+                out[names[j]]["translation"] = box
+            return
+        folded = now
 
 
 def _scaled(rots, trs, rest, scale):
@@ -276,20 +347,12 @@ def _fold_scales(rig, rots, trs, rest) -> np.ndarray:
     scale = np.ones(len(rots))
     if not len(rots) or not hasattr(rig, "parts"):
         return scale
-    F, zone = fold_zone(rig)
-    F = F[~zone]
-    if len(F) > FOLD_MAX_TRIANGLES:
-        F = F[:: -(-len(F) // FOLD_MAX_TRIANGLES)]
-    if not len(F):
+    rows, Fi, V0, n0 = _fold_check(rig)
+    if not len(Fi):
         return scale
-    rows, Fi = np.unique(F, return_inverse=True)
-    Fi = Fi.reshape(F.shape)
-    V0 = np.asarray(rig.V, float)[rows]
 
     def normals(V):
         return np.cross(V[Fi[:, 1]] - V[Fi[:, 0]], V[Fi[:, 2]] - V[Fi[:, 0]])
-
-    n0 = normals(V0)
 
     def flips(k, sc):
         q, t = _scaled(rots[k : k + 1], trs[k : k + 1], rest, np.array([sc]))
