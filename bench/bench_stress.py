@@ -178,22 +178,10 @@ class Checker:
                 c = r.joint_positions[sk.names.index(f"eye_{side}")]
                 outside = np.linalg.norm(r.V[self.lid_v] - c, axis=1) >= 0.99 * rad
                 self.eyes.append((c, 0.99 * rad, self.lid_v[outside]))
-        # skin triangles and the places where folds are real
-        F = np.concatenate([F for _, F in r.parts])
-        F = F[skin[F].all(1)]
+        # skin triangles and the places where folds are real (the zones the limits use too)
+        F, folds = L.fold_zone(r)
         self.F = F
         self.n0 = _tri_normals(r.V, F)
-        folds = np.zeros(len(F), bool)
-        lid_touch = np.zeros(len(r.V), bool)
-        if lid_j:
-            lid_touch = W[:, lid_j].sum(1) > 0.05
-        folds |= lid_touch[F].any(1)
-        if self.mouth is not None:
-            ml, mr, half = self.mouth
-            corner = (np.linalg.norm(r.V - ml, axis=1) < 0.35 * half) | (
-                np.linalg.norm(r.V - mr, axis=1) < 0.35 * half
-            )
-            folds |= corner[F].any(1)
         self.geom_folds = folds.copy()
         self.ref_flips = {}
         if reference is not None:
