@@ -188,6 +188,24 @@ def _pieces(Fw: np.ndarray, cell: np.ndarray, n: int) -> tuple[int, np.ndarray]:
     return int(k), label[:n]
 
 
+def _coarsen(Fw: np.ndarray, cell: np.ndarray, label: np.ndarray, k: int) -> tuple[int, np.ndarray]:
+    """:func:`_pieces` for cells that are unions of the cells ``label``'s k pieces were split by
+    (an octree with a larger bound m: every finer cell lies in one of its cells): the finer pieces
+    joined by the faces' edges inside a cell → (count, (n,) label). The same partition as a new
+    split, from a graph on k nodes."""
+    L, KF = label[Fw], cell[Fw]
+    rows, cols = [], []
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        mk = (KF[:, i] == KF[:, j]) & (L[:, i] != L[:, j])
+        rows.append(L[mk, i])
+        cols.append(L[mk, j])
+    del L, KF
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    A = sp.coo_matrix((np.ones(len(r)), (r, c)), shape=(k, k)).tocsr()
+    k2, merged = connected_components(A, directed=False)
+    return int(k2), merged[label]
+
+
 def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Proxy:
     """Cluster the input to about ``target`` vertices (see the module notes).
 
@@ -239,7 +257,7 @@ def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Pro
     # target / (clusters per cell), that ratio measured by the split itself (1 at first): a
     # split again (at most three in all) while the count is off by more than 5 %
     m = 2.5 * len(U) / max(target, 1)
-    ratio = 1.0
+    ratio, fine = 1.0, None
     cell = np.empty(len(U), np.int32 if len(U) < 1 << 31 else np.int64)
     for _ in range(3):
         goal = target / ratio
@@ -251,13 +269,18 @@ def build_proxy(V: np.ndarray, parts: list, target: int = PROXY_VERTICES) -> Pro
             m = max(1.0, m * n_cells / goal)
         cell[order] = np.repeat(starts, np.diff(np.append(starts, len(cs))))
         del starts
-        # clusters: the connected pieces of the surface inside each cell
-        n_p, label = _pieces(Fw, cell, len(U))
+        # clusters: the connected pieces of the surface inside each cell (coarser cells than a
+        # split already made: its pieces merged, not a new split)
+        if fine is not None and m >= fine[0]:
+            n_p, label = _coarsen(Fw, cell, fine[2], fine[1])
+        else:
+            n_p, label = _pieces(Fw, cell, len(U))
+            fine = (m, n_p, label)
         if abs(n_p - target) < 0.05 * target or m <= 1:
             break
         ratio = n_p / n_cells
         m = max(1.0, m * n_p / target)
-    del order, cs, cell
+    del order, cs, cell, fine
     # number the clusters in the order of their first input vertex (not the weld's sorted order):
     # the proxy then depends on the input's vertex order only, which mirroring or moving keeps
     cluster = label[rep]
