@@ -60,6 +60,7 @@ HEADS = {
 }
 KINDS = ("lips", "teeth", "lid_in_eye", "limits", "flips")
 TOL = 0.002  # of h (≈ 0.4 mm)
+WIDE_CORNER = 0.6  # a corner zone that spans the modiolus (reported beside the default 0.35)
 
 
 def controls(n: int, seed: int) -> list[dict]:
@@ -191,6 +192,8 @@ class Checker:
                 self.ref_flips[str(name)] = (int(fl.sum()), int((fl & ~self.geom_folds).sum()))
                 folds |= fl
         self.folds = folds
+        # the same with a corner zone that spans the modiolus (~1 cm lateral of the mouth angle)
+        self.folds_wide = folds | L.fold_zone(r, corner=WIDE_CORNER)[1]
 
     def _teeth_front(self, P):
         tv, tri = self.teeth
@@ -220,6 +223,7 @@ class Checker:
         out["limits"] = bool(L.violations(rot, tr, self.limits, tol_rad=1e-9, tol=1e-9 * self.h))
         fl = np.einsum("ij,ij->i", self.n0, _tri_normals(V, self.F)) < 0
         out["flips"] = int((fl & ~self.folds).sum())
+        out["flips_wide"] = int((fl & ~self.folds_wide).sum())
         return out
 
 
@@ -248,6 +252,7 @@ def run_head(key, n, seed):
     }
     counts = {m: dict.fromkeys(KINDS, 0) for m in ("limited", "raw")}
     any_bad = {"limited": 0, "raw": 0}
+    wide = {"limited": 0, "raw": 0}
     flips_max = {"limited": 0, "raw": 0}
     worst = {}
     t1 = time.perf_counter()
@@ -262,11 +267,12 @@ def run_head(key, n, seed):
                     counts[mode][k] += 1
                     bad = True
             flips_max[mode] = max(flips_max[mode], res["flips"])
+            wide[mode] += res["flips_wide"] > 0
             any_bad[mode] += bad
             if mode == "limited" and bad and len(worst) < 6:
                 worst[i] = {k: res[k] for k in KINDS if res[k]}
     row["pose_s"] = time.perf_counter() - t1
-    row.update(n=len(vecs), counts=counts, any=any_bad, flips_max=flips_max, examples=worst)
+    row.update(n=len(vecs), counts=counts, any=any_bad, flips_max=flips_max, examples=worst, wide=wide)
     clips = []
     for c in r.clips:
         kinds = dict.fromkeys(KINDS, 0)
@@ -287,10 +293,12 @@ HEADER = """# Stress bench: random and extreme AU mixes (issue 13)
 rigged with the shipped defaults; the first vectors are the extremes (every AU at 1, every AU at 1
 but one, each AU alone), then seeded uniform vectors in [0, 1]^18. *limited* = `expressions.pose`
 (limits applied: what clips, sliders and `Rig.pose` give); *raw* = the same composition without the
-limits. A pose counts once per artefact kind; *any* = poses with at least one artefact.
+limits. A pose counts once per artefact kind; *any* = poses with at least one artefact. The last
+column counts the poses that flip a triangle outside a corner zone of 0.6 (not 0.35) of the half mouth
+width, which spans the modiolus (~1 cm lateral of the mouth angle); it is not part of *any*.
 
-| head | poses | mode | lips | teeth | lid in eye | outside limits | flips (poses) | max flips | any |
-|---|---|---|---|---|---|---|---|---|---|"""
+| head | poses | mode | lips | teeth | lid in eye | off limits | flips | max flips | any | flips, modiolus |
+|---|---|---|---|---|---|---|---|---|---|---|"""
 
 CLIP_HEADER = """| head | clip | keys | lips | teeth | lid in eye | limits | flips (keys) | max flips |
 |---|---|---|---|---|---|---|---|---|"""
@@ -305,14 +313,14 @@ def write(rows, path):
     notes = []
     for row, _ in rows:
         if "counts" not in row:
-            lines.append(f"| {row['head']} | – | – | – | – | – | – | – | – | {row['note']} |")
+            lines.append(f"| {row['head']} | – | – | – | – | – | – | – | – | {row['note']} | – |")
             continue
         ch = row["checks"]
         for mode in ("limited", "raw"):
             c = row["counts"][mode]
             cells = [_cell(c, "lips", ch["lips"]), _cell(c, "teeth", ch["teeth"])]
             cells += [_cell(c, "lid_in_eye", ch["lid_in_eye"]), str(c["limits"]), str(c["flips"])]
-            cells += [str(row["flips_max"][mode]), str(row["any"][mode])]
+            cells += [str(row["flips_max"][mode]), str(row["any"][mode]), str(row["wide"][mode])]
             lines.append(f"| {row['head']} | {row['n']} | {mode} | " + " | ".join(cells) + " |")
         notes.append(
             f"- **{row['head']}**: {row['vertices']} vertices, {row['bones']} bones, "

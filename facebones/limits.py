@@ -317,10 +317,10 @@ def _scaled(rots, trs, rest, scale):
     return q, rest[None] + scale[:, None, None] * (trs - rest[None])
 
 
-def fold_zone(rig) -> tuple[np.ndarray, np.ndarray]:
+def fold_zone(rig, corner: float = CORNER_ZONE) -> tuple[np.ndarray, np.ndarray]:
     """Skin triangles (m, 3) of the face mask and whether each lies in a fold zone, where folds are
-    real: touching skin the lid bones move (weight > 0.05), or within ``CORNER_ZONE`` of the half
-    mouth width of a mouth-corner landmark."""
+    real: touching skin the lid bones move (weight > 0.05), or within ``corner`` (default
+    ``CORNER_ZONE``) of the half mouth width of a mouth-corner landmark."""
     skin = np.asarray(rig.facial_group) >= 0
     F = np.concatenate([np.asarray(F, np.int64).reshape(-1, 3) for _, F in rig.parts])
     F = F[skin[F].all(1)]
@@ -334,7 +334,7 @@ def fold_zone(rig) -> tuple[np.ndarray, np.ndarray]:
     ml, mr = pts.get("mouth_L"), pts.get("mouth_R")
     if ml is not None and mr is not None:
         ml, mr = np.asarray(ml, float), np.asarray(mr, float)
-        r = CORNER_ZONE * 0.5 * np.linalg.norm(ml - mr)
+        r = corner * 0.5 * np.linalg.norm(ml - mr)
         zone_v |= (np.linalg.norm(rig.V - ml, axis=1) < r) | (np.linalg.norm(rig.V - mr, axis=1) < r)
     return F, zone_v[F].any(1)
 
