@@ -366,7 +366,47 @@ class FACEBONES_PT_panel(bpy.types.Panel):
             layout.label(text="Select the head mesh", icon="INFO")
 
 
-CLASSES = (FacebonesPreferences, FacebonesSettings, FACEBONES_OT_rig_face, FACEBONES_PT_panel)
+def _controls_armature(obj):
+    """The facebones armature of the active object (itself, or the armature a rigged mesh follows)."""
+    if obj is None:
+        return None
+    if obj.type == "ARMATURE" and obj.get(controls.CONTROLS_KEY):
+        return obj
+    parent = obj.parent
+    if parent is not None and parent.type == "ARMATURE" and parent.get(controls.CONTROLS_KEY):
+        return parent
+    return None
+
+
+class FACEBONES_PT_controls(bpy.types.Panel):
+    """One slider per control of the rig (issue 13): emotions, action units and their sides, ARKit shapes."""
+
+    bl_label = "Controls"
+    bl_idname = "FACEBONES_PT_controls"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "facebones"
+    bl_parent_id = "FACEBONES_PT_panel"
+
+    @classmethod
+    def poll(cls, context):
+        return _controls_armature(context.active_object) is not None
+
+    def draw(self, context):
+        arm = _controls_armature(context.active_object)
+        col = self.layout.column(align=True)
+        for name in arm.get(controls.CONTROLS_KEY, []):
+            if name in arm:
+                col.prop(arm, f'["{name}"]', text=name, slider=True)
+
+
+CLASSES = (
+    FacebonesPreferences,
+    FacebonesSettings,
+    FACEBONES_OT_rig_face,
+    FACEBONES_PT_panel,
+    FACEBONES_PT_controls,
+)
 
 
 def register():
