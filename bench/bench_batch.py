@@ -91,10 +91,24 @@ def ceiling(seconds: float = 4.0) -> float:
     return 2 * one / two
 
 
+def snapshot(tmp: Path) -> Path:
+    """A copy of the package for every process of the bench (parent, spawn workers, Ray's workers through
+    PYTHONPATH): the working tree may change while the bench runs, and other source writes other bytes."""
+    import shutil
+
+    snap = tmp / "src"
+    shutil.copytree(REPO / "facebones", snap / "facebones", ignore=shutil.ignore_patterns("__pycache__"))
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(snap), *filter(None, [os.environ.get("PYTHONPATH")])])
+    sys.path.insert(0, str(snap))
+    return snap
+
+
 def source_hash() -> str:
-    """The package's source: the tree is shared with other work, and a change between runs changes bytes."""
+    """The package source in use (the snapshot's), to check it stays the same."""
+    import facebones
+
     h = hashlib.sha256()
-    for f in sorted((REPO / "facebones").rglob("*.py")):
+    for f in sorted(Path(facebones.__file__).parent.rglob("*.py")):
         h.update(f.read_bytes())
     return h.hexdigest()[:12]
 
@@ -144,14 +158,20 @@ def main() -> None:
     missing = [p for p in paths if not p.exists()]
     if missing:
         sys.exit(f"corpus files missing: {missing} (set FACEBONES_CORPUS)")
-    from facebones.io import load_mesh
-
-    sizes = {p.name: len(load_mesh(p).V) for p in paths}
-    cost = import_cost()
-    warm = first_use()
     rounds = []
     with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
         tmp = Path(tmp)
+        snap = snapshot(tmp)
+        import facebones
+        from facebones.io import load_mesh
+
+        assert Path(facebones.__file__).is_relative_to(snap), facebones.__file__
+        commit = subprocess.run(
+            ["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+        ).stdout.strip()
+        sizes = {p.name: len(load_mesh(p).V) for p in paths}
+        cost = import_cost()
+        warm = first_use()
         manifest = tmp / "heads.jsonl"
         manifest.write_text(
             "".join(
@@ -177,10 +197,7 @@ def main() -> None:
         name = "ray, 2 CPUs (ray.init inside, as the CLI)"
         ray2 = run(name, manifest, tmp / "ray2", engine="ray", workers=2)
     results = [r for _, a, b in rounds for r in (a, b)] + [ray1, ray2]
-    by_src: dict = {}
-    for r in results:
-        by_src.setdefault(r["source"], set()).add(r["outputs_sha256"])
-    same = all(len(v) == 1 for v in by_src.values())
+    same = len({r["outputs_sha256"] for r in results}) == 1 and len({r["source"] for r in results}) == 1
     best1 = min(a["wall_s"] for _, a, _ in rounds)
     best2 = min(b["wall_s"] for _, _, b in rounds)
     lines = [
@@ -219,8 +236,7 @@ def main() -> None:
         f"Best 1 worker {best1:.1f} s, best 2 workers {best2:.1f} s: {best1 / best2:.2f}× "
         f"(target ≥ 1.8× on two free CPUs). CPU work of 2 workers against 1 for the same heads: "
         + ", ".join(f"{e:+.0%}" for e in extra)
-        + f" by round, so on two free CPUs the pool could give at most ≈ {2 / (1 + min(extra)):.2f}× "
-        "(less the start-up and the last head's tail).",
+        + " by round (the pool's own cost; the rest of a shortfall is CPU time other work took).",
         "",
         f"Per-process cost, paid once per worker (best of 3 fresh processes): {cost['process_s']:.2f} s "
         f"in all, of which Python start {cost['python_start_s']:.2f} s and the rig's imports "
@@ -231,10 +247,8 @@ def main() -> None:
         f"{warm['again_s']:.2f} s again in the same process ({warm['first_s'] - warm['again_s']:+.2f} s, "
         f"once per worker). Ray start-up (`ray.init(num_cpus=2)`): {ray_start:.1f} s.",
         "",
-        f"Outputs byte-identical across the runs made from the same package source: "
-        f"{'yes' if same else 'NO'} (source versions: "
-        + ", ".join(f"{k}: {sum(r['source'] == k for r in results)} runs" for k in by_src)
-        + ").",
+        f"Outputs of all {len(results)} runs byte-identical: {'yes' if same else 'NO'} (every process ran "
+        f"one snapshot of the package, source {results[0]['source']}, working tree at {commit}).",
         "",
     ]
     Path(args.out).write_text("\n".join(lines))
