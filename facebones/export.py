@@ -71,6 +71,7 @@ views carry none (the spec forbids it).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import struct
 from collections.abc import Mapping, Sequence
@@ -951,6 +952,34 @@ def _limits_extras(limits, names: list) -> dict:
     return {i: {"limits": _json_extras(e)} for i, e in enumerate(entries) if e is not None}
 
 
+def gltf_document(gltf: gl.GLTF2) -> dict:
+    """The JSON document of a pygltflib ``GLTF2``: what ``json.loads(gltf.gltf_to_json())`` gives
+    (fields in declaration order, ``None`` and empty values dropped as pygltflib drops them, the
+    dicts of ``extensions`` kept), built without dataclasses-json's per-field copies (a third of the
+    GLB write on ICT)."""
+    return gl.delete_empty_keys(_plain(gltf))
+
+
+_FIELDS: dict = {}
+
+
+def _plain(obj):
+    """Dataclasses → dicts (field order), lists and dicts copied, leaves as they are."""
+    kind = type(obj)
+    if kind is gl.Attributes:
+        return dict(obj.__dict__)
+    names = _FIELDS.get(kind)
+    if names is None and dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        names = _FIELDS[kind] = tuple(f.name for f in dataclasses.fields(obj))
+    if names is not None:
+        return {k: _plain(getattr(obj, k)) for k in names}
+    if kind is list or kind is tuple:
+        return [_plain(v) for v in obj]
+    if kind is dict:
+        return {k: _plain(v) for k, v in obj.items()}
+    return obj
+
+
 def _to_glb(
     gltf: gl.GLTF2,
     data: bytes,
@@ -963,7 +992,7 @@ def _to_glb(
     pygltflib drops empty and ``None`` values recursively, also inside ``extras``; the
     user's extras are therefore inserted after its serialisation, verbatim.
     """
-    doc = json.loads(gltf.gltf_to_json(separators=(",", ":"), indent=None))
+    doc = gltf_document(gltf)
     if extras:
         doc["asset"]["extras"] = extras
         doc["scenes"][0]["extras"] = extras
@@ -971,6 +1000,11 @@ def _to_glb(
         doc["meshes"][0]["extras"] = mesh_extras
     for i, ex in (node_extras or {}).items():  # joint limits (issue 13), JSON nulls kept
         doc["nodes"][i]["extras"] = ex
+    return glb_container(doc, data)
+
+
+def glb_container(doc: dict, data: bytes) -> bytes:
+    """A GLB 2.0 file: header, the JSON chunk (compact, padded with spaces), the BIN chunk."""
     js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
     js += b" " * (-len(js) % 4)
     total = 12 + 8 + len(js) + 8 + len(data)
@@ -1048,7 +1082,7 @@ def append_clips(data: bytes, clips: Sequence[Clip], *, replace: bool = False) -
     new.offset = len(blob) + (-len(blob) % 4)
     for c in clips:
         _add_clip(scratch, new, replace_nodes(c, nodes), len(doc.get("nodes") or []))
-    sdoc = json.loads(scratch.gltf_to_json(separators=(",", ":"), indent=None))
+    sdoc = gltf_document(scratch)
     n_views, n_acc = len(doc.get("bufferViews") or []), len(doc.get("accessors") or [])
     for v in sdoc.get("bufferViews", []):
         v["buffer"] = 0
@@ -1066,18 +1100,7 @@ def append_clips(data: bytes, clips: Sequence[Clip], *, replace: bool = False) -
         doc["buffers"][0]["byteLength"] = len(body)
     else:
         doc["buffers"] = [{"byteLength": len(body)}]
-    js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
-    js += b" " * (-len(js) % 4)
-    total = 12 + 8 + len(js) + 8 + len(body)
-    return b"".join(
-        [
-            struct.pack("<4sII", b"glTF", 2, total),
-            struct.pack("<I4s", len(js), b"JSON"),
-            js,
-            struct.pack("<I4s", len(body), b"BIN\0"),
-            body,
-        ]
-    )
+    return glb_container(doc, body)
 
 
 def replace_nodes(clip: Clip, nodes: np.ndarray) -> Clip:
