@@ -961,23 +961,26 @@ def gltf_document(gltf: gl.GLTF2) -> dict:
 
 
 _FIELDS: dict = {}
+_LEAVES = frozenset({int, float, str, bool, type(None)})
 
 
 def _plain(obj):
     """Dataclasses → dicts (field order), lists and dicts copied, leaves as they are."""
     kind = type(obj)
-    if kind is gl.Attributes:
-        return dict(obj.__dict__)
-    names = _FIELDS.get(kind)
-    if names is None and dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        names = _FIELDS[kind] = tuple(f.name for f in dataclasses.fields(obj))
-    if names is not None:
-        return {k: _plain(getattr(obj, k)) for k in names}
+    if kind in _LEAVES:
+        return obj
     if kind is list or kind is tuple:
         return [_plain(v) for v in obj]
     if kind is dict:
         return {k: _plain(v) for k, v in obj.items()}
-    return obj
+    if kind is gl.Attributes:
+        return dict(obj.__dict__)
+    names = _FIELDS.get(kind)
+    if names is None:
+        if not dataclasses.is_dataclass(obj):
+            return obj
+        names = _FIELDS[kind] = tuple(f.name for f in dataclasses.fields(obj))
+    return {k: _plain(getattr(obj, k)) for k in names}
 
 
 def _to_glb(
