@@ -5,7 +5,7 @@
 >>> rig.save("head.glb")                        # doctest: +SKIP
 
 The public API (:mod:`facebones.api`): :func:`rig`, :func:`load_mesh`, :func:`read_rig`,
-:func:`retarget` (a face capture replayed on a rig, :mod:`facebones.retarget`), :func:`batch` (a
+:func:`retarget` (a face capture replayed on a rig, :mod:`facebones.replay`), :func:`batch` (a
 library of heads on a local process pool or Ray, :mod:`facebones.batch`), the
 result types :class:`Rig`, :class:`Mesh`, :class:`RigFile`, and :class:`FacebonesError` (the one
 exception type for bad input). They are imported on first use, so ``import facebones`` stays light.
@@ -34,7 +34,7 @@ _LAZY = {
     "read_rig": "facebones.api",
     "Rig": "facebones.api",
     "RigFile": "facebones.api",
-    "retarget": "facebones.retarget",
+    "retarget": "facebones.replay",
     "load_mesh": "facebones.io",
     "Mesh": "facebones.io",
 }
@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from .api import Rig, RigFile, read_rig, rig
     from .batch import batch
     from .io import Mesh, load_mesh
-    from .retarget import retarget
+    from .replay import retarget
 
 
 def __getattr__(name: str) -> Any:

@@ -473,7 +473,7 @@ def _cmd_render(args) -> int:
 
 def _cmd_retarget(args) -> int:
     from .io import write_text
-    from .retarget import retarget
+    from .replay import retarget
 
     res = retarget(
         args.rig,

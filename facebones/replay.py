@@ -1,5 +1,7 @@
 """``facebones retarget``: replay a face capture on a rig as a bone animation clip (issue 11).
 
+(The module is ``replay`` so that ``facebones.retarget`` stays the function.)
+
 An edge module (it reads and writes files): the capture is read by :mod:`facebones.capture`, the
 rig's ARKit poses come from its GLB extras (``facebones.arkit``, written by ``facebones rig
 --arkit``), and each frame's bone transforms are the capture's weights composed in each bone's

@@ -298,7 +298,6 @@ def test_docstring_examples_run():
     import doctest
     import importlib
 
-    # by name: ``facebones.retarget`` is also the public function of that name
-    for mod in (importlib.import_module("facebones.arkit"), importlib.import_module("facebones.retarget")):
+    for mod in (importlib.import_module("facebones.arkit"), importlib.import_module("facebones.replay")):
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert res.failed == 0 and res.attempted > 0, mod.__name__
