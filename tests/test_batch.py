@@ -134,6 +134,16 @@ def test_rerun_skips_all(local_run, heads):
     assert after == before  # nothing rewritten
 
 
+def test_retry_failed(local_run, heads):
+    """--retry-failed reruns the assets that failed on their input; the others stay skipped."""
+    out, _, _ = local_run
+    proc = _cli("batch", heads, "-o", out, "--workers", "2", "--retry-failed")
+    assert proc.returncode == 1
+    by = {Path(r["input"]).name: r["status"] for r in _rows(out)}
+    assert by == {**{n: "skipped" for n in GOOD}, "empty.obj": "failed", "garbage.ply": "failed"}
+    assert "3 skipped, 2 failed in" in proc.stderr
+
+
 def test_ray_engine_same_bytes(local_run, heads, ray_session, tmp_path):
     """The same inputs through --engine ray: identical files, identical rows but for wall times."""
     import facebones
@@ -294,7 +304,10 @@ def test_killed_batch_resumes(heads, tmp_path):
         if (out / "manifest.jsonl").exists() and any(r["status"] == "done" for r in _rows(out)):
             break
         time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:  # it had finished already
+        pass
     proc.wait()
     first = [r for r in _rows(out) if r["status"] == "done"]
     assert len(first) >= 1
