@@ -188,7 +188,8 @@ def main() -> None:
 
         c_ray = ceiling(3.0)
         t = time.perf_counter()
-        ray.init(num_cpus=2, object_store_memory=200 * 1024**2, include_dashboard=False, log_to_driver=False)
+        kw = dict(object_store_memory=200 * 1024**2, include_dashboard=False, log_to_driver=False)
+        ray.init("local", num_cpus=2, **kw)  # our own, whatever RAY_ADDRESS says
         ray_start = time.perf_counter() - t
         try:
             ray1 = run("ray, 2 CPUs (Ray started before)", manifest, tmp / "ray", engine="ray")

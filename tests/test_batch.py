@@ -69,7 +69,8 @@ def ray_session():
     _require_ray()
     import ray
 
-    ray.init(num_cpus=2, object_store_memory=200 * 1024**2, include_dashboard=False, log_to_driver=False)
+    kw = dict(object_store_memory=200 * 1024**2, include_dashboard=False, log_to_driver=False)
+    ray.init("local", num_cpus=2, **kw)  # our own, whatever RAY_ADDRESS says
     yield ray
     ray.shutdown()
 

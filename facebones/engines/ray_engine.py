@@ -83,7 +83,8 @@ class RayEngine:
             from .local import cpu_count
 
             self.workers = self.workers or cpu_count()
-            ray.init(num_cpus=self.workers, object_store_memory=LOCAL_OBJECT_STORE_BYTES, **kw)
+            # "local": a new Ray of our own, never one that RAY_ADDRESS or an earlier `ray start` points to
+            ray.init("local", num_cpus=self.workers, object_store_memory=LOCAL_OBJECT_STORE_BYTES, **kw)
         self._started = True
 
     def close(self) -> None:
