@@ -162,14 +162,16 @@ class Rig(_pl.Rig):
         return rig_limits(self)
 
     def arkit_morphs(self) -> list:
-        """The 52 ARKit poses baked as morph targets ``[(name, D (n, 3))]`` (empty without ``arkit``)."""
+        """The 52 ARKit poses baked as morph targets ``[(name, D (n, 3))]`` (empty without ``arkit``),
+        each pose clamped to :attr:`limits` as the file's limits clamp a replayed capture."""
         if self.arkit is None:
             return []
         cached = self.__dict__.get("_arkit_morphs")
         if cached is None:
             from .arkit import arkit_morphs
 
-            cached = self.__dict__["_arkit_morphs"] = arkit_morphs(self, self.arkit)
+            lim = self.limits if self.clips else None  # the rigs whose files carry limits
+            cached = self.__dict__["_arkit_morphs"] = arkit_morphs(self, self.arkit, lim)
         return cached
 
     def report(self) -> dict[str, Any]:

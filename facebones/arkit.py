@@ -400,9 +400,10 @@ def _quats(rv: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(rv).as_quat()
 
 
-def arkit_morphs(rig, poses: ArkitPoses) -> list[tuple[str, np.ndarray]]:
+def arkit_morphs(rig, poses: ArkitPoses, limits=None) -> list[tuple[str, np.ndarray]]:
     """Each shape's pose baked as a morph target: ``[(name, D (n, 3))]``, the skinned displacement
-    of every input vertex (input coordinates) at full weight, in ``poses.names`` order."""
+    of every input vertex (input coordinates) at full weight, in ``poses.names`` order; with
+    ``limits`` (:mod:`facebones.limits`) each pose is clamped to them first."""
     from .expressions import pose_displacement
     from .kinematics import rest_offsets
 
@@ -412,5 +413,10 @@ def arkit_morphs(rig, poses: ArkitPoses) -> list[tuple[str, np.ndarray]]:
         if not (poses.rotvec[k].any() or poses.offset[k].any()):
             out.append((name, np.zeros_like(rig.V, dtype=float)))
             continue
-        out.append((name, pose_displacement(rig, _quats(poses.rotvec[k]), rest_local + poses.offset[k])))
+        q, t = _quats(poses.rotvec[k]), rest_local + poses.offset[k]
+        if limits is not None:
+            from .limits import clamp
+
+            q, t = clamp(q, t, limits)
+        out.append((name, pose_displacement(rig, q, t)))
     return out

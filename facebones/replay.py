@@ -51,6 +51,7 @@ def capture_clip(
     name: str,
     head: np.ndarray | None = None,
     frame: np.ndarray | None = None,
+    limits: list | None = None,
 ) -> Clip:
     """The bone clip that replays a weight stream.
 
@@ -71,6 +72,9 @@ def capture_clip(
         Head yaw, pitch, roll (radians) per frame; needs ``frame``.
     frame : (3, 3) float, optional
         The rig's head frame, rows x (width), y (up), z (forward) in the rig's coordinates.
+    limits : list, optional
+        One entry per joint (:mod:`facebones.limits`, the joint nodes' ``extras.limits``): every
+        frame is clamped to them, as :func:`facebones.expressions.pose` clamps every control mix.
 
     Returns
     -------
@@ -100,6 +104,12 @@ def capture_clip(
                 j = names.index(joint)
                 rot[:, j] = (Rotation.from_rotvec(share * rv_in) * Rotation.from_quat(rot[:, j])).as_quat()
                 moving[j] = True
+    if limits is not None and any(e is not None for e in limits):
+        from .limits import clamp
+
+        T, b = rot.shape[:2]
+        q, t = clamp(rot.reshape(-1, 4), tr.reshape(-1, 3), list(limits) * T)
+        rot, tr = q.reshape(T, b, 4), t.reshape(T, b, 3)
     J = np.flatnonzero(moving)
     if not len(J):
         J = np.array([names.index("head") if "head" in names else 0])
@@ -170,7 +180,7 @@ def retarget(
         raise FacebonesError(
             f"{rig_path}: the rig has no ARKit poses; rig the head again with facebones rig --arkit"
         )
-    names, rest_local = _skin_joints(doc, rig_path)
+    names, rest_local, limits = _skin_joints(doc, rig_path)
     poses = ArkitPoses.from_json(meta["arkit"], names)
     cap = read_capture(capture_path)
     if fps is not None:
@@ -193,6 +203,7 @@ def retarget(
         name=name,
         head=cap.head if use_head else None,
         frame=frame,
+        limits=limits,
     )
     write_bytes(out_path, append_clips(data, [c], replace=True))
     report = {
@@ -209,9 +220,10 @@ def retarget(
     return Retargeted(c, report)
 
 
-def _skin_joints(doc: dict, where) -> tuple[list, np.ndarray]:
-    """Joint names and rest local translations (b, 3) of a GLB's skin, from its JSON alone (the
-    rig's joints have identity rest rotations, so the node translations are the rest offsets)."""
+def _skin_joints(doc: dict, where) -> tuple[list, np.ndarray, list]:
+    """Joint names, rest local translations (b, 3) and limits (``extras.limits`` per joint, None
+    where absent) of a GLB's skin, from its JSON alone (the rig's joints have identity rest
+    rotations, so the node translations are the rest offsets)."""
     skins = doc.get("skins") or []
     if not skins:
         raise FacebonesError(f"{where}: the GLB has no skin; give a rig written by facebones rig --arkit")
@@ -219,4 +231,5 @@ def _skin_joints(doc: dict, where) -> tuple[list, np.ndarray]:
     joints = skins[0]["joints"]
     names = [nodes[j].get("name", f"joint_{i}") for i, j in enumerate(joints)]
     rest = np.array([nodes[j].get("translation", [0.0, 0.0, 0.0]) for j in joints], float)
-    return names, rest
+    limits = [(nodes[j].get("extras") or {}).get("limits") for j in joints]
+    return names, rest, limits

@@ -139,7 +139,9 @@ def test_rotated_and_scaled_head_gives_rotated_morphs(mask_rig):
     m = facebones.load_mesh(corpus_file("mediapipe-canonical/canonical_face_model.obj"))
     rot = Rotation.from_euler("xyz", [35, -60, 20], degrees=True)
     r2 = facebones.rig((rot.apply(m.V) * 0.01, m.parts), arkit=True)
-    A, B = dict(mask_rig.arkit_morphs()), dict(r2.arkit_morphs())
+    # the poses themselves (the limits' boxes lie along the joints' local axes, which turn with the
+    # input, so clamped mixes are not compared here)
+    A, B = dict(arkit_morphs(mask_rig, mask_rig.arkit)), dict(arkit_morphs(r2, r2.arkit))
     cs = []
     for n in ARKIT_NAMES:
         a, b = rot.apply(A[n]) * 0.01, B[n]
@@ -171,8 +173,13 @@ def test_arkit_glb_has_named_morphs_and_poses(ict_glb, ict_rig):
     rf = facebones.read_rig(ict_glb)
     assert [n for n, _ in rf.morphs] == list(ARKIT_NAMES) and rf.arkit is not None
     # the baked jawOpen morph is the skinned jawOpen pose of the stored bone poses
+    from facebones.gltf_read import read_glb
+    from facebones.limits import clamp
+
     rest = rest_offsets(rf.joint_positions, rf.joint_parents)
     q, t = rf.arkit.compose(np.eye(52)[ARKIT_NAMES.index("jawOpen")], rest)
+    lim = read_glb(ict_glb.read_bytes())["limits"]
+    q, t = clamp(q, t, [lim.get(n) for n in rf.joint_names])  # as a replayed capture is
     D = dict(rf.morphs)["jawOpen"]
     vm = np.asarray(doc["meshes"][0]["extras"]["facebones_vertex_map"])
     Dp = pose_displacement(ict_rig, q, t)[vm]
@@ -301,3 +308,27 @@ def test_docstring_examples_run():
     for mod in (importlib.import_module("facebones.arkit"), importlib.import_module("facebones.replay")):
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert res.failed == 0 and res.attempted > 0, mod.__name__
+
+
+def test_retarget_stays_inside_the_rigs_limits(ict_glb, tmp_path):
+    """Every replayed frame lies inside the joints' extras.limits, even for a capture with every
+    shape at 1 (what no face can do)."""
+    import facebones
+    from facebones.limits import violations
+
+    cols = [n[0].upper() + n[1:] for n in ARKIT_NAMES]
+    _csv(tmp_path / "all.csv", [[(c, 1.0) for c in cols]] * 3)
+    out = tmp_path / "all.glb"
+    assert _cli("retarget", ict_glb, tmp_path / "all.csv", "-o", out, "--quiet").returncode == 0
+    rf = facebones.read_rig(out)
+    from facebones.gltf_read import read_glb
+
+    lim = read_glb(out.read_bytes())["limits"]
+    assert lim is not None
+    c = rf.clips["all"]
+    rest = rest_offsets(rf.joint_positions, rf.joint_parents)
+    for i in range(len(c.times)):
+        rot = np.tile([0, 0, 0, 1.0], (len(rest), 1))
+        tr = rest.copy()
+        rot[c.joints], tr[c.joints] = c.rotations[i], c.translations[i]
+        assert violations(rot, tr, [lim.get(n) for n in rf.joint_names], tol_rad=1e-5, tol=1e-5) == []
