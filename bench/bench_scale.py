@@ -1,11 +1,12 @@
 """Scale (issue 12): wall and peak RSS per stage for ICT subdivided to 27k, 106k, 429k and 1.69M vertices.
 
-Run: nice -n 5 .venv/bin/python bench/bench_scale.py [--sizes 0,1,2,3] [--fragments]
+Run: nice -n 5 .venv/bin/python bench/bench_scale.py [--sizes 0,1,2,3] [--fragments] [--skin-only]
 (writes bench/RESULTS_scale.md). ICT is midpoint-subdivided (trimesh.remesh.subdivide, each face's 4
 children kept together, so the 17 parts carry over); each case runs in its own process (peak RSS from
 getrusage belongs to it alone): rig with clips (facebones.rig, what `facebones rig` does), then the GLB
 bytes. The load average before and after is written next to the figures (a shared 2-core machine).
---fragments also times classify_parts on ICT with 2,000 / 8,000 loose tiny triangles.
+--fragments also times classify_parts on ICT with 2,000 / 8,000 loose tiny triangles; --skin-only adds
+a row per size rigged with clips=False (skeleton and skin: the GLB then has no clips and no limits).
 """
 
 import json
@@ -44,7 +45,7 @@ def make(level: int, path: Path) -> int:
     return len(V)
 
 
-def case(path: str) -> dict:
+def case(path: str, clips: bool = True) -> dict:
     import numpy as np
 
     import facebones
@@ -60,7 +61,7 @@ def case(path: str) -> dict:
     import facebones.export  # noqa: F401
 
     t0 = time.perf_counter()
-    r = rig((V, parts))
+    r = rig((V, parts), clips=clips)
     t1 = time.perf_counter()
     data = r.to_glb()
     t2 = time.perf_counter()
@@ -97,7 +98,7 @@ def fragments(n: int) -> float:
 
 def main():
     if len(sys.argv) > 2 and sys.argv[1] == "--case":
-        print(json.dumps(case(sys.argv[2])))
+        print(json.dumps(case(sys.argv[2], clips="--skin-only" not in sys.argv)))
         return
     if len(sys.argv) > 2 and sys.argv[1] == "--fragments-case":
         print(json.dumps({"fragments": int(sys.argv[2]), "classify_s": fragments(int(sys.argv[2]))}))
@@ -111,13 +112,14 @@ def main():
         for level in sizes:
             path = Path(tmp) / f"ict_{level}.npz"
             make(level, path)
-            out = subprocess.run(
-                [sys.executable, __file__, "--case", str(path)], capture_output=True, text=True
-            )
-            if out.returncode:
-                sys.exit(out.stderr)
-            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-            print(rows[-1], flush=True)
+            for extra in [[]] + ([["--skin-only"]] if "--skin-only" in sys.argv else []):
+                out = subprocess.run(
+                    [sys.executable, __file__, "--case", str(path), *extra], capture_output=True, text=True
+                )
+                if out.returncode:
+                    sys.exit(out.stderr)
+                rows.append(json.loads(out.stdout.strip().splitlines()[-1]) | {"skin_only": bool(extra)})
+                print(rows[-1], flush=True)
     frag = []
     if "--fragments" in sys.argv:
         for n in (2000, 8000):
@@ -131,7 +133,13 @@ def main():
         "# Scale: ICT subdivided (bench/bench_scale.py)",
         "",
         f"Load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (2 cores, shared); one run"
-        " each.",
+        " each"
+        + (
+            "; a second row per size is the same head with `clips=False` (skeleton and skin; the GLB then"
+            " has no clips and no joint limits)."
+            if "--skin-only" in sys.argv
+            else "."
+        ),
         "Rig with clips (`facebones.rig`), then the GLB bytes (`Rig.to_glb`, export.py). Below 60k vertices",
         "the rig is the input's own (bit-identical to before); above, it is solved on a ~28k-vertex proxy.",
         "total = rig + write per head; the API's import (once per process) is its own column, not in total.",
@@ -141,6 +149,8 @@ def main():
     ]
     for r in rows:
         cells = [f"{r.get(s + '_s', 0.0):.2f}" for s in stages]
+        if r["skin_only"]:
+            cells[stages.index("clips")] = "off"
         lines.append(
             f"| {r['vertices']:,} | {r['proxy'] or '-'} | {r['total_s']:.2f} s | "
             f"{r['peak_mb'] / 1024:.2f} GB | {r.get('import_s', 0.0):.2f} | "
