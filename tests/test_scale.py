@@ -275,3 +275,38 @@ def test_proxy_rig_of_subdivided_ict_agrees_with_the_plain_rig():
     np.add.at(Wf, (np.repeat(np.arange(n), 4), full.joints.ravel()), full.weights.ravel())
     tv = 0.5 * np.abs(Wp - Wf).sum(1)
     assert np.median(tv) < 0.02 and (tv < 0.25).mean() > 0.7, (np.median(tv), (tv < 0.25).mean())
+
+
+def test_proxy_size_comes_from_the_final_count_of_clusters():
+    from facebones.proxy import build_proxy
+
+    V, F = _subdivided_head()
+    for target in (1500, 2000, 3000):
+        p = build_proxy(V, [("head", F)], target)
+        assert abs(len(p.V) - target) < 0.05 * target, (target, len(p.V))
+
+
+def test_coarser_cells_merge_the_finer_pieces_into_the_same_partition():
+    """_coarsen (the finer split's pieces joined inside the coarser cells) = a new split."""
+    from facebones import proxy as px
+
+    V, F = _subdivided_head()
+    code = px._morton(np.floor((V - V.min(0)) / np.ptp(V, axis=0).max() * 1023).astype(np.int64))
+    order = np.argsort(code)
+    cs = code[order] << (3 * (px.MORTON_BITS - 10))  # a 10-level code as a MORTON_BITS-level one
+
+    def cells(m):
+        starts = px._octree_cells(cs, m)
+        cell = np.empty(len(V), np.int64)
+        cell[order] = np.repeat(starts, np.diff(np.append(starts, len(cs))))
+        return cell
+
+    Fw = F.astype(np.int64)
+    k1, fine = px._pieces(Fw, cells(3.0), len(V))
+    coarse = cells(25.0)
+    k2, merged = px._coarsen(Fw, coarse, fine, k1)
+    k3, fresh = px._pieces(Fw, coarse, len(V))
+    assert k1 > k2 == k3
+    # the same partition: a one-to-one map between the labels
+    pairs = np.unique(np.stack([merged, fresh], 1), axis=0)
+    assert len(pairs) == k2 == len(np.unique(pairs[:, 0])) == len(np.unique(pairs[:, 1]))
