@@ -25,7 +25,6 @@ import logging
 import os
 import sys
 import time
-import types
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -643,13 +642,3 @@ def _progress_bar(total: int, progress: bool | None):
     bar.close = _close
     return bar
 
-
-class _CallableModule(types.ModuleType):
-    """This module called is :func:`batch`: importing ``facebones.batch`` (the module) sets the package's
-    ``batch`` attribute to it, so ``facebones.batch(...)`` must work either way."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> list[dict]:
-        return batch(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
