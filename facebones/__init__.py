@@ -6,7 +6,7 @@
 
 The public API (:mod:`facebones.api`): :func:`rig`, :func:`load_mesh`, :func:`read_rig`,
 :func:`retarget` (a face capture replayed on a rig, :mod:`facebones.replay`), :func:`batch` (a
-library of heads on a local process pool or Ray, :mod:`facebones.batch`), the
+library of heads on a local process pool or Ray, :mod:`facebones.batching`), the
 result types :class:`Rig`, :class:`Mesh`, :class:`RigFile`, and :class:`FacebonesError` (the one
 exception type for bad input). They are imported on first use, so ``import facebones`` stays light.
 
@@ -30,7 +30,7 @@ __all__ = [
 #: Public name → module that defines it (imported on first access: PEP 562).
 _LAZY = {
     "rig": "facebones.api",
-    "batch": "facebones.batch",
+    "batch": "facebones.batching",
     "read_rig": "facebones.api",
     "Rig": "facebones.api",
     "RigFile": "facebones.api",
@@ -41,7 +41,7 @@ _LAZY = {
 
 if TYPE_CHECKING:
     from .api import Rig, RigFile, read_rig, rig
-    from .batch import batch
+    from .batching import batch
     from .io import Mesh, load_mesh
     from .replay import retarget
 

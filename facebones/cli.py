@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .batch import FORMATS
+from .batching import FORMATS
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DEFAULT_SMOOTH, DENSITIES, DEPTH_GROUPS, KMEANS_RUNS
 from .engines import ENGINES
 from .errors import FacebonesError
@@ -284,7 +284,7 @@ def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
 
 def _cmd_batch(args) -> int:
     """``facebones.batch(...)``: a summary line on stderr; 1 when some asset failed."""
-    from .batch import batch
+    from .batching import batch
 
     if args.report:
         raise FacebonesError(

@@ -203,7 +203,7 @@ def test_manifest_per_asset_options(heads, tmp_path):
 
 
 def test_discover_and_names(tmp_path):
-    from facebones.batch import _output_names, discover
+    from facebones.batching import _output_names, discover
 
     for rel in ("a/head.obj", "b/head.OBJ", "b/.hidden.obj", "c.ply", "rigs/old.glb", "x.txt"):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -282,10 +282,12 @@ def test_ray_worker_death_retried(ray_session, tmp_path):
 
 
 def test_doctests():
-    import facebones.batch  # noqa: F401
+    import importlib
 
-    mod = sys.modules["facebones.batch"]  # the package's attribute may be the function
-    assert callable(facebones.batch)
+    import facebones
+
+    mod = importlib.import_module("facebones.batching")  # the module is not named like the function
+    assert callable(facebones.batch) and facebones.batch is mod.batch
     res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert res.attempted >= 8 and res.failed == 0, res
 
