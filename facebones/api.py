@@ -655,6 +655,17 @@ def rig(
         if bar is not None:
             bar.close()
     timings = ({"load": load_s} if load_s is not None else {}) | r.timings
+    poses = None
+    if arkit:  # before the clips: the limits they are clamped to include the ARKit poses' reach
+        from .arkit import arkit_poses
+
+        t = time.perf_counter()
+        try:
+            poses = arkit_poses(r)
+        except FacebonesError as exc:
+            raise FacebonesError(f"{where}: {exc}") from None
+        r.arkit = poses
+        timings["arkit"] = time.perf_counter() - t
     built: tuple = ()
     if clips:
         from .expressions import build_clips
@@ -667,16 +678,6 @@ def rig(
                 raise
             log.warning("warning: %s: %s", where, exc)
         timings["clips"] = time.perf_counter() - t
-    poses = None
-    if arkit:
-        from .arkit import arkit_poses
-
-        t = time.perf_counter()
-        try:
-            poses = arkit_poses(r)
-        except FacebonesError as exc:
-            raise FacebonesError(f"{where}: {exc}") from None
-        timings["arkit"] = time.perf_counter() - t
     if lm_data:
         _warn_far_landmarks(r, _pl.check_landmarks(lm_data, r.V, where), where)
     settings = strict_json(
@@ -690,7 +691,11 @@ def rig(
     )
     base = {f.name: getattr(r, f.name) for f in fields(_pl.Rig)}
     base["timings"] = timings
-    return Rig(**base, clips=built, source=where, settings=settings, mesh=mesh, arkit=poses)
+    out = Rig(**base, clips=built, source=where, settings=settings, mesh=mesh, arkit=poses)
+    for cache in ("_limits", "_au_system"):  # derived once, on the pipeline's rig, for the same arrays
+        if cache in r.__dict__:
+            out.__dict__[cache] = r.__dict__[cache]
+    return out
 
 
 def read_rig(path: PathLike) -> RigFile:
