@@ -109,7 +109,7 @@ LOCKED = 1e-9  # a joint that turns less than this (radians) under every control
 FOLD_CAP = True  # cap each control's reach where it starts to fold skin outside the fold zones
 CORNER_ZONE = 0.35  # mouth-corner fold zone: this share of the half mouth width around each corner
 FOLD_STEPS = 7  # bisection steps of a control's flip-free share (1/128)
-FOLD_MAX_TRIANGLES = 60_000  # face triangles checked (a stride through a denser face)
+FOLD_MAX_TRIANGLES = 15_000  # face triangles checked (a stride through a denser face; ICT has 12.6k)
 FOLD_ITERS = 8
 SHRINK = 0.8  # a folding bone's translation box shrinks toward rest by this factor per round
 
@@ -249,7 +249,15 @@ def derive(rig) -> dict[str, dict]:
 
 
 def _fold_check(rig):
-    """(rows, triangles over rows, rest normals) of the face-mask triangles outside the fold zones."""
+    """(rows, triangles over rows, rest positions, rest normals) of the face-mask triangles outside
+    the fold zones (once per rig: both fold searches use it)."""
+    cached = rig.__dict__.get("_fold_check")
+    if cached is None:
+        cached = rig.__dict__["_fold_check"] = _fold_rows(rig)
+    return cached
+
+
+def _fold_rows(rig):
     F, zone = fold_zone(rig)
     F = F[~zone]
     if len(F) > FOLD_MAX_TRIANGLES:
