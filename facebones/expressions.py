@@ -33,7 +33,7 @@ LIPS_PART_DEG = 4.0  # AU25 at intensity 1
 ACTIVE_SHARE = 0.05  # a facial bone moves in an AU when its weighted share of the field is above this
 CORE_SHARE = 0.5  # ... and the skin the bone leads lies inside the field's half maximum (its usual extent)
 FIT_RIDGE = 1e-3  # ridge of the bone fit, relative to the mean diagonal of WᵀW
-FIT_ROWS = 60_000  # at most this many face vertices in the bone fit (a stride through the rest)
+FIT_ROWS = 30_000  # at most this many face vertices in the bone fit (a stride through the rest; ICT 11k)
 LID_RAISE = 0.35  # AU5: upper lid raised by this share of its closing angle
 LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
 

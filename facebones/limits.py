@@ -390,12 +390,17 @@ def _tr(lo, hi) -> dict:
 
 
 def rig_limits(rig) -> dict[str, dict]:
-    """:func:`derive` once per rig (cached on it; derived again when ``rig.arkit`` is replaced)."""
+    """:func:`derive` once per rig (cached on it; derived again when ``rig.arkit`` is replaced); a rig
+    solved on a proxy (:mod:`facebones.proxy`) is derived on the proxy's own rig (same joints)."""
     key = id(getattr(rig, "arkit", None))
     cached = rig.__dict__.get("_limits")
     if cached is not None and cached[0] == key:
         return cached[1]
-    lim = derive(rig)
+    # a scan rigged on a proxy: the same joints, the limits derived on the proxy's surface
+    src = rig.__dict__.get("_solved_on", rig)
+    if src is not rig:
+        src.arkit = getattr(rig, "arkit", None)
+    lim = derive(src)
     rig.__dict__["_limits"] = (key, lim)
     return lim
 

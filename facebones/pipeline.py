@@ -333,7 +333,7 @@ def _rig_on_proxy(V, parts, given, timer, detector, opts, target) -> Rig:
         near = px_mod.nearest_corner(tri, bary)
         lm = dict(r.landmarks)
         lm["mouth_parts_vertices"] = int(np.isin(pa.rep[near], r.face.features.mouth_parts).sum())
-    return replace(
+    out = replace(
         r,
         V=V,
         parts=parts,
@@ -346,6 +346,8 @@ def _rig_on_proxy(V, parts, given, timer, detector, opts, target) -> Rig:
         timings=timer.timings,
         proxy=replace(px, tri=tri, bary=bary),
     )
+    out.__dict__["_solved_on"] = r  # the proxy's own rig: per-head derivations may run on it
+    return out
 
 
 class _Timer:
