@@ -261,15 +261,8 @@ def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
         source,
         bones=args.bones,
         density=args.density,
-        seed=args.seed,
-        up=args.up,
-        forward=args.forward,
-        landmarks=args.landmarks,
-        expressions=args.expressions,
-        runs=args.runs,
         progress=not args.quiet and sys.stderr.isatty(),  # a bar on a terminal, never in a log
-        clips=not args.no_clips,
-        arkit=args.arkit,
+        **_rig_options(args),
     )
     t = time.perf_counter()
     r.save(out_path)
@@ -280,6 +273,20 @@ def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
     if not args.quiet:
         print(_summary(rep, str(out_path), write_s), file=sys.stderr)
     return 0
+
+
+def _rig_options(args) -> dict:
+    """The rig options of ``_add_rig_options`` other than the density, as ``facebones.rig`` takes them."""
+    return {
+        "seed": args.seed,
+        "runs": args.runs,
+        "up": args.up,
+        "forward": args.forward,
+        "landmarks": args.landmarks,
+        "expressions": args.expressions,
+        "clips": not args.no_clips,
+        "arkit": args.arkit,
+    }
 
 
 def _cmd_batch(args) -> int:
@@ -304,14 +311,7 @@ def _cmd_batch(args) -> int:
         progress=not args.quiet and sys.stderr.isatty(),
         **({"bones": args.bones} if args.bones is not None else {}),
         **({"density": args.density} if args.density is not None else {}),
-        seed=args.seed,
-        runs=args.runs,
-        up=args.up,
-        forward=args.forward,
-        landmarks=args.landmarks,
-        expressions=args.expressions,
-        clips=not args.no_clips,
-        arkit=args.arkit,
+        **_rig_options(args),
     )
     failed = [r for r in rows if r["error"]]
     if not args.quiet:
