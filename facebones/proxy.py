@@ -338,25 +338,11 @@ def closest_on_triangles(X: np.ndarray, T: _Triangles, f: np.ndarray):
     inside, and the clamped projections onto the three edges (every distance from dot products
     with the precomputed edges, so a pair costs a few dozen flops). Degenerate triangles: edges only.
     """
-    d1 = np.zeros(len(f))
-    d2 = np.zeros(len(f))
-    pp = np.zeros(len(f))
-    for ax in range(3):
-        ap = X[:, ax] - T.A[ax][f]
-        d1 += ap * T.e0[ax][f]
-        d2 += ap * T.e1[ax][f]
-        pp += ap * ap
-    g00, g01, g11, g22 = T.g00[f], T.g01[f], T.g11[f], T.g22[f]
-    # the plane: solve the 2 × 2 Gram system for (u, v) along (e0, e1)
-    idet = T.idet[f]
-    u = (g11 * d1 - g01 * d2) * idet
-    v = (g00 * d2 - g01 * d1) * idet
-    inside = T.ok[f] & (u >= 0) & (v >= 0) & (u + v <= 1)
-    plane = pp - 2 * (u * d1 + v * d2) + (u * u * g00 + 2 * u * v * g01 + v * v * g11)
-    best = np.where(inside, plane, np.inf)
+    d1, d2, pp, u, v, best = _plane(X, None, T, f)
+    g00, g11, g22 = T.g00[f], T.g11[f], T.g22[f]
     bary = np.stack([1.0 - u - v, u, v], axis=1)
     # the edges AB, AC and BC: |ap − t e|² = |ap|² − 2 t (ap·e) + t² |e|²
-    d3 = d2 - d1 - g01 + g00  # (X − B)·(C − B)
+    d3 = d2 - d1 - T.g01[f] + g00  # (X − B)·(C − B)
     edges = ((d1, g00, pp, (0, 1)), (d2, g11, pp, (0, 2)), (d3, g22, pp - 2 * d1 + g00, (1, 2)))
     for dot, ee, base, (i, j) in edges:
         t = np.clip(_safe_div(dot, ee), 0.0, 1.0)
@@ -369,26 +355,36 @@ def closest_on_triangles(X: np.ndarray, T: _Triangles, f: np.ndarray):
     return bary, np.maximum(best, 0.0)
 
 
-def _pair_d2(X: np.ndarray, q: np.ndarray, T: _Triangles, f: np.ndarray) -> np.ndarray:
-    """Squared distance of each X[q] to triangle f → (k,): the arithmetic of
-    :func:`closest_on_triangles` (the same numbers, bit for bit) without the barycentrics."""
-    ap = X[:, 0][q] - T.A[0][f]
+def _plane(X: np.ndarray, q: np.ndarray | None, T: _Triangles, f: np.ndarray):
+    """The shared first half of the point-triangle distance, for the points ``X[q]`` (``X`` with
+    ``q`` None) against triangles ``f``: the dot products d1 = ap·e0, d2 = ap·e1, pp = |ap|², the
+    plane coordinates (u, v) from the 2 × 2 Gram system, and the squared distance to the plane
+    where the foot lies inside the triangle (inf elsewhere)."""
+    ap = X[:, 0] if q is None else X[:, 0][q]
+    ap = ap - T.A[0][f]
     d1 = ap * T.e0[0][f]
     d2 = ap * T.e1[0][f]
     pp = ap * ap
     for ax in (1, 2):
-        ap = X[:, ax][q] - T.A[ax][f]
+        ap = (X[:, ax] if q is None else X[:, ax][q]) - T.A[ax][f]
         d1 += ap * T.e0[ax][f]
         d2 += ap * T.e1[ax][f]
         pp += ap * ap
-    g00, g01, g11, g22 = T.g00[f], T.g01[f], T.g11[f], T.g22[f]
+    g00, g01, g11 = T.g00[f], T.g01[f], T.g11[f]
     idet = T.idet[f]
     u = (g11 * d1 - g01 * d2) * idet
     v = (g00 * d2 - g01 * d1) * idet
     inside = T.ok[f] & (u >= 0) & (v >= 0) & (u + v <= 1)
     plane = pp - 2 * (u * d1 + v * d2) + (u * u * g00 + 2 * u * v * g01 + v * v * g11)
-    best = np.where(inside, plane, np.inf)
-    d3 = d2 - d1 - g01 + g00
+    return d1, d2, pp, u, v, np.where(inside, plane, np.inf)
+
+
+def _pair_d2(X: np.ndarray, q: np.ndarray, T: _Triangles, f: np.ndarray) -> np.ndarray:
+    """Squared distance of each X[q] to triangle f → (k,): the arithmetic of
+    :func:`closest_on_triangles` (the same numbers, bit for bit) without the barycentrics."""
+    d1, d2, pp, _, _, best = _plane(X, q, T, f)
+    g00, g11, g22 = T.g00[f], T.g11[f], T.g22[f]
+    d3 = d2 - d1 - T.g01[f] + g00
     for dot, ee, base in ((d1, g00, pp), (d2, g11, pp), (d3, g22, pp - 2 * d1 + g00)):
         t = np.clip(_safe_div(dot, ee), 0.0, 1.0)
         np.minimum(best, base - 2 * t * dot + t * t * ee, out=best)
