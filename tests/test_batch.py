@@ -1,7 +1,6 @@
 """``facebones batch``: a folder of good and bad heads, resume, manifests with per-asset options, the
 local pool and Ray (real Ray, started with ``ray.init(num_cpus=2)``) writing the same bytes."""
 
-import doctest
 import hashlib
 import importlib.util
 import json
@@ -288,8 +287,16 @@ def test_doctests():
 
     mod = importlib.import_module("facebones.batching")  # the module is not named like the function
     assert callable(facebones.batch) and facebones.batch is mod.batch
-    res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    assert res.attempted >= 8 and res.failed == 0, res
+    # in a fresh process: a Ray session of an earlier test may still print a raylet message (a worker
+    # killed on purpose) on this process's stdout, in the middle of an example's output
+    code = (
+        "import doctest, facebones.batching as m; "
+        "r = doctest.testmod(m, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE); "
+        "print(r.attempted, r.failed)"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    attempted, failed = map(int, p.stdout.split()[-2:])
+    assert attempted >= 8 and failed == 0, p.stdout
 
 
 def test_killed_batch_resumes(heads, tmp_path):
