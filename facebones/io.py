@@ -480,6 +480,19 @@ class Mesh:
         return np.concatenate([f for _, f in self.parts], axis=0)
 
 
+def _obj_state(tag: str, rest: str, state: tuple) -> tuple | None:
+    """The OBJ reader's (object, group, material) after an ``o``, ``g`` or ``usemtl`` line (a new
+    object clears the group and material, a new group the material); None for any other tag."""
+    obj, grp, mtl = state
+    if tag == "o":
+        return rest.strip(), "", ""
+    if tag == "g":
+        return obj, rest.strip(), ""
+    if tag == "usemtl":
+        return obj, grp, rest.strip()
+    return None
+
+
 def _fan(poly: list[int]) -> list[tuple[int, int, int]]:
     return [(poly[0], poly[i], poly[i + 1]) for i in range(1, len(poly) - 1)]
 
@@ -597,14 +610,12 @@ def _scan_obj_general(lines: list[str], where: str) -> _ObjScan:
             parts[name].extend(_fan(poly))
             for tri in _fan(list(range(len(poly)))):
                 corners[name].extend(wedge[c] for c in tri)
-        elif tag == "o":
-            obj_name, grp_name, mtl_name = rest.strip(), "", ""
-        elif tag == "g":
-            grp_name, mtl_name = rest.strip(), ""
-        elif tag == "usemtl":
-            mtl_name = rest.strip()
         elif tag == "mtllib":
             mtllibs.append(rest.strip())
+        else:
+            state = _obj_state(tag, rest, (obj_name, grp_name, mtl_name))
+            if state is not None:
+                obj_name, grp_name, mtl_name = state
     n = len(verts)
     return _ObjScan(
         V=np.asarray(verts, dtype=np.float64).reshape(-1, 3),
@@ -809,17 +820,13 @@ def _scan_obj_fast(lines: list[str]) -> _ObjScan | None:
         tag, _, rest = lines[i].partition(" ")
         if tag in ("v", "vt", "vn", "f"):
             return None
-        if tag == "o":
-            obj_name, grp_name, mtl_name = rest.strip(), "", ""
-        elif tag == "g":
-            grp_name, mtl_name = rest.strip(), ""
-        elif tag == "usemtl":
-            mtl_name = rest.strip()
-        elif tag == "mtllib":
+        if tag == "mtllib":
             mtllibs.append(rest.strip())
             continue
-        else:
+        state = _obj_state(tag, rest, (obj_name, grp_name, mtl_name))
+        if state is None:
             continue
+        obj_name, grp_name, mtl_name = state
         change_at.append(i)
         states.append((obj_name, grp_name, mtl_name))
 
