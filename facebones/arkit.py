@@ -294,10 +294,9 @@ def transfer(rig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _dense_weights(rig, rows: np.ndarray) -> np.ndarray:
     """(len(rows), b) dense skin weights of some vertices."""
-    W = np.zeros((len(rows), len(rig.skeleton.names)))
-    k = rig.joints.shape[1]
-    np.add.at(W, (np.repeat(np.arange(len(rows)), k), rig.joints[rows].ravel()), rig.weights[rows].ravel())
-    return W
+    from .weights import dense_from_top
+
+    return dense_from_top(rig.joints[rows], rig.weights[rows], len(rig.skeleton.names))
 
 
 def _anatomy(rig, name: str) -> np.ndarray | None:

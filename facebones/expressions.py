@@ -24,6 +24,7 @@ from .export import Clip
 from .face.landmarks import ANCHOR_SIGMA as SIGMA
 from .face.landmarks import anchor_points
 from .kinematics import axis_angle_quat, rest_offsets
+from .weights import dense_from_top
 
 EMFACS = Path(__file__).parent / "data" / "emfacs.json"
 EMOTIONS = ("happiness", "anger", "sadness", "fear", "disgust", "surprise")
@@ -200,13 +201,7 @@ def _au_system(rig):
     if len(face) > FIT_ROWS:  # a dense scan: every k-th face vertex fits the bones as well
         face = face[:: -(-len(face) // FIT_ROWS)]
     P = rig.frame.to_frame(rig.V[face])
-    Wf = np.zeros((len(face), len(sk.names)))
-    np.add.at(
-        Wf,
-        (np.repeat(np.arange(len(face)), rig.joints.shape[1]), rig.joints[face].ravel()),
-        rig.weights[face].ravel(),
-    )
-    A = Wf[:, fac]
+    A = dense_from_top(rig.joints[face], rig.weights[face], len(sk.names))[:, fac]
     G = A.T @ A
     G[np.diag_indices_from(G)] += FIT_RIDGE * np.trace(G) / len(fac)
     system = (face, P, A, G)

@@ -33,7 +33,7 @@ from facebones.arkit import ARKIT_NAMES, arkit_name
 from facebones.face.landmarks import LANDMARK_KEYS
 from facebones.io import load_mesh
 from facebones.pipeline import rig
-from facebones.weights import lower_bones
+from facebones.weights import dense_from_top, lower_bones
 
 REPO = Path(__file__).resolve().parents[1]
 SKIN = slice(0, 11248)  # face 0-9408 and head/neck 9409-11247 (corpus README)
@@ -59,9 +59,7 @@ def main(corpus: Path) -> None:
         D_all[k] += (d @ fr.R.T) / ex
     D = D_all[:, SKIN]
     low = lower_bones(r.skeleton)
-    Wd = np.zeros((len(m.V), len(low)))
-    np.add.at(Wd, (np.repeat(np.arange(len(m.V)), r.joints.shape[1]), r.joints.ravel()), r.weights.ravel())
-    lower = Wd[SKIN][:, low].sum(1) > 0.5
+    lower = dense_from_top(r.joints, r.weights, len(low))[SKIN][:, low].sum(1) > 0.5
     named = np.array([norm(r.face.points[k].point[None])[0] for k in LANDMARK_KEYS])
     det = norm(r.face.detection.points)
     lower_teeth = _lower_teeth(m.V, bs)
