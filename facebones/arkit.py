@@ -161,18 +161,6 @@ def load_template() -> dict:
         return {k: (z[k].astype(np.float64) if z[k].dtype.kind == "f" else z[k]) for k in z.files}
 
 
-def _umeyama(X: np.ndarray, Y: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Similarity ``y ≈ s R x + t`` minimising Σ‖y − (sRx + t)‖² (Umeyama 1991); returns s, R, t."""
-    mx, my = X.mean(0), Y.mean(0)
-    Xc, Yc = X - mx, Y - my
-    U, S, Vt = np.linalg.svd(Yc.T @ Xc / len(X))
-    E = np.eye(3)
-    E[2, 2] = np.sign(np.linalg.det(U @ Vt))
-    R = U @ E @ Vt
-    s = float(np.trace(np.diag(S) @ E) / (Xc**2).sum(1).mean())
-    return s, R, my - s * R @ mx
-
-
 _NAMED_MIRROR = {
     "eye_outer_L": "eye_outer_R", "eye_inner_L": "eye_inner_R", "brow_L": "brow_R", "mouth_L": "mouth_R",
 }  # fmt: skip
@@ -252,11 +240,12 @@ def transfer(rig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     from scipy.spatial import cKDTree
     from scipy.spatial.transform import Rotation
 
+    from .face.detect import umeyama
     from .weights import lower_bones
 
     tpl = load_template()
     src, dst, nose, ex = _correspondences(rig, tpl)
-    s, R, t = _umeyama(src, dst)
+    s, R, t = umeyama(src, dst)
     sim = src @ R.T * s + t
     tps = _tps(sim, dst - sim, TPS_SMOOTHING)
 

@@ -468,8 +468,8 @@ def _cast(V, F, cam: ViewCamera, tri: np.ndarray, xy: np.ndarray) -> tuple[np.nd
     return P, hit
 
 
-def _umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Similarity ``dst ≈ s R src + t`` (least squares, proper rotation)."""
+def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Similarity ``dst ≈ s R src + t`` (least squares, proper rotation; Umeyama 1991): ``s, R, t``."""
     ms, md = src.mean(0), dst.mean(0)
     A, B = src - ms, dst - md
     U, D, Wt = np.linalg.svd(B.T @ A / len(src))
@@ -489,10 +489,10 @@ def _fit_canonical(points: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, f
     ok = np.flatnonzero(np.all(np.isfinite(points), axis=1))
     if len(ok) < 10:
         return None
-    s, R, t = _umeyama(C[ok], points[ok])
+    s, R, t = umeyama(C[ok], points[ok])
     res = np.linalg.norm((s * C[ok] @ R.T + t) - points[ok], axis=1)
     keep = ok[np.argsort(res)[: max(10, int(round(len(ok) * (1 - _TRIM))))]]
-    s, R, t = _umeyama(C[keep], points[keep])
+    s, R, t = umeyama(C[keep], points[keep])
     res = np.linalg.norm((s * C[keep] @ R.T + t) - points[keep], axis=1)
     eye = s * float(np.linalg.norm(C[_EYE_OUTER[0]] - C[_EYE_OUTER[1]]))
     return s, R, t, float(np.sqrt(np.mean(res**2)) / max(eye, 1e-30))
