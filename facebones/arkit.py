@@ -93,6 +93,8 @@ EYE_LOOK_DEG = {"Up": 25.0, "Down": 30.0, "In": 30.0, "Out": 30.0}
 LID_FOLLOW = {"upper": 0.9, "lower": 0.4}
 #: Shapes whose lids are set by the lid bones, as the matching action unit does (expressions.lid_angles).
 LID_AU = {"eyeBlink": "45", "eyeWide": "5", "eyeSquint": "7"}
+#: Shapes of the mouth and jaw: no-ops on a head where the face stage found no mouth.
+MOUTH_SHAPES = ("jaw", "mouth", "cheekPuff")
 SIDES = {"Left": "L", "Right": "R"}
 
 
@@ -288,15 +290,18 @@ def _dense_weights(rig, rows: np.ndarray) -> np.ndarray:
     return dense_from_top(rig.joints[rows], rig.weights[rows], len(rig.skeleton.names))
 
 
-def _anatomy(rig, name: str) -> np.ndarray | None:
-    """Local rotation vectors (b, 3), input coordinates, of the parts of a shape that are not skin
-    motion (eye bones, lid bones); None when the shape has none on this rig."""
-    from .expressions import lid_angles
+def _anatomy(rig, name: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Local rotation vectors and translation offsets (b, 3), input coordinates, of the parts of a
+    shape that are not skin motion (eye bones, lid bones); None when the shape has none on this rig."""
+    from .expressions import aperture_offsets, lid_angles
 
     sk, R = rig.skeleton, rig.frame.R
     side = next((s for word, s in SIDES.items() if name.endswith(word)), None)
     stem = name[: -len("Left")] if side == "L" else name[: -len("Right")] if side == "R" else name
-    rv = np.zeros((len(sk.names), 3))
+    rv, off = np.zeros((len(sk.names), 3)), np.zeros((len(sk.names), 3))
+    turned_by_eye = {
+        n for n, p in zip(sk.names, sk.parents, strict=True) if p >= 0 and sk.names[p].startswith("eye_")
+    }
     if stem.startswith("eyeLook"):
         eye = f"eye_{side}"
         if eye not in sk.names:
@@ -307,19 +312,24 @@ def _anatomy(rig, name: str) -> np.ndarray | None:
             pitch = ang if where == "Down" else -ang  # about the head's x axis, + turns the front down
             rv[sk.index(eye)] = pitch * R[0]
             for lid, follow in LID_FOLLOW.items():
-                if f"lid_{lid}_{side}" in sk.names:
-                    rv[sk.index(f"lid_{lid}_{side}")] = follow * pitch * R[0]
+                n = f"lid_{lid}_{side}"
+                if n in sk.names and n not in turned_by_eye:  # a bare eyeball's lids turn with it
+                    rv[sk.index(n)] = follow * pitch * R[0]
         else:  # about the head's y axis, + turns the front toward +x (the head's left)
             out = 1.0 if side == "L" else -1.0
             rv[sk.index(eye)] = (out if where == "Out" else -out) * ang * R[1]
-        return rv
+        return rv, off
     if stem in LID_AU:
-        angles = {k: a for k, a in lid_angles(rig, {LID_AU[stem]: 1.0}).items() if k.endswith(f"_{side}")}
-        if not angles:
+        aus = {LID_AU[stem]: 1.0}
+        angles = {k: a for k, a in lid_angles(rig, aus).items() if k.endswith(f"_{side}")}
+        slides = {k: t for k, t in aperture_offsets(rig, aus).items() if k.endswith(f"_{side}")}
+        if not angles and not slides:
             return None
         for k, a in angles.items():
             rv[sk.index(k)] = a * R[0]
-        return rv
+        for k, t in slides.items():
+            off[sk.index(k)] = t @ R
+        return rv, off
     return None
 
 
@@ -358,12 +368,17 @@ def arkit_poses(rig) -> ArkitPoses:
     rest_local = rest_offsets(rig.joint_positions, sk.parents)
     rotvec, offset, noop = np.zeros((len(ARKIT_NAMES), b, 3)), np.zeros((len(ARKIT_NAMES), b, 3)), []
     j_jaw = sk.index("jaw") if "jaw" in sk.names else None
+    mouthless = not rig.landmarks.get("mouth_found", True)
     for k, name in enumerate(ARKIT_NAMES):
-        rv = _anatomy(rig, name)
-        if name == "tongueOut" or (name.startswith("eyeLook") and rv is None):
+        anat = _anatomy(rig, name)
+        if (
+            name == "tongueOut"
+            or (name.startswith("eyeLook") and anat is None)
+            or (mouthless and name.startswith(MOUTH_SHAPES))
+        ):
             noop.append(name)
             continue
-        rv = np.zeros((b, 3)) if rv is None else rv
+        rv, offset[k] = (np.zeros((b, 3)), 0.0) if anat is None else anat
         if j_jaw is not None:
             rv[j_jaw] = jaw[k, 0] @ Rf
             offset[k, j_jaw] = jaw[k, 1] @ Rf

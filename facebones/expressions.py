@@ -38,16 +38,19 @@ FIT_ROWS = 30_000  # at most this many face vertices in the bone fit (a stride t
 LID_RAISE = 0.35  # AU5: upper lid raised by this share of its closing angle
 LID_TIGHTEN = 0.35  # AU7: lower lid lifted by this share of its closing angle
 
-# AU → list of (anchor, side, amplitude as share of the face height, direction (x, y, z)).
-# Amplitudes follow the usual FACS excursions for an adult face (face height h ≈ 20 cm
-# hairline to chin): lip corners 8 mm up and back in AU12, 4 mm down in AU15, brows 7 mm
-# in AU1/AU2, the upper lip 6 mm in AU10.
+# AU → list of (anchor, side, amplitude, direction (x, y, z)). Amplitudes are shares of the face
+# height h, except on the brow anchors (BROW_ANCHORS), where they are shares of the brow's height
+# above the eye centre (the span the brow moves in: about 20 mm on an adult, 0.1 h; a cartoon head's
+# brows sit far higher over larger eyes and move as far again). They follow the usual FACS
+# excursions for an adult face (h ≈ 20 cm hairline to chin): lip corners 8 mm up and back in AU12,
+# 4 mm down in AU15, brows 7 mm in AU1/AU2, the upper lip 6 mm in AU10.
 # side: "LR" mirrored pair (x direction mirrored), "M" mid-plane.
 AU_FIELDS: dict[str, list] = {
-    "1": [("brow_inner", "LR", 0.035, (0, 1, 0))],
-    "2": [("brow_outer", "LR", 0.035, (0, 1, 0))],
-    # AU4: the whole brow is lowered and drawn together (corrugator, depressor supercilii)
-    "4": [("brow_inner", "LR", 0.025, (-0.6, -1, 0.3)), ("brow_outer", "LR", 0.025, (-0.5, -1, 0.3))],
+    "1": [("brow_inner", "LR", 0.35, (0, 1, 0))],
+    "2": [("brow_outer", "LR", 0.35, (0, 1, 0))],
+    # AU4: the brow is lowered and drawn together (corrugator, depressor supercilii, procerus: all
+    # insert medially); FACS: the inner portion always lowers, the central and outer only at times
+    "4": [("brow_inner", "LR", 0.25, (-0.6, -1, 0.3)), ("brow_outer", "LR", 0.12, (-0.5, -1, 0.3))],
     "5": [("lid_upper", "LR", 0.012, (0, 1, 0))],
     # FACS AU6 (orbicularis oculi, orbital part): lifts the skin below the eye, narrows the eye from below
     "6": [("cheek", "LR", 0.025, (0, 1, 0.3)), ("lid_lower", "LR", 0.008, (0, 1, 0))],
@@ -100,44 +103,99 @@ def face_anchors(rig) -> tuple[dict, float, float]:
     return a, h, SIGMA * ex
 
 
+def lid_closure(aus: dict) -> tuple[float, float]:
+    """How far the upper and lower lid close (shares of their way to the closed margin; negative
+    opens) for AU weights: AU45 (blink) closes both fully, AU5 raises the upper lid by ``LID_RAISE``,
+    AU7 lifts the lower lid by ``LID_TIGHTEN`` and lowers the upper one by 0.1."""
+    blink, wide, tight = (float(aus.get(k, 0.0)) for k in ("45", "5", "7"))
+    return blink - LID_RAISE * wide + 0.1 * tight, blink + LID_TIGHTEN * tight
+
+
 def lid_angles(rig, aus: dict) -> dict:
     """Rotation (radians, about the head's x axis) of each lid joint for AU weights.
 
-    AU45 (blink) turns each lid by its closing angle so the margins meet; AU5 raises the upper
-    lid by ``LID_RAISE`` of it; AU7 lifts the lower lid by ``LID_TIGHTEN`` of its closing angle.
+    Each lid turns by its :func:`lid_closure` share of its closing angle, so in a blink the
+    margins meet. Bare eyeballs' lids do not turn (:func:`aperture_offsets`).
     """
     out = {}
+    f_up, f_lo = lid_closure(aus)
     for side, g in rig.landmarks.get("lids", {}).items():
-        up, lo = np.radians(g["upper_close_deg"]), np.radians(g["lower_close_deg"])
-        blink = float(aus.get("45", 0.0))
-        out[f"lid_upper_{side}"] = up * (
-            blink - LID_RAISE * float(aus.get("5", 0.0)) + 0.1 * float(aus.get("7", 0.0))
-        )
-        out[f"lid_lower_{side}"] = lo * (blink + LID_TIGHTEN * float(aus.get("7", 0.0)))
+        if "upper_close_deg" not in g:
+            continue
+        out[f"lid_upper_{side}"] = np.radians(g["upper_close_deg"]) * f_up
+        out[f"lid_lower_{side}"] = np.radians(g["lower_close_deg"]) * f_lo
     return out
 
 
-def au_field(rig, aus: dict, P: np.ndarray) -> np.ndarray:
+def aperture_offsets(rig, aus: dict) -> dict:
+    """Translation (head frame) of each bare eyeball's lid joints for AU weights.
+
+    A bare eyeball (no lid skin) narrows instead: its upper half follows ``lid_upper``, its lower
+    half ``lid_lower`` (weights linear in height), and each moves toward the eye's middle height by
+    its :func:`lid_closure` share of the half height less ``APERTURE_CLOSED``, so a blink leaves
+    a line ``APERTURE_CLOSED`` of the eye high and AU5 opens the eye as it raises a lid.
+    """
+    out = {}
+    f_up, f_lo = lid_closure(aus)
+    for side, g in rig.landmarks.get("lids", {}).items():
+        if "aperture_top" not in g:
+            continue
+        half = 0.5 * (g["aperture_top"] - g["aperture_bottom"]) * (1.0 - g["closed_share"])
+        out[f"lid_upper_{side}"] = np.array([0.0, -f_up * half, 0.0])
+        out[f"lid_lower_{side}"] = np.array([0.0, f_lo * half, 0.0])
+    return out
+
+
+#: Anchors on the mouth (lips, corners, chin): a head where the face stage found no mouth (a robot's
+#: face plate) has nothing there to move, so the units' fields skip them and the jaw stays shut.
+MOUTH_ANCHORS = ("corner", "lip_upper", "lip_lower", "lip_lower_side", "chin")
+#: Anchors whose AU amplitudes are shares of the brow's height above the eye centre (not of h).
+BROW_ANCHORS = ("brow_inner", "brow_outer")
+#: The brow's height above the eye centre on an adult, as a share of h (about 20 mm of 20 cm); used
+#: where a head's brow anchor does not sit above its eyes.
+BROW_SPAN_PER_H = 0.1
+#: Anchors on the lid skin: bare eyeballs (no lid skin; the eye itself narrows) skip them.
+LID_ANCHORS = ("lid_upper", "lid_lower")
+
+
+def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
     """The AU displacement field (n, 3), head frame, at points P (n, 3) in the head frame.
 
     Each anchor contributes A · h · exp(−‖p_xy − a‖² / 2σ²) · u; a mirrored anchor only moves
     its own side (x of the same sign), so the field is symmetric when the AUs are.
     """
     anchors, h, sigma = face_anchors(rig)
+    y_eye = float(rig.landmarks["eye_height"])
     out = np.zeros((len(P), 3))
-    has_lids = bool(rig.landmarks.get("lids"))
+    lids = rig.landmarks.get("lids") or {}
+    has_lids = bool(lids)
+    mouth = rig.landmarks.get("mouth_found", True)
+    # bare eyeballs have no lid skin around them: the lid anchors' fields have nothing to move
+    bare = has_lids and all("aperture_top" in g for g in lids.values())
+    # brows that float off the skin (a robot's brow bars) take the brow units alone
+    f = getattr(getattr(rig, "face", None), "features", None)
+    floating = skin and bool(getattr(f, "brows_float", False))
     for au, w in aus.items():
         if has_lids and au in ("5", "45"):
             continue  # the lid bones do it
         for anchor, side, amp, d in AU_FIELDS[au]:
+            if (
+                (not mouth and anchor in MOUTH_ANCHORS)
+                or (bare and anchor in LID_ANCHORS)
+                or (floating and anchor in BROW_ANCHORS)
+            ):
+                continue
             ax, ay = anchors[anchor]
+            span = h
+            if anchor in BROW_ANCHORS:
+                span = ay - y_eye if ay - y_eye > 0.5 * BROW_SPAN_PER_H * h else BROW_SPAN_PER_H * h
             d = np.asarray(d, float)
             for sgn in (1.0, -1.0) if side == "LR" else (0.0,):
                 r2 = (P[:, 0] - sgn * ax) ** 2 + (P[:, 1] - ay) ** 2
                 g = np.exp(-r2 / (2 * sigma**2))
                 if sgn:
                     g = g * (np.sign(P[:, 0]) == sgn)
-                out += float(w) * amp * h * g[:, None] * (d * np.array([sgn if sgn else 1.0, 1.0, 1.0]))
+                out += float(w) * amp * span * g[:, None] * (d * np.array([sgn if sgn else 1.0, 1.0, 1.0]))
     return out
 
 
@@ -164,7 +222,7 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     jaw = float(
         np.radians(JAW_DROP_DEG) * float(aus.get("26", 0.0))
         + np.radians(LIPS_PART_DEG) * float(aus.get("25", 0.0))
-    )
+    ) * bool(rig.landmarks.get("mouth_found", True))
     system = _au_system(rig)
     if system is None:
         return off, jaw
@@ -221,6 +279,8 @@ def pose_arrays(rig, aus: dict) -> tuple[np.ndarray, np.ndarray]:
     rot[sk.index("jaw")] = axis_angle_quat(R[0], jaw)  # about the head's x axis: positive opens the mouth
     for name, ang in lid_angles(rig, aus).items():
         rot[sk.index(name)] = axis_angle_quat(R[0], ang)  # positive turns the front of the eye downward
+    for name, t in aperture_offsets(rig, aus).items():
+        off[sk.index(name)] += t @ R
     for name, (q, t) in brow_motions(rig, aus).items():
         rot[sk.index(name)] = q
         off[sk.index(name)] = t
@@ -249,7 +309,7 @@ def brow_motions(rig, aus: dict) -> dict:
         pos = rig.frame.to_frame(rig.joint_positions[j][None])[0]
         P_mine = rig.frame.to_frame(rig.V[mine])
         X = P_mine - pos
-        Y = X + au_field(rig, aus, P_mine)
+        Y = X + au_field(rig, aus, P_mine, skin=False)
         xc, yc = X.mean(0), Y.mean(0)
         rot, _ = Rotation.align_vectors(Y - yc, X - xc)  # rot · (x − x̄) ≈ y − ȳ
         t_f = yc - rot.apply(xc)

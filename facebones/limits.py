@@ -41,7 +41,10 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
 - **lids** (``lid_upper_*``, ``lid_lower_*``): the turn about the head's x axis through the eyeball
   centre, from the most open pose of any control (AU5's raise, the lid following an upward look) to
   the closed margin (``upper_close_deg`` / ``lower_close_deg`` of ``landmarks["lids"]``: the angle at
-  which the margins meet in a blink), never past it: no margin on the closing side.
+  which the margins meet in a blink), never past it: no margin on the closing side. A bare
+  eyeball's lids (kind ``bare eyeball``: the eye itself narrows) do not turn: they slide along the
+  head's y axis from the most open control to the closed line (``APERTURE_CLOSED`` of the eye's
+  height left), never past it.
 - **eyes**: the eye-look range of :data:`facebones.arkit.EYE_LOOK_DEG` (25° up, 30° down, in and
   out) as a box, and a cone of hypot(30°, 30°) ≈ 42° (a diagonal look at full weight; the
   oculomotor range is ±45-50°).
@@ -212,6 +215,20 @@ def derive(rig) -> dict[str, dict]:
             tlo, thi = np.minimum(rest[j] + tlo, T_lo[j] - m), np.maximum(rest[j] + thi, T_hi[j] + m)
             lo, hi = np.minimum(lo, E_lo[j]), np.minimum(np.maximum(hi, E_hi[j]), hi.max())
             rot, tr = _rot(lo, hi), _tr(tlo, thi)
+        elif name.startswith("lid_") and "aperture_top" in lids.get(name[-1], {}):
+            # a bare eyeball's lid: a slide along the head's y axis, from the most open control to
+            # the closed line exactly (never past it: the halves would cross)
+            g = lids[name[-1]]
+            half = 0.5 * (g["aperture_top"] - g["aperture_bottom"]) * (1.0 - g["closed_share"])
+            s = (trs[:, j] - rest[j]) @ R[1]
+            if name.startswith("lid_upper"):
+                a, b = -half, max(0.0, s.max())
+                b += MARGIN * (b - a)
+            else:
+                a, b = min(0.0, s.min()), half
+                a -= MARGIN * (b - a)
+            ends = rest[j] + np.outer([a, b], R[1])
+            rot, tr = _rot(np.zeros(3), np.zeros(3)), _tr(ends.min(0), ends.max(0))
         elif name.startswith("lid_") and name[-1] in lids:
             kind = "upper" if name.startswith("lid_upper") else "lower"
             close = float(np.radians(lids[name[-1]][f"{kind}_close_deg"]))

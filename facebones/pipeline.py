@@ -18,6 +18,7 @@ from . import topology as tp
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, KMEANS_RUNS, MOBILITY_GAIN, WELD_TOL
 from .errors import FacebonesError
 from .face import FRAME_WARN, Face, body_cut, find_frame, locate_face
+from .face.eyes import APERTURE_CLOSED
 from .face.frame import Frame
 from .face.landmarks import LANDMARK_KEYS
 from .grouping import DepthGrouping, group_head
@@ -393,7 +394,17 @@ def _landmark_summary(face, groups, pa, given, sk) -> dict:
                 "lower_close_deg": float(-np.degrees(0.5 * (u - lo))),
             }
             for side, (u, lo) in f.lids.items()
+        }
+        | {
+            side: {
+                "kind": f.info["lid_kinds"][side],
+                "aperture_bottom": lo,
+                "aperture_top": hi,
+                "closed_share": APERTURE_CLOSED,
+            }
+            for side, (lo, hi) in f.apertures.items()
         },
+        "mouth_found": bool(f.mouth_found),
         "mouth_parts_vertices": int(np.isin(pa.rep, f.mouth_parts).sum()),
         **face.report(),
     }

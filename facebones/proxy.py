@@ -391,6 +391,22 @@ def _pair_d2(X: np.ndarray, q: np.ndarray, T: _Triangles, f: np.ndarray) -> np.n
     return np.maximum(best, 0.0)
 
 
+def surface_distance(X: np.ndarray, P: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Distance (k,) of each point X (k, 3) to the surface (P, F), by testing every triangle
+    (for small sets: k · m pairs, in blocks of ``LOCATE_CHUNK`` points)."""
+    T = _Triangles(P, F)
+    out = np.full(len(X), np.inf)
+    if len(F) == 0:
+        return out
+    step = max(1, LOCATE_CHUNK * 8 // max(len(F), 1))
+    for a in range(0, len(X), step):
+        Xa = X[a : a + step]
+        q = np.repeat(np.arange(len(Xa)), len(F))
+        f = np.tile(np.arange(len(F)), len(Xa))
+        out[a : a + step] = np.sqrt(_pair_d2(Xa, q, T, f).reshape(len(Xa), len(F)).min(1))
+    return out
+
+
 def locate(V: np.ndarray, proxy: Proxy) -> tuple[np.ndarray, np.ndarray]:
     """Closest point of every input vertex on the proxy triangles around its own cluster.
 

@@ -485,9 +485,10 @@ def face_fit(glb: dict, R: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     """Points (mesh coordinates) a camera fits to frame the face, not the whole mesh.
 
     The face box comes from, in this order: the named landmarks in the file's extras
-    (``facebones.landmarks.points``, as in the rig report: eye corners, brows, mouth, chin),
-    widened for the cheeks and raised for the forehead; the facial bones (``face_*`` joints,
-    k-means centroids of the face mask) and eye joints; else the upper part of the head (the
+    (``facebones.landmarks.points``, as in the rig report: eye corners, brows, mouth, chin) and the
+    eye and brow joints, widened for the cheeks and raised for the forehead; the facial bones
+    (``face_*`` joints, k-means centroids of the face mask) and eye joints; else the upper part of
+    the head (the
     top of the mesh, as tall as it is wide, front half). The points returned are the drawn
     rest vertices inside that box in the head frame (the box corners when none are).
 
@@ -508,7 +509,11 @@ def face_fit(glb: dict, R: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     names = list(glb.get("joint_names") or [])
     bones = [i for i, nm in enumerate(names) if nm.startswith(("face_", "eye_"))]
     if len(lm) >= 3:
-        L = np.asarray(lm, dtype=np.float64).reshape(-1, 3) @ R.T
+        # with the eye and brow joints: a head whose mouth and nose were guessed (a robot's plate)
+        # still shows its eyes and brows
+        feature = [i for i, nm in enumerate(names) if nm.startswith(("eye_", "brow_"))]
+        L = np.asarray(lm, dtype=np.float64).reshape(-1, 3)
+        L = np.vstack([L, np.asarray(glb["joint_positions"], dtype=np.float64)[feature]]) @ R.T
         pad_x, pad_lo, pad_hi, src = 0.2, 0.12, 0.35, "landmarks"
     elif len(bones) >= 3:
         L = np.asarray(glb["joint_positions"], dtype=np.float64)[bones] @ R.T

@@ -93,6 +93,7 @@ def build_skeleton(
     root: np.ndarray | None = None,
     lids: dict | None = None,
     brows: dict | None = None,
+    apertures=(),
 ) -> tuple[Skeleton, np.ndarray]:
     """Assemble the skeleton.
 
@@ -116,6 +117,10 @@ def build_skeleton(
     lids : dict, optional
         ``{side: (3,) pivot}``: sides that get ``lid_upper_<side>`` and ``lid_lower_<side>``
         joints, pivoting at the eye centre (an eyeball's, or one estimated behind an opening).
+    brows : dict, optional
+        ``{side: (3,) point}`` of separate brow parts (``brow_<side>`` joints).
+    apertures : collection of str, optional
+        Sides whose lids squash a bare eyeball: their lid joints are children of ``eye_<side>``.
 
     Returns
     -------
@@ -139,10 +144,13 @@ def build_skeleton(
     for side in ("L", "R"):
         if side in eyes:
             add(f"eye_{side}", i_head, eyes[side])
+    i_eye = {n[-1]: i for i, n in enumerate(names) if n.startswith("eye_")}
     for side in ("L", "R"):
         if side in (lids or {}):
-            add(f"lid_upper_{side}", i_head, lids[side])
-            add(f"lid_lower_{side}", i_head, lids[side])
+            # a bare eyeball's lids are the eye itself: they turn with it (children of its bone)
+            parent = i_eye[side] if side in (apertures or ()) and side in i_eye else i_head
+            add(f"lid_upper_{side}", parent, lids[side])
+            add(f"lid_lower_{side}", parent, lids[side])
     for side in ("L", "R"):
         if side in (brows or {}):
             add(f"brow_{side}", i_head, brows[side])
@@ -212,6 +220,7 @@ def assemble_skeleton(U: np.ndarray, groups, feats, C: np.ndarray, kind: str) ->
         under_jaw,
         feats.width,
         root=root_p,
-        lids={sd: feats.lid_eyes[sd][0] for sd in feats.lids},
+        lids={sd: feats.lid_eyes[sd][0] for sd in (*feats.lids, *feats.apertures)},
         brows={sd: 0.5 * (a + b) for sd, (a, b) in feats.brows.items()},
+        apertures=tuple(feats.apertures),
     )

@@ -195,7 +195,8 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
     Seeds: the back and upper-middle groups → head; the lower-middle group and the front below
     the chin line → neck; a bust's body → root; the surface-connected core of each k-means
     group → its facial bone; skin next to the lower/upper teeth and gums → jaw/head. Then
-    :func:`diffusion_weights` on the skin, eyeballs rigid to their eye bones, lower teeth and
+    :func:`diffusion_weights` on the skin, eyeballs rigid to their eye bones (a bare eyeball
+    split between its two lid bones, children of the eye bone), lower teeth and
     tongue to the jaw, upper teeth to the head, lid weights around each eye with lids, and the
     ``MAX_INFLUENCES`` largest kept (:func:`top_influences`).
 
@@ -207,7 +208,7 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
         k-means group of each face-mask vertex, −1 elsewhere.
     """
     from . import topology as tp
-    from .face.eyes import lid_weights
+    from .face.eyes import aperture_weights, lid_weights
 
     U, Fw, role = pa.U, pa.Fw, pa.role
     skin_mask = role == tp.SKIN
@@ -262,6 +263,12 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
         c, rad = feats.lid_eyes[side]
         wu, wl = lid_weights(U[skin], c, rad, 0.5 * (phi_u + phi_l))
         lid_w[f"lid_upper_{side}"], lid_w[f"lid_lower_{side}"] = wu, wl
+    for side, (y_lo, y_hi) in feats.apertures.items():  # a bare eyeball: its two halves are its lids
+        ball = np.flatnonzero(role == (tp.EYE_L if side == "L" else tp.EYE_R))
+        wu = aperture_weights(U[ball, 1], y_lo, y_hi)
+        W[ball] = 0.0
+        W[ball, sk.index(f"lid_upper_{side}")] = wu
+        W[ball, sk.index(f"lid_lower_{side}")] = 1.0 - wu
     if lid_w:
         total = sum(lid_w.values())
         scale = 1.0 / np.maximum(total, 1.0)  # overlapping falloffs share at most the whole vertex

@@ -16,6 +16,7 @@ from facebones.io import load_mesh
 from facebones.pipeline import rig
 
 FRAME_TOL_DEG = 10.0  # the issue's bar for up and forward
+PAIR_TOL = 0.01  # a mirrored pair's measurements differ by less than this share (the robot's eyes: 0.2 %)
 N_ROTATIONS = 20
 SCALES = (0.01, 1.0, 100.0)
 LANDMARK_TOL = 0.05  # mean landmark error, share of the outer-eye spacing (MediaPipe mask)
@@ -269,18 +270,78 @@ def test_frame_on_decimated_heads_under_rotation(name, share):
         assert err < FRAME_TOL_DEG, (name, i, err)
 
 
-def test_bare_eyeballs_get_no_lids():
+def test_bare_eyeballs_narrow_instead_of_lids():
     """The robot's eyeballs sit bare on its face plate (the gap in the skin around them spans 105°
-    of elevation, wider than any human eye opens, ``MAX_OPEN_DEG``): no lid bones that would fold
-    the plate; eyes with lid skin keep theirs (SuzanneHi: 63°)."""
-    from facebones.face.eyes import MAX_OPEN_DEG
-    from facebones.pipeline import rig
+    of elevation, wider than any human eye opens, ``MAX_OPEN_DEG``): no skin is turned as a lid
+    (that folded the plate); the eyeball's own halves are its lids, children of the eye bone. A
+    blink narrows the eye to ``APERTURE_CLOSED`` of its height, AU5 opens it, the plate stays
+    still, and an eye look still turns the whole eyeball. Eyes with lid skin keep turned lids
+    (SuzanneHi: 63°)."""
+    from facebones.expressions import pose, pose_displacement
+    from facebones.face.eyes import APERTURE_CLOSED, MAX_OPEN_DEG
 
     assert 70 < MAX_OPEN_DEG < 72
     m = load_mesh(corpus_file("robot-expressive-head/robot_head_neutral.obj"))
     r = rig(m.V, m.parts)
-    assert {"eye_L", "eye_R"} <= set(r.joint_names)
-    assert not [n for n in r.joint_names if n.startswith("lid_")] and not r.landmarks.get("lids")
+    names = r.joint_names
+    assert {"eye_L", "eye_R", "lid_upper_L", "lid_lower_L", "lid_upper_R", "lid_lower_R"} <= set(names)
+    for side in ("L", "R"):
+        assert r.landmarks["lids"][side]["kind"].startswith("bare eyeball")
+        for lid in ("upper", "lower"):
+            assert names[r.skeleton.parents[names.index(f"lid_{lid}_{side}")]] == f"eye_{side}"
+    ball = {
+        sd: np.isin(r.joints[:, 0], [names.index(f"lid_upper_{sd}"), names.index(f"lid_lower_{sd}")])
+        for sd in ("L", "R")
+    }
+    skin = ~(ball["L"] | ball["R"])
+    P = r.frame.to_frame(r.V)
+    for aus, share in (({"45": 1.0}, APERTURE_CLOSED), ({"5": 1.0}, None)):
+        D = pose_displacement(r, *pose(r, aus))
+        Q = r.frame.to_frame(r.V + D)
+        for sd in ("L", "R"):
+            h0, h1 = np.ptp(P[ball[sd], 1]), np.ptp(Q[ball[sd], 1])
+            if share is not None:
+                # closed to a line, never past it (to within the two eyes' difference: their
+                # extents are averaged into one mirrored pair)
+                assert abs(h1 / h0 - share) < PAIR_TOL
+            else:
+                assert h1 / h0 > 1.05  # opened
+            assert np.ptp(Q[ball[sd], 0]) == pytest.approx(np.ptp(P[ball[sd], 0]), rel=1e-9)
+        assert np.abs(D[skin]).max() < 1e-9  # the plate does not move
+    # a look turns the eyeball whole (its lids are children of the eye bone)
+    rot, tr = pose(r, {})
+    rot = rot.copy()
+    rot[names.index("eye_L")] = Rotation.from_rotvec(0.3 * r.frame.R[1]).as_quat()
+    D = pose_displacement(r, rot, tr)
+    assert np.linalg.norm(D[ball["L"]], axis=1).max() > 0.05 * r.landmarks["eye_half_spacing"]
+    assert np.abs(D[~ball["L"]]).max() < 1e-9
     m = load_mesh(corpus_file("suzanne/suzanneHi.obj"))
     r = rig(m.V, m.parts)
     assert {"lid_upper_L", "lid_lower_L", "lid_upper_R", "lid_lower_R"} <= set(r.joint_names)
+    assert r.landmarks["lids"]["L"]["kind"] == "eyeball"
+
+
+def test_mouthless_head_and_floating_brows():
+    """The robot has no mouth (no mouth parts, no detector, no lip slit in its profile): the face
+    stage says so, the mouth units and the jaw leave it still, and its brow bars, which float off
+    the plate, move alone in the brow units (the plate under them stays still)."""
+    from facebones.expressions import pose, pose_displacement
+
+    m = load_mesh(corpus_file("robot-expressive-head/robot_head_neutral.obj"))
+    r = rig(m.V, m.parts)
+    assert r.landmarks["mouth_found"] is False
+    assert "no mouth found" in r.landmarks["features_from"]["mouth_from"]
+    assert r.landmarks["features_from"]["brows"].startswith("floating")
+    for au in ("10", "12", "15", "16", "17", "20", "23", "24", "25", "26"):
+        assert np.abs(pose_displacement(r, *pose(r, {au: 1.0}))).max() < 1e-9, au
+    names = r.joint_names
+    brow = np.isin(r.joints[:, 0], [names.index("brow_L"), names.index("brow_R")])
+    for au in ("1", "2", "4"):
+        D = pose_displacement(r, *pose(r, {au: 1.0}))
+        assert np.linalg.norm(D[brow], axis=1).max() > 0.02 * r.landmarks["face_height"], au
+        assert np.abs(D[~brow]).max() < 1e-9, au
+    # a human head keeps its mouth (and ICT has no separate brows)
+    h = load_mesh(corpus_file("ict-facekit/generic_neutral_mesh.obj"))
+    r = rig(h.V, h.parts)
+    assert r.landmarks["mouth_found"] is True
+    assert np.abs(pose_displacement(r, *pose(r, {"26": 1.0}))).max() > 0

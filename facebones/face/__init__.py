@@ -23,7 +23,7 @@ import numpy as np
 from .. import topology as tp
 from ..grouping import DepthGrouping, HeadGroups, _split_height
 from .detect import FaceDetection, named_points
-from .eyes import eye_openings, lid_opening
+from .eyes import MAX_OPEN_DEG, eye_openings, lid_opening, opening_gap
 from .frame import FRAME_WARN, Frame, frame_and_detection
 from .landmarks import (
     EYE_FROM_NOSE,
@@ -47,6 +47,13 @@ EYEBALL_PER_FISSURE = 0.4  # eyeball radius (12 mm) over the eye's corner-to-cor
 CLOSED_SQUEEZE_DEG = 4.0  # a closed sculpted eye's lids press together by this much in a blink
 OUTER_MIN_SHARE = 0.3  # the outer skin stands for the face mask when it holds at least this share of it
 GEOMETRY_POINT_CONFIDENCE = 0.4  # a named point from geometric cues alone
+#: Separate brows touch the skin when a vertex lies within this many eyeball radii of it: a hair card
+#: sits on the skin (within about 1 mm of a 12 mm eyeball radius); farther off, the brows float.
+BROW_CONTACT = 0.1
+BROW_SAMPLES = 400  # brow vertices tested against the skin (a stride through denser brows)
+#: The mouth's height when nothing shows a mouth (no mouth parts, no detector, no lip slit in the
+#: profile): a head without one (a robot's face plate) gets no mouth motion from the controls.
+MOUTH_BY_PROPORTION = "proportion of nose to chin (no mouth found)"
 
 
 @dataclass(frozen=True)
@@ -96,6 +103,16 @@ class FaceFeatures:
         face (:func:`.landmarks.measured_anchors`), else from proportions (:func:`.landmarks.anchor_points`).
     brows : dict
         ``{side: (inner end, outer end)}`` of separate brow parts (:func:`..topology.classify_parts`).
+    apertures : dict
+        ``{side: (lowest, highest height)}`` of bare eyeballs (no lid skin around them): their lid
+        bones squash the eye itself (:func:`.eyes.aperture_weights`); such sides are in ``lid_eyes``
+        but not in ``lids``.
+    brows_float : bool
+        Separate brow parts stand off the skin (:func:`_brows_float`): the brow units move them,
+        not the skin around them.
+    mouth_found : bool
+        False when nothing shows a mouth (no mouth parts, detector or lip slit): the mouth's
+        controls (AU10-AU26, ARKit jaw and mouth shapes) then leave the face still.
     h_au : float
         The span AU amplitudes are shares of: the physiognomic face height estimated as
         ``FACE_HEIGHT_PER_EYE_CHIN`` × (eye line − chin landmark), or the face-mask height without a chin.
@@ -123,6 +140,9 @@ class FaceFeatures:
     anchors: dict = field(default_factory=dict)
     h_au: float = 0.0
     brows: dict = field(default_factory=dict)
+    apertures: dict = field(default_factory=dict)
+    mouth_found: bool = True
+    brows_float: bool = False
 
 
 @dataclass(frozen=True)
@@ -251,7 +271,7 @@ def locate_face(
         info["mouth_from"] = "detector (mouth corners)"
     else:
         y_mouth = float(nose[1] - MOUTH_FROM_NOSE * (nose[1] - y_bottom))
-        info["mouth_from"] = "proportion of nose to chin"
+        info["mouth_from"] = MOUTH_BY_PROPORTION
     y_slit = mouth_slit(U[fit_idx], nose, y_bottom, width)  # outer skin only: no mouth interior
     if y_slit is not None:
         y_mouth = y_slit
@@ -280,7 +300,7 @@ def locate_face(
         y_eye = float(nose[1] + EYE_FROM_NOSE * (y_top - nose[1]))
         info["eyes_from"] = "proportions of the face"
     h_face = max(y_top - y_bottom, 1e-12)
-    lid_eyes, lids, kinds = _lids(
+    lid_eyes, lids, kinds, apertures = _lids(
         U, Fs, skin, eyes, pa, parts, n_input, y_mouth, float(np.ptp(U[face_idx, 0]))
     )
     closed_eyes(face, lid_eyes, lids, kinds)
@@ -305,6 +325,8 @@ def locate_face(
         mouth_parts=mouth_parts,
         mouth_upper=mouth_upper,
         info=info,
+        apertures=apertures,
+        mouth_found=info["mouth_from"] != MOUTH_BY_PROPORTION,
     )
     points = _named(face, feats, U[fit_idx], given, det_pts)
     chin = points["chin"].point
@@ -321,8 +343,32 @@ def locate_face(
             anchor_src[name] = "brow parts"
     info["anchors_from"] = anchor_src
     info["au_span"] = "eye line to chin" if h_au != h_face else "face-mask height"
-    feats = replace(feats, anchors=anchors, h_au=float(h_au), brows=dict(pa.brows))
+    floating = _brows_float(pa, skin, Fs)
+    if pa.brows:
+        info["brows"] = (
+            "floating off the skin (the brow units move them alone)" if floating else "on the skin"
+        )
+    feats = replace(feats, anchors=anchors, h_au=float(h_au), brows=dict(pa.brows), brows_float=floating)
     return Face(frame=fr, detection=face.detection, features=feats, points=points)
+
+
+def _brows_float(pa: tp.Parts, skin: np.ndarray, Fs: np.ndarray) -> bool:
+    """Do the separate brow parts stand off the skin (a robot's brow bars) rather than lie on it
+    (hair cards)? Floating when every brow vertex is farther than ``BROW_CONTACT`` eyeball radii
+    from the skin surface."""
+    from ..proxy import surface_distance
+
+    ball = [r for sd, r in pa.eye_radii.items() if sd in pa.brows]
+    if not pa.brows or not ball or len(Fs) == 0:
+        return False
+    B = pa.U[(pa.role == tp.BROW_L) | (pa.role == tp.BROW_R)]
+    B = B[:: max(1, len(B) // BROW_SAMPLES)]
+    reach = float(np.ptp(B, axis=0).max()) + BROW_CONTACT * max(ball)
+    c = pa.U[Fs].mean(1)
+    near = Fs[np.linalg.norm(c - B.mean(0), axis=1) < reach]
+    if len(near) == 0:
+        return True
+    return bool(surface_distance(B, pa.U, near).min() > BROW_CONTACT * max(ball))
 
 
 def _detector_points(face: Face) -> dict:
@@ -356,14 +402,16 @@ def _named(face: Face, f: FaceFeatures, S: np.ndarray, given: dict, det: dict) -
     return out
 
 
-def _lids(U, Fs, skin, eyes, pa, parts, n_input, y_mouth, face_width) -> tuple[dict, dict, dict]:
-    """Eyes that carry lids (eyeballs, else mirrored openings), their lid margins and kinds."""
+def _lids(U, Fs, skin, eyes, pa, parts, n_input, y_mouth, face_width) -> tuple[dict, dict, dict, dict]:
+    """Eyes that carry lids (eyeballs, else mirrored openings), their lid margins, kinds, and the
+    bare eyeballs (no lid skin around them: the eye itself narrows) with their height extents."""
     part_w = _welded_part_labels(parts, pa.rep, n_input, len(U))
     lid_eyes = {sd: (eyes[sd], pa.eye_radii[sd]) for sd in eyes}
     if not lid_eyes:  # no eyeball parts: eye openings (holes in the skin) can still have lids
         lid_eyes = eye_openings(U, Fs, float(y_mouth), face_width)
     S = U[skin]
     lids = {}
+    apertures = {}
     for side, (c, rad) in lid_eyes.items():
         # the lids are measured on the input part that holds most skin around the eye (not lashes)
         around = skin[np.linalg.norm(S - c, axis=1) < 1.75 * rad]
@@ -374,11 +422,20 @@ def _lids(U, Fs, skin, eyes, pa, parts, n_input, y_mouth, face_width) -> tuple[d
         op = lid_opening(lid_skin, c, rad)
         if op is not None:
             lids[side] = op
+        elif side in eyes:
+            gap = opening_gap(lid_skin, c, rad)
+            ball = U[pa.role == (tp.EYE_L if side == "L" else tp.EYE_R), 1]
+            if (gap is None or gap[0] - gap[1] > np.radians(MAX_OPEN_DEG)) and len(ball):
+                apertures[side] = (float(ball.min()), float(ball.max()))  # a bare eyeball: it narrows
     for side, other in (("L", "R"), ("R", "L")):
-        if side in lids and other not in lids and other in lid_eyes:
+        if side in lids and other not in lids and other in lid_eyes and other not in apertures:
             lids[other] = lids[side]  # one opening measured: the mirror image has the same margins
+    if set(apertures) == {"L", "R"}:  # one mirrored pair: the mean of both sides' extents
+        lo, hi = np.mean([a for a, _ in apertures.values()]), np.mean([b for _, b in apertures.values()])
+        apertures = {sd: (float(lo), float(hi)) for sd in apertures}
     kinds = {sd: ("eyeball" if sd in eyes else "eye opening") for sd in lids}
-    return {sd: lid_eyes[sd] for sd in lids}, lids, kinds
+    kinds.update({sd: "bare eyeball (the eye itself narrows)" for sd in apertures})
+    return {sd: lid_eyes[sd] for sd in (*lids, *apertures)}, lids, kinds, apertures
 
 
 def closed_eyes(face: Face, lid_eyes: dict, lids: dict, kinds: dict) -> None:
@@ -397,7 +454,7 @@ def closed_eyes(face: Face, lid_eyes: dict, lids: dict, kinds: dict) -> None:
 
     lid_idx = {"R": (33, 133, 159, 145), "L": (263, 362, 386, 374)}
     for side, (o, i, u, lo) in lid_idx.items():
-        if side in lids or not np.isfinite(P[[o, i]]).all():
+        if side in lids or side in kinds or not np.isfinite(P[[o, i]]).all():
             continue
         fissure = float(np.linalg.norm(P[o] - P[i]))
         r = EYEBALL_PER_FISSURE * fissure

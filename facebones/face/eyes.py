@@ -8,6 +8,12 @@ bottom edge φ_l the lower one. A rotation by α about the head's x axis through
 so the lids meet at φ_m = ½(φ_u + φ_l) when the upper lid turns by φ_u − φ_m and the lower by
 −(φ_m − φ_l). Lid weights are 1 on the lid skin near the eyeball and fall smoothly to 0 at
 ``LID_OUTER`` radii; upper versus lower is φ above or below φ_m, so the lids never share a bone.
+
+A bare eyeball (an opening wider than ``MAX_OPEN_DEG``: no lid skin, as on robots and toys) gets
+lids all the same, made of the eye itself: its upper and lower halves follow the two lid bones
+(children of the eye bone) with weights linear in height (:func:`aperture_weights`), and the
+bones slide toward the eye's middle, so the eye narrows affinely and a blink closes it to a line
+``APERTURE_CLOSED`` of its height.
 """
 
 from __future__ import annotations
@@ -27,6 +33,23 @@ SHELL = 1.13  # skin closer than this many radii to the centre may be a shell on
 #: to make a lid of, so the eye gets no lid bones (rotating the skin around it by the margins'
 #: closing angle would fold it across the face).
 MAX_OPEN_DEG = float(np.degrees(2 * np.arcsin(7 / 12)))
+#: A bare eyeball's "lids" are the eye itself (the cartoon convention: the eye narrows, and closes to
+#: a line). Closed, it keeps this share of its height: the thickness of two closed lid margins
+#: (about 1 mm each) over the 10-12 mm palpebral fissure at rest (Farkas), so it never degenerates.
+APERTURE_CLOSED = 0.15
+
+
+def opening_gap(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, float] | None:
+    """Upper and lower edge elevations (radians) of the widest gap in the skin in front of an eye
+    (the opening, however wide), or None when there is none; see :func:`lid_opening`."""
+    d = S - centre
+    dist = np.linalg.norm(d, axis=1)
+    base = (dist < LID_OUTER * r) & (np.abs(d[:, 0]) < MID_LINE * r) & (d[:, 2] > 0.2 * r)
+    found = _widest_gap(d[base])
+    if found is None or found[0] - found[1] < np.radians(MIN_OPEN_DEG):
+        # thin shells hugging the eyeball (tear line, occlusion meshes) fill the opening: skip them
+        found = _widest_gap(d[base & (dist > SHELL * r)])
+    return found
 
 
 def lid_opening(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, float] | None:
@@ -41,16 +64,17 @@ def lid_opening(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, flo
     r : float
         Eyeball radius.
     """
-    d = S - centre
-    dist = np.linalg.norm(d, axis=1)
-    base = (dist < LID_OUTER * r) & (np.abs(d[:, 0]) < MID_LINE * r) & (d[:, 2] > 0.2 * r)
-    found = _widest_gap(d[base])
-    if found is None or found[0] - found[1] < np.radians(MIN_OPEN_DEG):
-        # thin shells hugging the eyeball (tear line, occlusion meshes) fill the opening: skip them
-        found = _widest_gap(d[base & (dist > SHELL * r)])
+    found = opening_gap(S, centre, r)
     if found is not None and found[0] - found[1] > np.radians(MAX_OPEN_DEG):
         return None  # a bare eyeball: nothing to close
     return found
+
+
+def aperture_weights(y: np.ndarray, y_lo: float, y_hi: float) -> np.ndarray:
+    """Upper-lid weight (n,) of a bare eyeball's vertices at heights y (head frame): linear from 0
+    at the eyeball's lowest point ``y_lo`` to 1 at its highest ``y_hi`` (the lower lid takes the
+    rest), so opposite translations of the two lid bones squash the eye affinely along y."""
+    return np.clip((np.asarray(y, float) - y_lo) / max(y_hi - y_lo, 1e-12), 0.0, 1.0)
 
 
 def _widest_gap(d: np.ndarray) -> tuple[float, float] | None:
