@@ -89,8 +89,15 @@ def robot_section(bones: int) -> str:
         "sadness clips.\n\n"
         + "\n".join(table(emotions, [f"{n} ({e})" for n, e in zip(names, emotions, strict=True)], M, amp))
         + f"\n\nmean own cosine {np.diag(M).mean():.3f}; clips most similar to their own morph: {own} of 3. "
-        "Target: mean ≥ 0.4 and 3 of 3. Held out: the AU definitions were never checked against "
-        "these morphs.\n"
+        "Target: mean ≥ 0.4 and 3 of 3.\n\n"
+        "Honesty note: since 2026-12-15 these are development-set figures too. The AU amplitudes "
+        "were never fitted to these morphs, but four rules were written after looking at how they "
+        "move (the brow bars turn and rise, the bare eyeballs squash, nothing else moves): bare "
+        "eyeballs narrow instead of turning skin as lids (`face/eyes.py`), a head where no mouth was "
+        "found gets no mouth motion, brow parts that float off the skin move alone, and the brow "
+        "units are shares of the brow's height above the eye. Each rule is set by geometry or FACS, "
+        "not by these morphs (0.156 → 0.442 with them). The emotion recipes are EMFACS's: sadness "
+        "(AUs 1, 4, 15) has no lid unit, while this Sad morph is mostly an eye squash.\n"
     )
 
 
@@ -122,7 +129,9 @@ def main():
         "AU2 anchor was moved from MediaPipe point 46 (the brow's lateral end) to 63 (above the outer "
         "canthus), which took the mean from 0.760 to 0.769; and the k-means mobility weights keep the "
         "proportional anchors rather than the measured ones, chosen on ICT's rigid capacity (mean over "
-        "seeds 0-4 at 20 bones 0.929 against 0.907).\n"
+        "seeds 0-4 at 20 bones 0.929 against 0.907). On 2026-12-15 the brow units became shares of the "
+        "brow's height above the eye (0.1 h on an adult, so the same on a typical face) and AU4 lowers the "
+        "inner brow more than the outer (FACS); that was checked on this table (0.741 → 0.744).\n"
         + robot_section(bones)
     )
     (HERE / "RESULTS_emotions.md").write_text(text)
