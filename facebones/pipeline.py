@@ -292,6 +292,13 @@ def _solve(V, F, parts, given, timer, detector, *, k, seed, up, forward, n_init,
         groups = group_head(pa.U, skin, frame.kind, body_cut(face, pa.U[skin]))
     with timer("features"):  # where is the face: nose, mouth, chin, eyes, lids, named landmarks
         face = locate_face(face, pa, groups, parts, len(V), given)
+        if not face.features.mouth_found:
+            log.warning(
+                "warning: %s: no mouth was found (no teeth or tongue, no lip slit, no detector face); the "
+                "mouth and jaw controls leave this head still; pass --landmarks with a \"mouth\" point if "
+                "it has one",
+                where,
+            )
     with timer("placement"):  # paper step 4: k-means facial bones
         km, _ = place_bones(pa.U, face.features, k, n_init, seed, mobility_gain, where)
     with timer("skeleton"):
