@@ -128,6 +128,7 @@ def build_skeleton(
     facial_order : (k,) int
         Skeleton index of each facial bone, in the order of ``facial``.
     """
+    eyes, lids, brows = (_mirrored(d or {}, width) for d in (eyes, lids, brows))
     names, parents, pos, is_facial = [], [], [], []
 
     def add(name, parent, p, fac=False):
@@ -173,6 +174,28 @@ def build_skeleton(
         facial=np.asarray(is_facial, bool),
     )
     return sk, facial_index
+
+
+#: A left/right pair of measured joints (eyes, lids, brows) already this close to mirror images
+#: (share of the head width) is kept as measured ...
+PAIR_EXACT = 1e-6
+#: ... and one within this share, the same feature measured on both sides of a slightly asymmetric
+#: head (the robot's eyeballs: 0.5 %), is placed at the mirrored mean, so mirror tools find the pair
+#: (an eye then turns about a point 0.25 % of the head off its ball's centre: no visible wobble).
+PAIR_SNAP = 0.02
+
+
+def _mirrored(points: dict, width: float) -> dict:
+    """``{"L": p, "R": q}`` (head frame) → the pair at the mirrored mean when it is nearly mirrored."""
+    if not {"L", "R"} <= set(points):
+        return dict(points)
+    L, R = np.asarray(points["L"], float), np.asarray(points["R"], float)
+    flip = np.array([-1.0, 1.0, 1.0])
+    gap = float(np.linalg.norm(L - R * flip))
+    if not PAIR_EXACT * width < gap < PAIR_SNAP * width:
+        return dict(points)
+    m = 0.5 * (L + R * flip)
+    return {**points, "L": m, "R": m * flip}
 
 
 HEAD_BELOW_JAW = 0.15  # the head joint sits at least this share of the face height below the jaw hinge

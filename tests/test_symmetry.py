@@ -57,6 +57,9 @@ def test_facial_bones_come_in_mirrored_pairs(head, k):
     sided = [n for n in names if n.endswith(("_L", "_R"))]
     for n in sided:
         assert partner(n) in names, f"{head} k={k}: {n} has no {partner(n)}"
+        # every sided joint (eyes, lids, brows too) at its partner's mirrored position
+        i, j = names.index(n), names.index(partner(n))
+        assert np.linalg.norm(P[j] - P[i] * MIRROR) <= 1e-6 * size, (head, k, n)
     for n in facial:
         i = names.index(n)
         if n.endswith("_M"):
