@@ -358,10 +358,13 @@ def rigs(tmp_path_factory):
     return rigs
 
 
-def assert_jaw(jaw: dict, what: str) -> None:
+def assert_jaw(jaw: dict, what: str, mouth: bool = True) -> None:
     s = jaw["size"]
     assert jaw["lower_bones"] > 0, what
     assert jaw["rest_err"] < 1e-4 * s, (what, jaw)
+    if not mouth:  # a head where no mouth was found (the robot): jaw_open leaves it still
+        assert jaw["chin_move"] < 1e-4 * s and jaw["forehead_move"] < 1e-4 * s, (what, jaw)
+        return
     assert jaw["chin_move"] > 0.01 * s, (what, jaw)  # the jaw drop moves the chin and lower lip
     assert jaw["chin_down"] > 0.005 * s, (what, jaw)  # ... downwards
     assert jaw["forehead_move"] < 1e-3 * s, (what, jaw)  # ... and leaves the forehead alone
@@ -382,7 +385,7 @@ def test_corpus_rigs_import_into_blender(rigs):
         assert d["modifiers"] == [["ARMATURE", d["arm_name"]]], name
         assert r["clips"] == CLIPS, name
         assert set(d["actions"]) == CLIPS, name  # Blender names each action after its glTF animation
-        assert_jaw(d["jaw"], name)
+        assert_jaw(d["jaw"], name, r["report"]["landmarks"]["mouth_found"])
 
 
 @needs_blender
