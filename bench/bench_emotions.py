@@ -131,7 +131,10 @@ def main():
         "proportional anchors rather than the measured ones, chosen on ICT's rigid capacity (mean over "
         "seeds 0-4 at 20 bones 0.929 against 0.907). On 2026-12-15 the brow units became shares of the "
         "brow's height above the eye (0.1 h on an adult, so the same on a typical face) and AU4 lowers the "
-        "inner brow more than the outer (FACS); that was checked on this table (0.741 → 0.744).\n"
+        "inner brow more than the outer (FACS); that was checked on this table (0.741 → 0.744). The brow "
+        "units' skin term then got a taper to the eye line (the levator holds the lid margin), found by "
+        "per-AU diagnostics against ICT's shapes: per AU, AU1 0.685 → 0.759, AU2 0.602 → 0.676, AU4 "
+        "0.538 → 0.704 (cosine, all vertices); emotions 0.744 → 0.742.\n"
         + robot_section(bones)
     )
     (HERE / "RESULTS_emotions.md").write_text(text)

@@ -161,8 +161,14 @@ LID_ANCHORS = ("lid_upper", "lid_lower")
 def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
     """The AU displacement field (n, 3), head frame, at points P (n, 3) in the head frame.
 
-    Each anchor contributes A · h · exp(−‖p_xy − a‖² / 2σ²) · u; a mirrored anchor only moves
-    its own side (x of the same sign), so the field is symmetric when the AUs are.
+    Each anchor contributes A · s · exp(−‖p_xy − a‖² / 2σ²) · u (s: the face height h, or the brow's
+    height above the eye for the brow anchors); a mirrored anchor only moves its own side (x of the
+    same sign), so the field is symmetric when the AUs are. On the skin, the brow anchors' terms
+    fade by a smoothstep from the brow down to the eye line: the levator holds the upper lid's
+    margin, so a brow unit stretches the skin between brow and lid and leaves the margin, the lashes
+    and the eye socket in place. Anchors with nothing to act on are skipped: the mouth's on a head
+    with no mouth found, the lids' around bare eyeballs, the brows' on the skin under floating brow
+    parts (``skin=False``: the field at the brow parts themselves).
     """
     anchors, h, sigma = face_anchors(rig)
     y_eye = float(rig.landmarks["eye_height"])
@@ -195,6 +201,9 @@ def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
                 g = np.exp(-r2 / (2 * sigma**2))
                 if sgn:
                     g = g * (np.sign(P[:, 0]) == sgn)
+                if skin and anchor in BROW_ANCHORS:  # the lids' margins stay: taper to the eye line
+                    t = np.clip((P[:, 1] - y_eye) / (ay - y_eye), 0.0, 1.0) if ay > y_eye else 1.0
+                    g = g * t * t * (3 - 2 * t)
                 out += float(w) * amp * span * g[:, None] * (d * np.array([sgn if sgn else 1.0, 1.0, 1.0]))
     return out
 

@@ -201,6 +201,24 @@ def test_each_au_moves_its_region_not_the_others(ict_rig, au):
     assert d[far].max() < STILL_SHARE * d.max(), (au, d[far].max() / d.max())
 
 
+#: lid-margin skin moves less than this share of the brow (untapered: 73-98 %; tapered: 13-29 %)
+MARGIN_SHARE = 1 / 3
+
+
+@pytest.mark.parametrize("au", ["1", "2", "4"])
+def test_brow_units_leave_the_lid_margins(ict_rig, au):
+    """The levator holds the upper lid margin: a brow unit stretches the skin between brow and lid
+    and fades to nothing at the eye line, so the eye-socket lining and the lashes (ICT parts,
+    corpus README) barely move while the brow does."""
+    from facebones.expressions import pose, pose_displacement
+
+    r = ict_rig
+    d = np.linalg.norm(pose_displacement(r, *pose(r, {au: 1.0})), axis=1)
+    brow = d[:9409].max()
+    assert d[13294:14062].max() < MARGIN_SHARE * brow, (au, d[13294:14062].max() / brow)  # eye sockets
+    assert d[25351:26719].max() < MARGIN_SHARE * brow, (au, d[25351:26719].max() / brow)  # eyelashes
+
+
 def test_pose_composes_controls_by_the_documented_rules(suz_rig):
     """expressions.pose: emotions expand to AUs (clipped to 1), antagonists add, bad input is one error."""
     from facebones.expressions import load_recipes, pose
