@@ -345,3 +345,26 @@ def test_mouthless_head_and_floating_brows():
     r = rig(h.V, h.parts)
     assert r.landmarks["mouth_found"] is True
     assert np.abs(pose_displacement(r, *pose(r, {"26": 1.0}))).max() > 0
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_robot_features_hold_under_rotation_and_scale(seed):
+    """Bare eyeballs, the missing mouth and the floating brows are found on the robot turned and
+    scaled at random too, and its blink still closes each eye to ``APERTURE_CLOSED`` of its height."""
+    from facebones.expressions import pose, pose_displacement
+    from facebones.face.eyes import APERTURE_CLOSED
+
+    m = load_mesh(corpus_file("robot-expressive-head/robot_head_neutral.obj"))
+    rng = np.random.default_rng(seed)
+    rot = Rotation.random(random_state=seed)
+    s = float(10.0 ** rng.uniform(-2, 2))
+    r = rig(rot.apply(m.V) * s, m.parts)
+    assert r.landmarks["mouth_found"] is False
+    assert r.landmarks["features_from"]["brows"].startswith("floating")
+    names = r.joint_names
+    P = r.frame.to_frame(r.V)
+    Q = r.frame.to_frame(r.V + pose_displacement(r, *pose(r, {"45": 1.0})))
+    for sd in ("L", "R"):
+        assert r.landmarks["lids"][sd]["kind"].startswith("bare eyeball")
+        ball = np.isin(r.joints[:, 0], [names.index(f"lid_upper_{sd}"), names.index(f"lid_lower_{sd}")])
+        assert abs(np.ptp(Q[ball, 1]) / np.ptp(P[ball, 1]) - APERTURE_CLOSED) < PAIR_TOL
