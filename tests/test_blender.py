@@ -86,8 +86,37 @@ BL_COMMON = textwrap.dedent(
 
 
     def find_action(clip):
-        hits = [a for a in bpy.data.actions if a.name == clip or a.name.endswith("|" + clip)]
+        # an FBX take comes back as "<armature>|<take>" (and "Key|…|<take>" for its shape-key channel)
+        hits = [
+            a
+            for a in bpy.data.actions
+            if (a.name == clip or a.name.endswith("|" + clip)) and not a.name.startswith("Key|")
+        ]
         return hits[0] if len(hits) == 1 else None
+
+
+    def shape_vs_clip(arm, obj, clip):
+        """Largest distance between the mesh at shape key ``clip`` (armature at rest) and at the
+        clip's apex (no shape key), as the scene shows them."""
+        keys = obj.data.shape_keys
+        if keys.animation_data is not None:
+            keys.animation_data.action = None
+        ad = arm.animation_data or arm.animation_data_create()
+        ad.action = None
+        reset_pose(arm)
+        bpy.context.scene.frame_set(0)
+        keys.key_blocks[clip].value = 1.0
+        S = evaluated_world(obj)
+        keys.key_blocks[clip].value = 0.0
+        act = find_action(clip)
+        ad.action = act
+        if ad.action_slot is None and len(act.slots):
+            ad.action_slot = act.slots[0]
+        bpy.context.scene.frame_set(int(round(sum(act.frame_range) / 2)))
+        C = evaluated_world(obj)
+        ad.action = None
+        reset_pose(arm)
+        return float(np.abs(S - C).max())
 
 
     def nearest(R, points, k=5):
@@ -178,8 +207,10 @@ CHECK_FBX = textwrap.dedent(
         "bones": [b.name for b in arm.data.bones],
         "vertices": len(obj.data.vertices),
         "weighted": weighted_groups(obj),
-        "actions": sorted(a.name for a in bpy.data.actions),
+        "actions": sorted(a.name for a in bpy.data.actions if not a.name.startswith("Key|")),
         "jaw": jaw_metrics(arm, obj, up),
+        "shapes": [k.name for k in obj.data.shape_keys.key_blocks] if obj.data.shape_keys else [],
+        "shape_vs_clip": {c: shape_vs_clip(arm, obj, c) for c in ("jaw_open", "happiness", "AU12")},
     })
     """
 )
@@ -406,6 +437,12 @@ def test_fbx_export_reimports(rigs, tmp_path):
     # FBX takes come back as "<armature>|<take>" actions, one per clip
     assert sorted(a.rsplit("|", 1)[-1] for a in d["actions"]) == sorted(CLIPS)
     assert_jaw(d["jaw"], "fbx")
+    # the controls travel as blend shapes named after them (FBX has no drivers): each emotion, AU,
+    # mirrored half, blink and jaw_open; at 1 each is the clip's apex (1e-4 of the size)
+    assert set(info["shapes"]) >= CLIPS - {"showcase"} and {"AU12_L", "AU12_R"} <= set(info["shapes"])
+    assert set(d["shapes"]) >= set(info["shapes"])
+    for clip, err in d["shape_vs_clip"].items():
+        assert err < 1e-4 * d["jaw"]["size"], (clip, err)
 
 
 @needs_blender

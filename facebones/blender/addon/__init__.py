@@ -216,11 +216,7 @@ def rig_object(
     # reset the pose so the head keeps its rest shape until a clip is chosen.
     if arm.animation_data is not None:
         arm.animation_data.action = None
-    for pb in arm.pose.bones:
-        pb.location = (0.0, 0.0, 0.0)
-        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
-        pb.rotation_euler = (0.0, 0.0, 0.0)
-        pb.scale = (1.0, 1.0, 1.0)
+    controls.reset_pose(arm)
 
     # collections: where the mesh is
     for c in list(arm.users_collection):

@@ -129,6 +129,14 @@ def setup(arm, glb_path: str) -> dict:
     return {"controls": list(arm.get(CONTROLS_KEY, [])), "actions": actions, "limits": n}
 
 
+def reset_pose(arm) -> None:
+    """Every pose bone back to rest (the glTF importer leaves the last clip it evaluated in the
+    pose, and the controls compose on top of the pose)."""
+    for pb in arm.pose.bones:
+        pb.location, pb.rotation_quaternion = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
+        pb.rotation_euler, pb.scale = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
+
+
 def import_glb(path: str):
     """Blender's glTF import of a facebones GLB plus :func:`setup`; returns (armature, summary)."""
     before = set(bpy.data.objects)
@@ -139,4 +147,5 @@ def import_glb(path: str):
     arm = arms[0]
     if arm.animation_data is not None:
         arm.animation_data.action = None
+    reset_pose(arm)
     return arm, setup(arm, path)
