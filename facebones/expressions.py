@@ -317,7 +317,8 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
         w = _unit(w, f"emotions[{e!r}]")
         for au, i in recipes[e]["aus"].items():
             total[au] = total.get(au, 0.0) + w * float(i)
-    total = {k: min(max(v, 0.0), MAX_INTENSITY) for k, v in total.items() if v > 0}
+    # in AUS order, whatever order the controls came in: the sums of the AU fields do not depend on it
+    total = {k: min(max(total[k], 0.0), MAX_INTENSITY) for k in AUS if total.get(k, 0.0) > 0}
     rot, tr = pose_arrays(rig, total)
     # --- limits (facebones.limits, issue 13): every pose, whatever the mix, is clamped to the rig's
     # joint limits (jaw 0-30° about the hinge, lids never past the closed margin, facial bones inside

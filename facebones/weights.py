@@ -10,8 +10,9 @@ with L the cotangent Laplacian (clamped to non-negative weights, see ``cotan_lap
 and M the lumped mass matrix; it works on non-manifold meshes, holes, islands and
 zero-area faces. Because heat flows along the
 surface, the upper lip does not take weight from a bone on the lower lip across the mouth
-slit, and the lids stay apart. Weights are u normalised per vertex; the 4 largest are kept
-and renormalised (w ≥ 0, Σ w = 1). Islands that no seed reaches take the weights of the
+slit, and the lids stay apart. Weights are u normalised per vertex, faded to the 4 largest
+continuously across the surface (a weight at the 5th largest is 0, ``taper_to_top``) and
+renormalised (w ≥ 0, Σ w = 1). Islands that no seed reaches take the weights of the
 nearest reached vertex.
 
 Notes (ICT skin, 15.8k welded vertices, 22 seeded bones, this 2-core machine):
@@ -144,6 +145,46 @@ def fill_unreached(V: np.ndarray, W: np.ndarray, reached: np.ndarray) -> np.ndar
     return W
 
 
+def taper_to_top(W: np.ndarray, k: int = MAX_INFLUENCES) -> np.ndarray:
+    """Rows of W faded to their k largest weights continuously: w → w (1 − (c / w)²), c the row's
+    (k+1)-th largest weight, clipped at 0 and renormalised.
+
+    A hard cut to the k largest weights is discontinuous: where a bone's weight passes another's
+    at rank k between two neighbouring vertices, one keeps it and the other drops it, a step of
+    that whole weight across one edge (on Lee Perry-Smith's ala, 6-8 % of the lip-corner bone, the
+    4th and 5th influences there within 0.001: the lip corner puller turned those triangles over).
+    Here a weight at the cut is 0, so a bone enters or leaves the top k at weight 0 and the result
+    is continuous in W; a weight twice the cut keeps 3/4 of itself, ten times 99 %, so the dominant
+    influences keep their share (subtracting c itself, the other continuous choice, sharpened the
+    rows and cost the mouth shapes of ICT 0.2-0.7 % of rigid capacity). It takes values only, so it
+    commutes with any permutation of the bones (mirrored weights stay mirrored). Rows with at most k
+    non-zero weights come back unchanged; a row the fade empties (k+1 equal largest weights) is
+    kept as it is.
+
+    Parameters
+    ----------
+    W : (n, b) float
+        ≥ 0.
+    k : int
+
+    Returns
+    -------
+    (n, b) float
+        ≥ 0, at most k non-zero weights per row but for tied rows, rows summing to 1 (rows of W
+        summing to 0 stay 0).
+    """
+    W = np.asarray(W, float)
+    if W.shape[1] <= k:
+        return W.copy()
+    cut = -np.partition(-W, k, axis=1)[:, k : k + 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        T = np.where(W > cut, W - cut * cut / W, 0.0)
+    tot = T.sum(1, keepdims=True)
+    T = np.where(tot > 0, T, W)
+    tot = T.sum(1, keepdims=True)
+    return np.where(tot > 0, T / np.where(tot > 0, tot, 1.0), T)
+
+
 def top_influences(W: np.ndarray, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
     """Keep the k largest weights per row and renormalise.
 
@@ -197,7 +238,7 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
     group → its facial bone; skin next to the lower/upper teeth and gums → jaw/head. Then
     :func:`diffusion_weights` on the skin, eyeballs rigid to their eye bones, lower teeth and
     tongue to the jaw, upper teeth to the head, lid weights around each eye with lids, and the
-    ``MAX_INFLUENCES`` largest kept (:func:`top_influences`).
+    ``MAX_INFLUENCES`` largest kept, continuously (:func:`taper_to_top`, :func:`top_influences`).
 
     Returns
     -------
@@ -271,7 +312,7 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
     empty = W.sum(1) <= 0
     if empty.any():
         W[empty, sk.index("head")] = 1.0
-    joints, weights = top_influences(W, MAX_INFLUENCES)
+    joints, weights = top_influences(taper_to_top(W, MAX_INFLUENCES), MAX_INFLUENCES)
     facial_group = np.full(len(U), -1, np.int64)
     facial_group[face_idx] = labels_face
     return joints, weights, facial_group

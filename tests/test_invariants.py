@@ -39,6 +39,7 @@ from facebones.weights import (
     dense_from_top,
     diffusion_weights,
     fill_unreached,
+    taper_to_top,
     top_influences,
 )
 
@@ -277,6 +278,35 @@ def test_dense_from_top_round_trip():
     W /= W.sum(1, keepdims=True)
     j, w = top_influences(W, k)
     np.testing.assert_allclose(dense_from_top(j, w, b), W, atol=1e-15)
+
+
+def test_taper_to_top_keeps_k_sums_to_one_and_commutes_with_bone_order():
+    rng = np.random.default_rng(3)
+    W = rng.dirichlet(np.full(12, 0.5), size=300)
+    W[:20, 4:] = 0.0  # rows with at most k = 4 non-zero weights
+    W[:20] /= W[:20].sum(1, keepdims=True)
+    T = taper_to_top(W, 4)
+    assert T.min() >= 0 and ((T > 0).sum(1) <= 4).all()
+    np.testing.assert_allclose(T.sum(1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(T[:20], W[:20], atol=1e-15)  # nothing to drop: unchanged
+    keep = np.argsort(-W, axis=1)[:, :4]  # the k largest keep their order
+    assert np.all(np.diff(np.take_along_axis(T, keep, axis=1), axis=1) <= 1e-15)
+    perm = rng.permutation(12)  # values only: a permutation of the bones (a mirror) commutes
+    np.testing.assert_allclose(taper_to_top(W[:, perm], 4), T[:, perm], rtol=0, atol=1e-15)
+    assert taper_to_top(np.zeros((2, 6)), 4).sum() == 0  # empty rows stay empty
+
+
+def test_taper_to_top_is_continuous_where_the_4th_and_5th_weights_swap():
+    # bone 3 falls below bone 4 along the path: the hard cut drops it with its whole weight
+    a = np.array([0.5, 0.2, 0.12, 0.1, 0.08])
+    b = np.array([0.5, 0.2, 0.12, 0.08, 0.1])
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    W = (1 - t) * a + t * b
+    T = taper_to_top(W, 4)
+    hard = dense_from_top(*top_influences(W, 4), 5)
+    assert np.abs(np.diff(hard, axis=0)).max() > 0.08  # the step this removes
+    assert np.abs(np.diff(T, axis=0)).max() < 1e-3
+    assert T[1000, 3] == T[1000, 4] == 0.0  # at the swap both are out
 
 
 # ----------------------------------------------------------------------------- welding and topology

@@ -11,9 +11,10 @@ import pytest
 from conftest import corpus_file, synthetic_head
 
 #: sha256 of (joints int64, weights float64, joint positions float64) of ICT's rig with the default
-#: settings, from the commit before the proxy (fc5d4ab): below the proxy threshold the rig is that
-#: rig, bit for bit (recorded on the development machine; a different BLAS may round differently).
-ICT_RIG_SHA256 = "9421010561b34ffd9401b9e1bb0f88e108ac1b168cbdf4b912ef7d216613c8cd"
+#: settings, from the commit before the proxy (fc5d4ab), re-recorded when the top-4 cut of the weights
+#: became continuous (weights.taper_to_top): below the proxy threshold the rig is that rig, bit for
+#: bit (recorded on the development machine; a different BLAS may round differently).
+ICT_RIG_SHA256 = "fe1d82299ff02c90b5e8adf87da19bad075ef1f6c5674b7c955da1c6e83464a6"
 #: classify_parts on the raw input (size = bbox diagonal, tol 1e-6 of it) before the linear rewrite:
 #: role counts per (SKIN, EYE_L, EYE_R, MOUTH, OTHER, BROW_L, BROW_R) and the roles' sha256 prefix.
 ROLES_BEFORE = {
