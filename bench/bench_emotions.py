@@ -134,7 +134,9 @@ def main():
         "inner brow more than the outer (FACS); that was checked on this table (0.741 → 0.744). The brow "
         "units' skin term then got a taper to the eye line (the levator holds the lid margin), found by "
         "per-AU diagnostics against ICT's shapes: per AU, AU1 0.685 → 0.759, AU2 0.602 → 0.676, AU4 "
-        "0.538 → 0.704 (cosine, all vertices); emotions 0.744 → 0.742.\n"
+        "0.538 → 0.704 (cosine, all vertices); emotions 0.744 → 0.742. AU6 now lifts the lower lid bone too "
+        "(FACS: it pushes the lower lid up; by AU7's share in the ratio of their lower-lid amplitudes): "
+        "AU6 0.443 → 0.557, emotions 0.742 → 0.743.\n"
         + robot_section(bones)
     )
     (HERE / "RESULTS_emotions.md").write_text(text)

@@ -80,6 +80,10 @@ AU_FIELDS: dict[str, list] = {
     "45": [("lid_upper", "LR", 0.03, (0, -1, 0)), ("lid_lower", "LR", 0.01, (0, 1, 0))],
 }
 AUS = tuple(AU_FIELDS)
+#: AU6's lift of the lower lid as a share of AU7's: their lower-lid amplitudes in AU_FIELDS.
+CHEEK_LID = next(a for n, _, a, _ in AU_FIELDS["6"] if n == "lid_lower") / next(
+    a for n, _, a, _ in AU_FIELDS["7"] if n == "lid_lower"
+)
 
 
 def load_recipes(path: str | Path = EMFACS) -> dict:
@@ -106,9 +110,11 @@ def face_anchors(rig) -> tuple[dict, float, float]:
 def lid_closure(aus: dict) -> tuple[float, float]:
     """How far the upper and lower lid close (shares of their way to the closed margin; negative
     opens) for AU weights: AU45 (blink) closes both fully, AU5 raises the upper lid by ``LID_RAISE``,
-    AU7 lifts the lower lid by ``LID_TIGHTEN`` and lowers the upper one by 0.1."""
-    blink, wide, tight = (float(aus.get(k, 0.0)) for k in ("45", "5", "7"))
-    return blink - LID_RAISE * wide + 0.1 * tight, blink + LID_TIGHTEN * tight
+    AU7 lifts the lower lid by ``LID_TIGHTEN`` and lowers the upper one by 0.1; AU6 (the orbital
+    orbicularis: FACS "pushes the lower lid up") lifts the lower lid by ``LID_TIGHTEN`` in the ratio
+    of the two units' lower-lid amplitudes in :data:`AU_FIELDS` (0.008 / 0.012 of h)."""
+    blink, wide, tight, cheek = (float(aus.get(k, 0.0)) for k in ("45", "5", "7", "6"))
+    return blink - LID_RAISE * wide + 0.1 * tight, blink + LID_TIGHTEN * (tight + CHEEK_LID * cheek)
 
 
 def lid_angles(rig, aus: dict) -> dict:
