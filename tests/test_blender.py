@@ -95,6 +95,22 @@ BL_COMMON = textwrap.dedent(
         return hits[0] if len(hits) == 1 else None
 
 
+    def play_apex(arm, obj, clip):
+        """The mesh (world) at the clip's apex, played as the clip; then back to rest. Returns the
+        positions and the apex frame."""
+        ad = arm.animation_data or arm.animation_data_create()
+        act = find_action(clip)
+        ad.action = act
+        if ad.action_slot is None and len(act.slots):
+            ad.action_slot = act.slots[0]
+        apex = int(round(sum(act.frame_range) / 2))
+        bpy.context.scene.frame_set(apex)
+        P = evaluated_world(obj)
+        ad.action = None
+        reset_pose(arm)
+        return P, apex
+
+
     def shape_vs_clip(arm, obj, clip):
         """Largest distance between the mesh at shape key ``clip`` (armature at rest) and at the
         clip's apex (no shape key), as the scene shows them."""
@@ -108,15 +124,7 @@ BL_COMMON = textwrap.dedent(
         keys.key_blocks[clip].value = 1.0
         S = evaluated_world(obj)
         keys.key_blocks[clip].value = 0.0
-        act = find_action(clip)
-        ad.action = act
-        if ad.action_slot is None and len(act.slots):
-            ad.action_slot = act.slots[0]
-        bpy.context.scene.frame_set(int(round(sum(act.frame_range) / 2)))
-        C = evaluated_world(obj)
-        ad.action = None
-        reset_pose(arm)
-        return float(np.abs(S - C).max())
+        return float(np.abs(S - play_apex(arm, obj, clip)[0]).max())
 
 
     def nearest(R, points, k=5):
@@ -135,13 +143,8 @@ BL_COMMON = textwrap.dedent(
         R = rest_world(obj)
         size = float(np.linalg.norm(np.ptp(R, 0)))
         rest_err = float(np.abs(evaluated_world(obj) - R).max())
-        act = find_action("jaw_open")
-        ad.action = act
-        if ad.action_slot is None and len(act.slots):
-            ad.action_slot = act.slots[0]
-        apex = int(round(sum(act.frame_range) / 2))
-        bpy.context.scene.frame_set(apex)
-        D = evaluated_world(obj) - R
+        P, apex = play_apex(arm, obj, "jaw_open")
+        D = P - R
         Mw = arm.matrix_world
         bones = arm.data.bones
         parent = lambda b: b.parent.name if b.parent is not None else None  # noqa: E731
@@ -151,8 +154,6 @@ BL_COMMON = textwrap.dedent(
         top = pos(upper)[np.argsort(pos(upper) @ up)[-3:]]
         chin = nearest(R, pos(lower))
         brow = nearest(R, top)
-        ad.action = None
-        reset_pose(arm)
         return {
             "size": size,
             "rest_err": rest_err,
@@ -796,14 +797,7 @@ CHECK_CONTROLS = textwrap.dedent(
                 cons.append({"type": c.type})
         out["constraints"][pb.name] = cons
     # the jaw_open clip's apex, played as the clip
-    act = find_action("jaw_open")
-    ad.action = act
-    if ad.action_slot is None and len(act.slots):
-        ad.action_slot = act.slots[0]
-    bpy.context.scene.frame_set(int(round(sum(act.frame_range) / 2)))
-    apex = evaluated_world(obj)
-    ad.action = None
-    reset_pose(arm)
+    apex, _ = play_apex(arm, obj, "jaw_open")
     set_controls({"jaw_open": 1.0})
     out["size"] = float(np.linalg.norm(np.ptp(R, 0)))
     out["jaw_control_vs_apex"] = float(np.abs(evaluated_world(obj) - apex).max())
@@ -816,12 +810,13 @@ CHECK_CONTROLS = textwrap.dedent(
     D = evaluated_world(obj) - R
     t = 0.15 * float(np.ptp(R[:, 0]))  # off the mid-line (mid-line bones take half of each side)
     out["au12_left_moves"] = [float(np.abs(D[R[:, 0] > t]).max()), float(np.abs(D[R[:, 0] < -t]).max())]
-    # a smile plus a blink combine
-    set_controls({"happiness": 1.0})
+    # a smile plus a blink combine (AU12, the smile's lip corners: happiness's AU6 also lifts the
+    # lower lid, which the blink closes, and that sum stops at the closed margin)
+    set_controls({"AU12": 1.0})
     smile = evaluated_world(obj) - R
     set_controls({"blink": 1.0})
     blink = evaluated_world(obj) - R
-    set_controls({"happiness": 1.0, "blink": 1.0})
+    set_controls({"AU12": 1.0, "blink": 1.0})
     combo = evaluated_world(obj) - R
     out["smile_blink_vs_sum"] = float(np.abs(combo - smile - blink).max())
     out["smile_move"] = float(np.abs(smile).max())
