@@ -161,9 +161,15 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     sk = rig.skeleton
     fac = np.flatnonzero(sk.facial)
     off = np.zeros((len(sk.names), 3))
+    # AU25 and AU26 are one movement here, the mandible lowered (AU25's field is empty: its lips
+    # part by a small jaw drop, which AU26 contains; FACS scores the usual jaw drop as 25+26), so
+    # they do not add: the jaw takes the larger opening (a sum opened the jaw to 14° in AU mixes,
+    # past AU26's own 10°, and folded ICT's skin beside the mouth corners)
     jaw = float(
-        np.radians(JAW_DROP_DEG) * float(aus.get("26", 0.0))
-        + np.radians(LIPS_PART_DEG) * float(aus.get("25", 0.0))
+        max(
+            np.radians(JAW_DROP_DEG) * float(aus.get("26", 0.0)),
+            np.radians(LIPS_PART_DEG) * float(aus.get("25", 0.0)),
+        )
     )
     system = _au_system(rig)
     if system is None:
@@ -275,7 +281,9 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
        lid bones) and the ARKit pose (:meth:`facebones.arkit.ArkitPoses.compose`) add per joint in
        the joint's local space: rotation vectors add (the result is turned back into a unit
        quaternion) and translation offsets from the rest add.
-    3. Antagonists (AU12 lip corner puller against AU15 depressor, AU5 lid raiser against AU45 blink)
+    3. AU25 (lips part) and AU26 (jaw drop) both lower the mandible: the jaw takes the larger of
+       their openings (:func:`au_offsets`), not their sum.
+       Antagonists (AU12 lip corner puller against AU15 depressor, AU5 lid raiser against AU45 blink)
        are not resolved by a priority: their fields add linearly, so equal intensities cancel along
        the directions they oppose and keep what they share (AU12 + AU15: the corner goes back and
        out, neither up nor down).

@@ -11,8 +11,8 @@ and M the lumped mass matrix; it works on non-manifold meshes, holes, islands an
 zero-area faces. Because heat flows along the
 surface, the upper lip does not take weight from a bone on the lower lip across the mouth
 slit, and the lids stay apart. Weights are u normalised per vertex; the 4 largest are kept
-and renormalised (w ≥ 0, Σ w = 1). Islands that no seed reaches take the weights of the
-nearest reached vertex.
+and renormalised (w ≥ 0, Σ w = 1; the jaw's bones and the others each to their own share, see
+``top_influences``). Islands that no seed reaches take the weights of the nearest reached vertex.
 
 Notes (ICT skin, 15.8k welded vertices, 22 seeded bones, this 2-core machine):
 robust_laplacian.mesh_laplacian 0.15 s, its matrix factorised by SuperLU 0.14-0.25 s and
@@ -144,13 +144,24 @@ def fill_unreached(V: np.ndarray, W: np.ndarray, reached: np.ndarray) -> np.ndar
     return W
 
 
-def top_influences(W: np.ndarray, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
+def top_influences(
+    W: np.ndarray, k: int = MAX_INFLUENCES, side: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Keep the k largest weights per row and renormalise.
 
     Parameters
     ----------
     W : (n, b) float, rows summing to 1
     k : int
+    side : (b,) bool, optional
+        A set of bones whose total share each row keeps through the truncation (the rig passes the
+        jaw's side, :func:`lower_bones`): where the k largest hold bones of both the set and the
+        rest, each part is renormalised to its own share before the truncation (else the row is
+        renormalised as a whole). A jaw drop moves a vertex by its jaw-side share λ times the jaw's
+        rigid motion m, so the skin folds where λ grows against m faster than 1/|m| (det(I + m ∇λᵀ)
+        < 0); without the split, the bone that drops out of a row (a head-side cheek bone on one
+        vertex, a jaw-side lip bone on its neighbour) steps λ between neighbours by its weight
+        (ICT's modiolus: 6 % over 0.6 mm), and the jaw drop turned those triangles over.
 
     Returns
     -------
@@ -162,7 +173,22 @@ def top_influences(W: np.ndarray, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, 
     n, b = W.shape
     kk = min(k, b)
     idx = np.argsort(-W, axis=1)[:, :kk]
-    w = np.take_along_axis(W, idx, axis=1)
+    if side is not None and kk >= 2 and side.any() and not side.all():
+        share = W[:, side].sum(1)
+        total = W.sum(1)
+        w = np.take_along_axis(W, idx, axis=1)
+        w = np.where(w >= WEIGHT_CLIP, w, 0.0)
+        ins = side[idx]
+        kept_in = np.where(ins, w, 0.0).sum(1)
+        kept_out = np.where(ins, 0.0, w).sum(1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f_in = np.where(kept_in > 0, share / kept_in, 0.0)
+            f_out = np.where(kept_out > 0, (total - share) / kept_out, 0.0)
+        w = w * np.where(ins, f_in[:, None], f_out[:, None])
+        order = np.argsort(-w, axis=1, kind="stable")
+        idx, w = np.take_along_axis(idx, order, 1), np.take_along_axis(w, order, 1)
+    else:
+        w = np.take_along_axis(W, idx, axis=1)
     w = np.where(w >= WEIGHT_CLIP, w, 0.0)
     w[:, 0] = np.where(w.sum(1) > 0, w[:, 0], 1.0)
     w = w / w.sum(1, keepdims=True)
@@ -271,7 +297,7 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
     empty = W.sum(1) <= 0
     if empty.any():
         W[empty, sk.index("head")] = 1.0
-    joints, weights = top_influences(W, MAX_INFLUENCES)
+    joints, weights = top_influences(W, MAX_INFLUENCES, side=lower_bones(sk))
     facial_group = np.full(len(U), -1, np.int64)
     facial_group[face_idx] = labels_face
     return joints, weights, facial_group
@@ -343,8 +369,6 @@ def _bone_spacing(C: np.ndarray) -> float:
 # ----------------------------------------------------------------------------- lip seal
 
 SEAL_FULL, SEAL_END = 0.7, 1.0  # the seal is whole up to this share of the corner's |x|, gone at that
-SEAL_REACH = 1.0  # whole over the lip's height (slit to vermilion edge) times this, ...
-SEAL_FADE = 1.0  # ... fading to nothing over this many lip heights beyond
 SEAL_DEPTH = 0.35  # vertices deeper than this share of the mouth width behind the lips' front: no seal
 
 
@@ -356,9 +380,14 @@ def _smoothstep(t: np.ndarray) -> np.ndarray:
 def lip_seal_strength(U: np.ndarray, idx: np.ndarray, feats):
     """Per vertex of ``idx``: seal strength in [0, 1], height above the slit curve, lip height there.
 
-    Strength is 1 on the lips between the corners and fades smoothly to 0 toward the corners
-    (where the lips meet and a vertex may blend both), above the upper lip's vermilion edge and
-    below the lower lip's, and behind the lips' front (mouth interior). Depends on |x| only.
+    Strength is 1 between the corners and fades smoothly to 0 toward the corners (where the lips
+    meet and a vertex may blend both) and behind the lips' front (mouth interior). It does not fade
+    with the height above or below the slit: skin below the lower lip lies on the mandible, skin
+    above the upper lip on the maxilla. A seal that faded one lip height past the vermilion let the
+    heat that crossed a closed mouth come back below the lower lip (the low-poly Suzanne: 23-29 %
+    of the upper-lip bone on the chin, none on the lower lip above it), so the jaw-side share grew
+    upward there and the jaw drop folded the skin between (see :func:`top_influences`). Depends on
+    |x| only.
     """
     corner = mouth_corner(feats)
     X = U[feats.fit_idx]
@@ -373,7 +402,6 @@ def lip_seal_strength(U: np.ndarray, idx: np.ndarray, feats):
     h_up = max(float(a["lip_upper"][1]) - float(feats.y_mouth), 0.05 * D) if "lip_upper" in a else 0.12 * D
     h_lo = max(float(feats.y_mouth) - float(a["lip_lower"][1]), 0.05 * D) if "lip_lower" in a else 0.12 * D
     h = np.where(side > 0, h_up, h_lo)
-    fy = 1.0 - _smoothstep((np.abs(dy) / h - SEAL_REACH) / SEAL_FADE)
     fx = 1.0 - _smoothstep((ax / corner - SEAL_FULL) / (SEAL_END - SEAL_FULL))
     # depth: the lips' front at this |x| (largest z of the outer skin near the slit there)
     near = np.abs(X[:, 1] - np.interp(np.abs(X[:, 0]), xs, ys)) < max(h_up, h_lo)
@@ -389,7 +417,7 @@ def lip_seal_strength(U: np.ndarray, idx: np.ndarray, feats):
         fz = 1.0 - _smoothstep((z_front - P[:, 2]) / depth - 1.0)
     else:
         fz = np.zeros(len(idx))
-    return fx * fy * fz, dy, h
+    return fx * fz, dy, h
 
 
 def lower_bones(sk) -> np.ndarray:

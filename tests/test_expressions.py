@@ -230,6 +230,55 @@ def test_pose_composes_controls_by_the_documented_rules(suz_rig):
             pose(r, **bad)
 
 
+def test_lips_part_and_jaw_drop_take_the_larger_opening(suz_rig):
+    """AU25 and AU26 both lower the mandible (AU25 by a small jaw drop AU26 contains): in a mix the
+    jaw takes the larger of their openings, not the sum, so no AU mix opens it past AU26's own."""
+    from scipy.spatial.transform import Rotation
+
+    from facebones.expressions import JAW_DROP_DEG, LIPS_PART_DEG, pose
+
+    r = suz_rig
+    jaw = r.skeleton.index("jaw")
+
+    def deg(aus):
+        return np.degrees(np.linalg.norm(Rotation.from_quat(pose(r, aus=aus)[0][jaw]).as_rotvec()))
+
+    assert deg({"26": 1.0}) == pytest.approx(JAW_DROP_DEG)
+    assert deg({"25": 1.0}) == pytest.approx(LIPS_PART_DEG)
+    assert deg({"25": 1.0, "26": 1.0}) == pytest.approx(JAW_DROP_DEG)
+    assert deg({"25": 1.0, "26": 0.2}) == pytest.approx(LIPS_PART_DEG)
+    assert deg({"25": 0.5, "26": 0.6}) == pytest.approx(0.6 * JAW_DROP_DEG)
+
+
+@pytest.mark.parametrize("head", ["suzanne/suzanne.obj", "suzanne/suzanneHi.obj"])
+def test_jaw_drop_stretches_a_closed_mouth(head):
+    """On a closed mouth the jaw-side share of the skin grows downward from the slit to the chin, so
+    the jaw drop stretches the skin below the lips instead of folding it: AU26 at 1 (and the jaw
+    20 % further) turns no skin triangle over outside the fold zones. (The low-poly Suzanne folded 2
+    triangles at the lower lip at 10°: the seal faded one lip height below the lip and the upper-lip
+    bone's weight came back on the chin.)"""
+    from facebones.expressions import JAW_DROP_DEG, pose
+    from facebones.io import load_mesh
+    from facebones.kinematics import axis_angle_quat
+    from facebones.limits import fold_zone
+
+    m = load_mesh(corpus_file(head))
+    r = rig(m.V, m.parts)
+    F, zone = fold_zone(r)
+    F = F[~zone]
+
+    def folded(rot, tr):
+        V = r.V + _displacement(r, rot, tr)
+        n0 = np.cross(r.V[F[:, 1]] - r.V[F[:, 0]], r.V[F[:, 2]] - r.V[F[:, 0]])
+        n1 = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        return int((np.einsum("ij,ij->i", n0, n1) < 0).sum())
+
+    assert folded(*pose(r, aus={"26": 1.0})) == 0
+    rot, tr = pose_arrays(r, {})
+    rot[r.skeleton.index("jaw")] = axis_angle_quat(r.frame.R[0], np.radians(1.2 * JAW_DROP_DEG))
+    assert folded(rot, tr) == 0
+
+
 def test_pose_adds_arkit_shapes_on_the_sphere():
     import facebones
     from facebones.arkit import ARKIT_NAMES

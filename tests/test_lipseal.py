@@ -111,3 +111,27 @@ def test_jaw_open_leaves_the_upper_lip_still(ict):
     up, lo = d[reg["lip_upper"]].mean(), d[reg["lip_lower"]].mean()
     assert lo > 0
     assert up < 0.10 * lo
+
+
+def test_jaw_drop_folds_no_skin_beside_the_mouth_corners(ict):
+    """The four-influence truncation keeps each vertex's jaw-side share (weights.top_influences with
+    the jaw's bones): before, a head-side cheek bone kept on one vertex of ICT's modiolus and a
+    jaw-side lip bone on its neighbour stepped the share by 6 %, and the jaw turned a triangle 9 mm
+    lateral of the right corner over from 12°. The jaw alone at 14° (AU26 at 1 plus 40 %) folds no
+    triangle outside the fold zones."""
+    from facebones.kinematics import axis_angle_quat
+    from facebones.limits import fold_zone
+
+    _, r, _ = ict
+    F, zone = fold_zone(r)
+    F = F[~zone]
+    rot, tr = pose_arrays(r, {})
+    rot[r.skeleton.index("jaw")] = axis_angle_quat(r.frame.R[0], np.radians(14.0))
+    b = len(r.joint_names)
+    ibm = np.tile(np.eye(4), (b, 1, 1))
+    ibm[:, :3, 3] = -r.joint_positions
+    G = pose_globals(r.joint_parents, r.joint_positions, rot, tr)
+    V = skin_vertices(r.V, r.joints, r.weights, G, ibm)
+    n0 = np.cross(r.V[F[:, 1]] - r.V[F[:, 0]], r.V[F[:, 2]] - r.V[F[:, 0]])
+    n1 = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    assert int((np.einsum("ij,ij->i", n0, n1) < 0).sum()) == 0

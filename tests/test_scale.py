@@ -11,9 +11,11 @@ import pytest
 from conftest import corpus_file, synthetic_head
 
 #: sha256 of (joints int64, weights float64, joint positions float64) of ICT's rig with the default
-#: settings, from the commit before the proxy (fc5d4ab): below the proxy threshold the rig is that
-#: rig, bit for bit (recorded on the development machine; a different BLAS may round differently).
-ICT_RIG_SHA256 = "9421010561b34ffd9401b9e1bb0f88e108ac1b168cbdf4b912ef7d216613c8cd"
+#: settings: below the proxy threshold the rig is the plain rig, bit for bit (recorded on the
+#: development machine; a different BLAS may round differently). First from the commit before the
+#: proxy (fc5d4ab); re-recorded when the weights changed on purpose (issue 13: the four-influence
+#: truncation keeps the jaw-side share, the lip seal does not fade with the height off the slit).
+ICT_RIG_SHA256 = "29f47e4c66c0cc17f439d17769f773ab3717571245af02a847c2f06391daa4d9"
 #: classify_parts on the raw input (size = bbox diagonal, tol 1e-6 of it) before the linear rewrite:
 #: role counts per (SKIN, EYE_L, EYE_R, MOUTH, OTHER, BROW_L, BROW_R) and the roles' sha256 prefix.
 ROLES_BEFORE = {
