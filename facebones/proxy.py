@@ -457,7 +457,8 @@ def carry_influences(
     """Barycentric blend of the corners' influences → (n, k) joints and weights.
 
     The three corners' rows (each up to k influences) scaled by the barycentrics are merged per
-    joint; the k largest are kept, weights below ``WEIGHT_CLIP`` dropped, the row renormalised
+    joint; the k largest are kept, faded continuously (w → w (1 − (c / w)²), c the (k+1)-th largest:
+    :func:`facebones.weights.taper_to_top`), weights below ``WEIGHT_CLIP`` dropped, the row renormalised
     (largest first, unused slots joint 0 weight 0, as :func:`facebones.weights.top_influences`).
 
     Packed-key sorts on a block's columns: each row's 3k entries are ordered by one small-integer
@@ -494,11 +495,16 @@ def carry_influences(
             Wm[s - 1] = np.where(same, 0.0, acc)
             acc = np.where(same, acc + Ws[s], Ws[s])
         Wm[m - 1] = acc
-        # the k largest (Wm ≥ 0: its bit pattern orders like the number)
-        top = np.sort(((Wm.view(np.int64) & ~low) | rank).T, axis=1)[:, : -k - 1 : -1]
-        pos = (low - (top & low)).T * r + cols  # (k, r) flat positions in Wm / Js
-        w = Wm.ravel()[pos]
-        j = Js.ravel()[pos].astype(np.int64)
+        # the k + 1 largest (Wm ≥ 0: its bit pattern orders like the number)
+        top = np.sort(((Wm.view(np.int64) & ~low) | rank).T, axis=1)[:, : -k - 2 : -1]
+        pos = (low - (top & low)).T * r + cols  # (k + 1, r) flat positions in Wm / Js
+        w = Wm.ravel()[pos[:k]]
+        j = Js.ravel()[pos[:k]].astype(np.int64)
+        # faded to the k largest continuously, as facebones.weights.taper_to_top does on the proxy
+        c = Wm.ravel()[pos[k]]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.where(w > c, w - c * c / w, 0.0)
+        w = np.where(t.sum(0) > 0, t, w)
         w = np.where(w >= WEIGHT_CLIP, w, 0.0)
         w[0] = np.where(w.sum(0) > 0, w[0], 1.0)
         w = w / w.sum(0)
