@@ -20,6 +20,9 @@ robust_laplacian.mesh_laplacian 0.15 s, its matrix factorised by SuperLU 0.14-0.
 solved for 25 right-hand sides in one call 0.24 s (0.12 s column by column) — 0.5 s in all.
 Our clamped cotangent Laplacian: 0.04 s to build, 0.09 s to factorise (symmetric mode,
 MMD on A+Aᵀ; COLAMD fills 40% more), 0.05 s for 22 column solves. float32 saves nothing.
+The lip-side heat step (``lip_sides``) factorised the whole skin a second time (0.07 s); on the skin
+within ``SIDE_REACH`` lip heights of the lips it costs 0.02 s, with the same sides (and rigs, bit for
+bit) on every public head (ICT weights stage 0.280 → 0.24 s, `bench/bench_stages.py`).
 Rejected: Euclidean Gaussian falloff (paper-literal; lips and lids bleed).
 """
 
@@ -478,6 +481,10 @@ def lower_bones(sk) -> np.ndarray:
 
 
 SIDE_SEED = 0.35  # side seeds: lip vertices more than this share of the lip height off the slit curve
+#: The side step runs on the skin within this many lip heights of the lips: its heat (time h², one
+#: lip height h) is down to e^(−3²/4) ≈ 0.1 there, and the sides compare the two fields near the slit,
+#: a lip height from their seeds (the same sides on every public head as on the whole skin).
+SIDE_REACH = 3.0
 
 
 def lip_sides(U: np.ndarray, F: np.ndarray, idx: np.ndarray, s: np.ndarray, dy: np.ndarray, h: np.ndarray):
@@ -495,11 +502,22 @@ def lip_sides(U: np.ndarray, F: np.ndarray, idx: np.ndarray, s: np.ndarray, dy: 
     side = np.where(dy >= 0, 1.0, -1.0)
     if not up.any() or not lo.any():
         return side
-    S = np.zeros((len(U), 2))
-    S[idx[up], 0] = 1.0
-    S[idx[lo], 1] = 1.0
+    # the step is short (one lip height): it runs on the skin within SIDE_REACH lip heights of the
+    # lips only (the whole skin's factorisation cost ICT 70 ms of its 280 ms weights stage)
+    P = U[idx]
+    reach = SIDE_REACH * float(np.max(h))
+    near = np.all((U >= P.min(0) - reach) & (U <= P.max(0) + reach), axis=1)
+    Fs = F[near[F].all(1)]
+    sub = np.unique(Fs)
+    local = np.full(len(U), -1, np.int64)
+    local[sub] = np.arange(len(sub))
+    S = np.zeros((len(sub), 2))
+    S[local[idx[up]], 0] = 1.0
+    S[local[idx[lo]], 1] = 1.0
     t = float(np.mean(h)) ** 2
-    Ux = SurfaceDiffusion(U, F, t).solve(S)[idx]
+    Ux = np.zeros((len(idx), 2))
+    ok = local[idx] >= 0
+    Ux[ok] = SurfaceDiffusion(U[sub], local[Fs], t).solve(S)[local[idx[ok]]]
     heat = Ux.sum(1) > 1e-12
     side[heat] = np.where(Ux[heat, 0] >= Ux[heat, 1], 1.0, -1.0)
     return side
