@@ -368,3 +368,20 @@ def test_robot_features_hold_under_rotation_and_scale(seed):
         assert r.landmarks["lids"][sd]["kind"].startswith("bare eyeball")
         ball = np.isin(r.joints[:, 0], [names.index(f"lid_upper_{sd}"), names.index(f"lid_lower_{sd}")])
         assert abs(np.ptp(Q[ball, 1]) / np.ptp(P[ball, 1]) - APERTURE_CLOSED) < PAIR_TOL
+
+
+def test_a_given_mouth_gives_the_robot_mouth_motion():
+    """``--landmarks`` with a mouth point tells the face stage where the mouth is: the warning's
+    remedy works, and the mouth units move the face again."""
+    from facebones.expressions import pose, pose_displacement
+
+    m = load_mesh(corpus_file("robot-expressive-head/robot_head_neutral.obj"))
+    r0 = rig(m.V, m.parts)
+    P = r0.frame.to_frame(r0.V)
+    y = float(r0.landmarks["mouth_height"])
+    front = np.flatnonzero(np.abs(P[:, 1] - y) < 0.05 * r0.frame.size)
+    mouth = int(front[np.argmax(P[front, 2] - 10 * np.abs(P[front, 0]))])  # the plate's front, mid-line
+    r = rig(m.V, m.parts, landmarks={"mouth": mouth})
+    assert r.landmarks["mouth_found"] is True
+    assert r.landmarks["features_from"]["mouth_from"] == "given"
+    assert np.abs(pose_displacement(r, *pose(r, {"26": 1.0}))).max() > 0.01 * r.frame.size
