@@ -11,9 +11,9 @@ and M the lumped mass matrix; it works on non-manifold meshes, holes, islands an
 zero-area faces. Because heat flows along the
 surface, the upper lip does not take weight from a bone on the lower lip across the mouth
 slit, and the lids stay apart. Weights are u normalised per vertex, faded to the 4 largest
-continuously across the surface (a weight at the 5th largest is 0, ``taper_to_top``) and
-renormalised (w ≥ 0, Σ w = 1; the jaw's bones and the others each to their own share, see
-``top_influences``). Islands that no seed reaches take the weights of the nearest reached vertex.
+continuously across the surface (a weight at the 5th largest is 0, ``taper_to_top``: no bone
+steps its weight, nor the jaw side its share, between neighbours) and renormalised (w ≥ 0, Σ w = 1).
+Islands that no seed reaches take the weights of the nearest reached vertex.
 
 Notes (ICT skin, 15.8k welded vertices, 22 seeded bones, this 2-core machine):
 robust_laplacian.mesh_laplacian 0.15 s, its matrix factorised by SuperLU 0.14-0.25 s and
@@ -188,24 +188,13 @@ def taper_to_top(W: np.ndarray, k: int = MAX_INFLUENCES) -> np.ndarray:
     return np.where(tot > 0, T / np.where(tot > 0, tot, 1.0), T)
 
 
-def top_influences(
-    W: np.ndarray, k: int = MAX_INFLUENCES, side: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+def top_influences(W: np.ndarray, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
     """Keep the k largest weights per row and renormalise.
 
     Parameters
     ----------
     W : (n, b) float, rows summing to 1
     k : int
-    side : (b,) bool, optional
-        A set of bones whose total share each row keeps through the truncation (the rig passes the
-        jaw's side, :func:`lower_bones`): where the k largest hold bones of both the set and the
-        rest, each part is renormalised to its own share before the truncation (else the row is
-        renormalised as a whole). A jaw drop moves a vertex by its jaw-side share λ times the jaw's
-        rigid motion m, so the skin folds where λ grows against m faster than 1/|m| (det(I + m ∇λᵀ)
-        < 0); without the split, the bone that drops out of a row (a head-side cheek bone on one
-        vertex, a jaw-side lip bone on its neighbour) steps λ between neighbours by its weight
-        (ICT's modiolus: 6 % over 0.6 mm), and the jaw drop turned those triangles over.
 
     Returns
     -------
@@ -217,22 +206,7 @@ def top_influences(
     n, b = W.shape
     kk = min(k, b)
     idx = np.argsort(-W, axis=1)[:, :kk]
-    if side is not None and kk >= 2 and side.any() and not side.all():
-        share = W[:, side].sum(1)
-        total = W.sum(1)
-        w = np.take_along_axis(W, idx, axis=1)
-        w = np.where(w >= WEIGHT_CLIP, w, 0.0)
-        ins = side[idx]
-        kept_in = np.where(ins, w, 0.0).sum(1)
-        kept_out = np.where(ins, 0.0, w).sum(1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            f_in = np.where(kept_in > 0, share / kept_in, 0.0)
-            f_out = np.where(kept_out > 0, (total - share) / kept_out, 0.0)
-        w = w * np.where(ins, f_in[:, None], f_out[:, None])
-        order = np.argsort(-w, axis=1, kind="stable")
-        idx, w = np.take_along_axis(idx, order, 1), np.take_along_axis(w, order, 1)
-    else:
-        w = np.take_along_axis(W, idx, axis=1)
+    w = np.take_along_axis(W, idx, axis=1)
     w = np.where(w >= WEIGHT_CLIP, w, 0.0)
     w[:, 0] = np.where(w.sum(1) > 0, w[:, 0], 1.0)
     w = w / w.sum(1, keepdims=True)
@@ -348,7 +322,7 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
     empty = W.sum(1) <= 0
     if empty.any():
         W[empty, sk.index("head")] = 1.0
-    joints, weights = top_influences(taper_to_top(W, MAX_INFLUENCES), MAX_INFLUENCES, side=lower_bones(sk))
+    joints, weights = top_influences(taper_to_top(W, MAX_INFLUENCES), MAX_INFLUENCES)
     facial_group = np.full(len(U), -1, np.int64)
     facial_group[face_idx] = labels_face
     return joints, weights, facial_group

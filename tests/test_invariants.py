@@ -269,32 +269,6 @@ def test_top_influences_unused_slots_are_zero_with_joint_zero():
     np.testing.assert_allclose(dense[kept], W[kept] / W[kept].sum(1, keepdims=True))
 
 
-def test_top_influences_keeps_the_jaw_side_share():
-    """With ``side`` (the jaw's bones), a row whose k largest hold bones of both sides keeps each
-    side's share of the full row through the truncation: the bone that drops out does not step the
-    jaw-side share between neighbouring vertices (a jaw drop shears such a step into a fold)."""
-    rng = np.random.default_rng(3)
-    b, k = 10, 4
-    W = rng.dirichlet(np.full(b, 0.4), size=400)
-    side = np.zeros(b, bool)
-    side[[1, 4, 7]] = True
-    j, w = top_influences(W, k, side=side)
-    assert j.shape == w.shape == (400, k) and w.min() >= 0
-    np.testing.assert_allclose(w.sum(1), 1.0, atol=1e-12)
-    assert np.all(np.diff(w, axis=1) <= 0)  # largest first
-    np.testing.assert_array_equal(np.sort(j, 1), np.sort(np.argsort(-W, axis=1)[:, :k], 1))  # same bones
-    dense = dense_from_top(j, w, b)
-    ins = side[j] & (w > 0)
-    both = ins.any(1) & (~ins & (w > 0)).any(1)
-    assert both.mean() > 0.5
-    np.testing.assert_allclose(dense[both][:, side].sum(1), W[both][:, side].sum(1), atol=1e-12)
-    plain = dense_from_top(*top_influences(W, k), b)
-    assert np.abs(plain[both][:, side].sum(1) - W[both][:, side].sum(1)).max() > 0.05  # what it fixes
-    # one side only among the k largest: renormalised as a whole, as without ``side``
-    one = ~both
-    np.testing.assert_allclose(dense[one], plain[one], atol=1e-12)
-
-
 def test_dense_from_top_round_trip():
     rng = np.random.default_rng(2)
     n, b, k = 50, 9, 4

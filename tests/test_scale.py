@@ -14,9 +14,8 @@ from conftest import corpus_file, synthetic_head
 #: settings: below the proxy threshold the rig is the plain rig, bit for bit (recorded on the
 #: development machine; a different BLAS may round differently). First from the commit before the
 #: proxy (fc5d4ab); re-recorded when the weights changed on purpose (issue 13: the top-4 cut made
-#: continuous, weights.taper_to_top; the cut keeps the jaw-side share; the lip seal does not fade
-#: with the height off the slit).
-ICT_RIG_SHA256 = "7e933b322163df978ca068a45019e9d4fa0e29f9dcdb2eadc31d8795dcb18997"
+#: continuous, weights.taper_to_top; the lip seal does not fade with the height off the slit).
+ICT_RIG_SHA256 = "a6c39a7fc9d7cdcf97acecf17da54e28dc4f467d4c0bf337e98fdc8f0270b29c"
 #: classify_parts on the raw input (size = bbox diagonal, tol 1e-6 of it) before the linear rewrite:
 #: role counts per (SKIN, EYE_L, EYE_R, MOUTH, OTHER, BROW_L, BROW_R) and the roles' sha256 prefix.
 ROLES_BEFORE = {
