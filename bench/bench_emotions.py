@@ -136,7 +136,11 @@ def main():
         "per-AU diagnostics against ICT's shapes: per AU, AU1 0.685 → 0.759, AU2 0.602 → 0.676, AU4 "
         "0.538 → 0.704 (cosine, all vertices); emotions 0.744 → 0.742. AU6 now lifts the lower lid bone too "
         "(FACS: it pushes the lower lid up; by AU7's share in the ratio of their lower-lid amplitudes): "
-        "AU6 0.443 → 0.557, emotions 0.742 → 0.743.\n"
+        "AU6 0.443 → 0.557, emotions 0.742 → 0.743. Then a composition bug was fixed: the activity gate "
+        "judged every bone on the whole mix's peak, so in anger the lip tightener (AU23) fell below half "
+        "the brows' field and its lip bones stayed still (AU4 + AU23 moved the lips 0); each unit now keeps "
+        "its own bones in a mix. That is right for animators and costs this table 0.743 → 0.734 (anger "
+        "0.57 → 0.52): AU23's field matches ICT's mouthPress/roll mix at 0.26 only.\n"
         + robot_section(bones)
     )
     (HERE / "RESULTS_emotions.md").write_text(text)

@@ -251,16 +251,22 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     T = au_field(rig, aus, P)
     if not T.any():
         return off, jaw
-    # only the bones the field reaches move: a bone whose weighted share of the field is below
-    # ACTIVE_SHARE of the largest, or where the field at the bone itself is below ACTIVE_SHARE of
-    # its peak, stays put, so a brow unit leaves the chin still (a cheek bone whose skin reaches up
-    # to the eye corner would otherwise take a share of a brow unit and drag the jaw line)
-    reach = A.T @ np.linalg.norm(T, axis=1)
-    mag = np.linalg.norm(T, axis=1)
+    # only the bones the field reaches move: a bone whose weighted share of a unit's field is below
+    # ACTIVE_SHARE of the largest, or where that field at the skin the bone leads is below
+    # CORE_SHARE of its peak, stays put for that unit, so a brow unit leaves the chin still (a cheek
+    # bone whose skin reaches up to the eye corner would otherwise take a share of a brow unit and
+    # drag the jaw line). In a mix each unit keeps its own bones (judged on the whole mix's peak,
+    # anger's lip tightener fell below half the brows' field and its lip bones stayed put).
     core = A.argmax(1)  # each face vertex's strongest facial bone
-    at_core = np.zeros(len(fac))
-    np.maximum.at(at_core, core, mag)
-    active = (reach > ACTIVE_SHARE * reach.max()) & (at_core > CORE_SHARE * mag.max())
+    active = np.zeros(len(fac), bool)
+    for au, w in aus.items():
+        mag = np.linalg.norm(au_field(rig, {au: w}, P), axis=1) if len(aus) > 1 else np.linalg.norm(T, axis=1)
+        if not mag.any():
+            continue
+        reach = A.T @ mag
+        at_core = np.zeros(len(fac))
+        np.maximum.at(at_core, core, mag)
+        active |= (reach > ACTIVE_SHARE * reach.max()) & (at_core > CORE_SHARE * mag.max())
     sub = np.ix_(active, active)
     off[fac[active]] = np.linalg.solve(G[sub], A[:, active].T @ T)
     return off, jaw

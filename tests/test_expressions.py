@@ -219,6 +219,20 @@ def test_brow_units_leave_the_lid_margins(ict_rig, au):
     assert d[25351:26719].max() < MARGIN_SHARE * brow, (au, d[25351:26719].max() / brow)  # eyelashes
 
 
+def test_a_unit_keeps_its_bones_in_a_mix(ict_rig):
+    """A unit's bones move in a mix as they do alone: the brow lowerer does not silence the lip
+    tightener (judged on the mix's peak, AU23's field fell below half AU4's and its lips stayed still)."""
+    from facebones.expressions import pose, pose_displacement
+
+    r = ict_rig
+    P, f = r.frame.to_frame(r.V), r.face.features
+    lips = np.flatnonzero((np.abs(P[:, 1] - f.y_mouth) < 0.3 * f.ex) & (r.facial_group >= 0))
+    alone = pose_displacement(r, *pose(r, {"23": 1.0}))[lips]
+    mixed = pose_displacement(r, *pose(r, {"23": 1.0, "4": 1.0}))[lips]
+    assert np.abs(alone).max() > 0
+    assert np.abs(mixed - alone).max() < STILL_SHARE * np.abs(alone).max()
+
+
 def test_pose_composes_controls_by_the_documented_rules(suz_rig):
     """expressions.pose: emotions expand to AUs (clipped to 1), antagonists add, bad input is one error."""
     from facebones.expressions import load_recipes, pose
