@@ -140,7 +140,10 @@ def main():
         "judged every bone on the whole mix's peak, so in anger the lip tightener (AU23) fell below half "
         "the brows' field and its lip bones stayed still (AU4 + AU23 moved the lips 0); each unit now keeps "
         "its own bones in a mix. That is right for animators and costs this table 0.743 → 0.734 (anger "
-        "0.57 → 0.52): AU23's field matches ICT's mouthPress/roll mix at 0.26 only.\n"
+        "0.57 → 0.52): AU23's field matched ICT's mouthPress/roll mix at 0.26 only. AU23 was then rewritten "
+        "from FACS 2002's criteria (both lips thin and are drawn in, the mouth barely shortens: no corner "
+        "term, the lips' share split equally, drawn in at −0.5): AU23 0.258 → 0.433, anger 0.52 → 0.62, "
+        "emotions 0.734 → 0.750; checked on this table, so a development-set choice too.\n"
         + robot_section(bones)
     )
     (HERE / "RESULTS_emotions.md").write_text(text)

@@ -63,13 +63,15 @@ AU_FIELDS: dict[str, list] = {
     "16": [("lip_lower_side", "LR", 0.025, (0.3, -1, 0.0))],
     "17": [("chin", "M", 0.02, (0, 1, 0.3))],
     "20": [("corner", "LR", 0.04, (1, -0.2, -0.2))],
-    # AU23/24: the lips narrow and meet; the lower lip, pushed by the chin, does most of the moving
-    # (in AU24 the chin boss bulges forward and up), the upper lip comes down a little
+    # AU23 (orbicularis oris): both red margins thin toward the slit and are drawn in (FACS 2002
+    # scores "tightening and narrowing" in both lips; the mouth barely shortens, so no corner term);
+    # the total is the earlier 0.017 h split equally between the lips
     "23": [
-        ("lip_lower", "M", 0.012, (0, 1, -0.3)),
-        ("lip_upper", "M", 0.005, (0, -1, -0.3)),
-        ("corner", "LR", 0.01, (-1, 0, 0)),
+        ("lip_lower", "M", 0.0085, (0, 1, -0.5)),
+        ("lip_upper", "M", 0.0085, (0, -1, -0.5)),
     ],
+    # AU24: the lips press together; the lower lip, pushed by the chin, does most of the moving (the
+    # chin boss bulges forward and up), the upper lip comes down a little
     "24": [
         ("lip_lower", "M", 0.015, (0, 1, 0.4)),
         ("chin", "M", 0.01, (0, 0.6, 0.5)),
