@@ -25,6 +25,17 @@ def require(condition, what_and_fix: str) -> None:
     pytest.skip(what_and_fix)
 
 
+def require_usd():
+    """usd-core's ``pxr`` (with ``pxr.Usd`` and ``pxr.UsdSkel`` loaded), else stop the test (``require``)."""
+    try:
+        import pxr
+        from pxr import Usd, UsdSkel  # noqa: F401
+    except ImportError:
+        pxr = None
+    require(pxr is not None, "usd-core (pxr) is not installed: run scripts/setup.sh (facebones[usd])")
+    return pxr
+
+
 def corpus_file(rel: str) -> Path:
     p = CORPUS / rel
     require(p.exists(), f"corpus file {p} not present (set FACEBONES_CORPUS)")

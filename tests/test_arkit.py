@@ -282,13 +282,10 @@ def test_retarget_errors_are_one_line(ict_glb, tmp_path):
 
 
 def test_arkit_usd_has_blend_shapes(mask_rig, tmp_path):
-    from conftest import require
+    from conftest import require_usd
 
-    try:
-        from pxr import Usd, UsdSkel
-    except ImportError:
-        Usd = None
-    require(Usd is not None, "usd-core not installed (pip install -e .[usd])")
+    pxr = require_usd()
+    Usd, UsdSkel = pxr.Usd, pxr.UsdSkel
     out = mask_rig.save(tmp_path / "m.usda")
     stage = Usd.Stage.Open(str(out))
     shapes = [p for p in stage.Traverse() if p.IsA(UsdSkel.BlendShape)]

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import corpus_file, require
+from conftest import corpus_file, require_usd
 from scipy.spatial.transform import Rotation
 
 import facebones
@@ -83,11 +83,7 @@ def test_glb_round_trip_and_byte_identity(ict, tmp_path):
 
 
 def test_usd_round_trip(ict, tmp_path):
-    try:
-        from pxr import Usd  # noqa: F401
-    except ImportError:
-        Usd = None
-    require(Usd is not None, "usd-core (pxr) is not installed: run scripts/setup.sh (facebones[usd])")
+    require_usd()
     from facebones.usd import read_usd
 
     out = ict.save(tmp_path / "rig.usda")
