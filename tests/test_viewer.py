@@ -175,15 +175,41 @@ def test_cli_view_serves_until_interrupted(small_glb):
 
 
 # ----------------------------------------------------------------------------- browser
-
-
-@pytest.fixture(scope="module")
-def page_check(tmp_path_factory):
+def _require_browser() -> None:
+    """Chromium, node and playwright-core, or stop the test (``require``)."""
     require(Path(CHROMIUM).exists(), f"{CHROMIUM} missing: run scripts/setup_browser.sh (as root)")
     require(
         shutil.which("node") is not None and (REPO / "tools" / "node_modules" / "playwright-core").is_dir(),
         "node or tools/node_modules/playwright-core missing: run scripts/setup.sh",
     )
+
+
+def _run_page_script(script: Path, source: str, glbs: list, timeout: int = 600):
+    """Write the page script ``source`` to ``script``, serve each GLB on loopback, run the script
+    under node with their URLs, and return its last line of output as JSON."""
+    script.write_text(source)
+    servers = [view.serve(p, open_browser=False) for p in glbs]
+    try:
+        run = subprocess.run(
+            ["node", str(script), *(url for _, url in servers)],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env={**os.environ, "CHROMIUM": CHROMIUM, "FB_TOOLS": str(REPO / "tools")},
+        )
+    finally:
+        for server, _ in servers:
+            server.shutdown()
+            server.server_close()
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+
+
+@pytest.fixture(scope="module")
+def page_check(tmp_path_factory):
+    _require_browser()
     tmp = tmp_path_factory.mktemp("viewer")
     extra = tmp / "aus.json"
     extra.write_text(json.dumps({"clips": {"AU12": {"aus": {"12": 1.0}}, "AU26": {"aus": {"26": 1.0}}}}))
@@ -305,11 +331,7 @@ process.stdout.write(JSON.stringify(out) + '\\n');
 @pytest.fixture(scope="module")
 def colour_check(tmp_path_factory):
     """LeePerrySmith rigged three ways: with a pure red texture, a pure green one, and untextured."""
-    require(Path(CHROMIUM).exists(), f"{CHROMIUM} missing: run scripts/setup_browser.sh (as root)")
-    require(
-        shutil.which("node") is not None and (REPO / "tools" / "node_modules" / "playwright-core").is_dir(),
-        "node or tools/node_modules/playwright-core missing: run scripts/setup.sh",
-    )
+    _require_browser()
     from textured import solid_png, textured_lee
 
     import facebones
@@ -321,24 +343,8 @@ def colour_check(tmp_path_factory):
         r = facebones.rig(textured_lee(tmp / name, solid_png(rgb)))
         glbs[name] = r.save(tmp / f"{name}.glb")
     glbs["plain"] = facebones.rig(corpus_file("lee-perry-smith/LeePerrySmith.obj")).save(tmp / "plain.glb")
-    script = tmp / "colour_check.mjs"
-    script.write_text(COLOUR_CHECK)
-    servers = {name: view.serve(p, open_browser=False) for name, p in glbs.items()}
-    try:
-        run = subprocess.run(
-            ["node", str(script), *(url for _, url in servers.values())],
-            capture_output=True,
-            text=True,
-            timeout=600,
-            env={**os.environ, "CHROMIUM": CHROMIUM, "FB_TOOLS": str(REPO / "tools")},
-        )
-    finally:
-        for server, _ in servers.values():
-            server.shutdown()
-            server.server_close()
-    assert run.returncode == 0, run.stderr[-3000:]
-    res = json.loads(run.stdout.strip().splitlines()[-1])
-    return {name: d for name, d in zip(servers, res, strict=True)}, glbs
+    res = _run_page_script(tmp / "colour_check.mjs", COLOUR_CHECK, list(glbs.values()))
+    return {name: d for name, d in zip(glbs, res, strict=True)}, glbs
 
 
 def test_texture_pixels_show_in_the_page(colour_check):
@@ -441,31 +447,13 @@ MORPH_MIN = 0.002
 @pytest.fixture(scope="module")
 def morph_check(tmp_path_factory):
     """Suzanne rigged with clips and four synthetic ARKit-named morph targets on two primitives."""
-    require(Path(CHROMIUM).exists(), f"{CHROMIUM} missing: run scripts/setup_browser.sh (as root)")
-    require(
-        shutil.which("node") is not None and (REPO / "tools" / "node_modules" / "playwright-core").is_dir(),
-        "node or tools/node_modules/playwright-core missing: run scripts/setup.sh",
-    )
+    _require_browser()
     from test_morphs import morph_rig_glb
 
     tmp = tmp_path_factory.mktemp("viewer_morphs")
     glb, morphs = morph_rig_glb(tmp / "suz_morphs.glb")
-    script = tmp / "morph_check.mjs"
-    script.write_text(MORPH_CHECK)
-    server, url = view.serve(glb, open_browser=False)
-    try:
-        run = subprocess.run(
-            ["node", str(script), url],
-            capture_output=True,
-            text=True,
-            timeout=600,
-            env={**os.environ, "CHROMIUM": CHROMIUM, "FB_TOOLS": str(REPO / "tools")},
-        )
-    finally:
-        server.shutdown()
-        server.server_close()
-    assert run.returncode == 0, run.stderr[-3000:]
-    return json.loads(run.stdout.strip().splitlines()[-1]), read_glb(glb.read_bytes()), morphs
+    res = _run_page_script(tmp / "morph_check.mjs", MORPH_CHECK, [glb])
+    return res, read_glb(glb.read_bytes()), morphs
 
 
 def test_one_slider_per_morph_target(morph_check):
@@ -574,11 +562,7 @@ process.stdout.write(JSON.stringify(out) + '\\n');
 
 @pytest.fixture(scope="module")
 def limits_check(tmp_path_factory):
-    require(Path(CHROMIUM).exists(), f"{CHROMIUM} missing: run scripts/setup_browser.sh (as root)")
-    require(
-        shutil.which("node") is not None and (REPO / "tools" / "node_modules" / "playwright-core").is_dir(),
-        "node or tools/node_modules/playwright-core missing: run scripts/setup.sh",
-    )
+    _require_browser()
     tmp = tmp_path_factory.mktemp("viewer_limits")
     glb = tmp / "ict_arkit.glb"
     src = corpus_file("ict-facekit/generic_neutral_mesh.obj")
@@ -589,22 +573,8 @@ def limits_check(tmp_path_factory):
         timeout=600,
     )
     assert res.returncode == 0, res.stderr
-    script = tmp / "limits_check.mjs"
-    script.write_text(LIMITS_CHECK)
-    server, url = view.serve(glb, open_browser=False)
-    try:
-        run = subprocess.run(
-            ["node", str(script), url],
-            capture_output=True,
-            text=True,
-            timeout=900,
-            env={**os.environ, "CHROMIUM": CHROMIUM, "FB_TOOLS": str(REPO / "tools")},
-        )
-    finally:
-        server.shutdown()
-        server.server_close()
-    assert run.returncode == 0, run.stderr[-3000:]
-    return json.loads(run.stdout.strip().splitlines()[-1]), read_glb(glb.read_bytes())
+    res = _run_page_script(tmp / "limits_check.mjs", LIMITS_CHECK, [glb], timeout=900)
+    return res, read_glb(glb.read_bytes())
 
 
 def _outside(state, lim, tol_rad=1e-5, tol=1e-5):
