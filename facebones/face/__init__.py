@@ -23,7 +23,7 @@ import numpy as np
 from .. import topology as tp
 from ..grouping import DepthGrouping, HeadGroups, _split_height
 from .detect import FaceDetection, named_points
-from .eyes import MAX_OPEN_DEG, eye_openings, lid_opening, opening_gap
+from .eyes import eye_openings, is_bare, opening_gap
 from .frame import FRAME_WARN, Frame, frame_and_detection
 from .landmarks import (
     EYE_FROM_NOSE,
@@ -419,13 +419,12 @@ def _lids(U, Fs, skin, eyes, pa, parts, n_input, y_mouth, face_width) -> tuple[d
         if len(around):
             main = np.bincount(part_w[around] + 1).argmax() - 1
             lid_skin = U[skin[part_w[skin] == main]]
-        op = lid_opening(lid_skin, c, rad)
-        if op is not None:
-            lids[side] = op
+        gap = opening_gap(lid_skin, c, rad)
+        if not is_bare(gap):
+            lids[side] = gap
         elif side in eyes:
-            gap = opening_gap(lid_skin, c, rad)
             ball = U[pa.role == (tp.EYE_L if side == "L" else tp.EYE_R), 1]
-            if (gap is None or gap[0] - gap[1] > np.radians(MAX_OPEN_DEG)) and len(ball):
+            if len(ball):
                 apertures[side] = (float(ball.min()), float(ball.max()))  # a bare eyeball: it narrows
     for side, other in (("L", "R"), ("R", "L")):
         if side in lids and other not in lids and other in lid_eyes and other not in apertures:

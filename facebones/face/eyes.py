@@ -30,8 +30,8 @@ SHELL = 1.13  # skin closer than this many radii to the centre may be a shell on
 #: The widest opening lids leave: the widest human palpebral fissure (about 14 mm, eyes wide open,
 #: against 10-12 mm at rest; Farkas) on a 24 mm globe exposes 2·asin(7/12) ≈ 71° of elevation. A
 #: wider gap is a bare eyeball sitting in or on the skin (robots, toys): no skin covers the globe
-#: to make a lid of, so the eye gets no lid bones (rotating the skin around it by the margins'
-#: closing angle would fold it across the face).
+#: to make a lid of, so no skin is turned as a lid (turning the skin around it by the margins'
+#: closing angle would fold it across the face): the eye itself narrows (``APERTURE_CLOSED``).
 MAX_OPEN_DEG = float(np.degrees(2 * np.arcsin(7 / 12)))
 #: A bare eyeball's "lids" are the eye itself (the cartoon convention: the eye narrows, and closes to
 #: a line). Closed, it keeps this share of its height: the thickness of two closed lid margins
@@ -40,8 +40,18 @@ APERTURE_CLOSED = 0.15
 
 
 def opening_gap(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, float] | None:
-    """Upper and lower edge elevations (radians) of the widest gap in the skin in front of an eye
-    (the opening, however wide), or None when there is none; see :func:`lid_opening`."""
+    """Upper and lower margin elevations (radians) of the eye opening: the widest gap in the skin
+    in front of the eye, however wide (:func:`is_bare` says whether lids can close it), or None
+    when there is none.
+
+    Parameters
+    ----------
+    S : (m, 3) float
+        Skin positions in the head frame.
+    centre : (3,) float
+    r : float
+        Eyeball radius.
+    """
     d = S - centre
     dist = np.linalg.norm(d, axis=1)
     base = (dist < LID_OUTER * r) & (np.abs(d[:, 0]) < MID_LINE * r) & (d[:, 2] > 0.2 * r)
@@ -52,22 +62,9 @@ def opening_gap(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, flo
     return found
 
 
-def lid_opening(S: np.ndarray, centre: np.ndarray, r: float) -> tuple[float, float] | None:
-    """Upper and lower margin elevations (radians) of the eye opening, or None if not found (or
-    wider than ``MAX_OPEN_DEG``: a bare eyeball with no lid skin).
-
-    Parameters
-    ----------
-    S : (m, 3) float
-        Skin positions in the head frame.
-    centre : (3,) float
-    r : float
-        Eyeball radius.
-    """
-    found = opening_gap(S, centre, r)
-    if found is not None and found[0] - found[1] > np.radians(MAX_OPEN_DEG):
-        return None  # a bare eyeball: nothing to close
-    return found
+def is_bare(gap: tuple[float, float] | None) -> bool:
+    """No lid skin to close: no opening was found, or it is wider than ``MAX_OPEN_DEG``."""
+    return gap is None or gap[0] - gap[1] > np.radians(MAX_OPEN_DEG)
 
 
 def aperture_weights(y: np.ndarray, y_lo: float, y_hi: float) -> np.ndarray:
