@@ -299,9 +299,6 @@ def _anatomy(rig, name: str) -> tuple[np.ndarray, np.ndarray] | None:
     side = next((s for word, s in SIDES.items() if name.endswith(word)), None)
     stem = name[: -len("Left")] if side == "L" else name[: -len("Right")] if side == "R" else name
     rv, off = np.zeros((len(sk.names), 3)), np.zeros((len(sk.names), 3))
-    turned_by_eye = {
-        n for n, p in zip(sk.names, sk.parents, strict=True) if p >= 0 and sk.names[p].startswith("eye_")
-    }
     if stem.startswith("eyeLook"):
         eye = f"eye_{side}"
         if eye not in sk.names:
@@ -313,7 +310,8 @@ def _anatomy(rig, name: str) -> tuple[np.ndarray, np.ndarray] | None:
             rv[sk.index(eye)] = pitch * R[0]
             for lid, follow in LID_FOLLOW.items():
                 n = f"lid_{lid}_{side}"
-                if n in sk.names and n not in turned_by_eye:  # a bare eyeball's lids turn with it
+                # a bare eyeball's lids are children of its bone: they turn with it already
+                if n in sk.names and sk.parents[sk.index(n)] != sk.index(eye):
                     rv[sk.index(n)] = follow * pitch * R[0]
         else:  # about the head's y axis, + turns the front toward +x (the head's left)
             out = 1.0 if side == "L" else -1.0

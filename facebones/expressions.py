@@ -135,6 +135,12 @@ def lid_angles(rig, aus: dict) -> dict:
     return out
 
 
+def aperture_travel(lid: dict) -> float:
+    """How far each lid of a bare eyeball slides from open to closed (head-frame units): half the
+    eye's height less the closed line's (``landmarks["lids"][side]`` of kind bare eyeball)."""
+    return 0.5 * (lid["aperture_top"] - lid["aperture_bottom"]) * (1.0 - lid["closed_share"])
+
+
 def aperture_offsets(rig, aus: dict) -> dict:
     """Translation (head frame) of each bare eyeball's lid joints for AU weights.
 
@@ -148,7 +154,7 @@ def aperture_offsets(rig, aus: dict) -> dict:
     for side, g in rig.landmarks.get("lids", {}).items():
         if "aperture_top" not in g:
             continue
-        half = 0.5 * (g["aperture_top"] - g["aperture_bottom"]) * (1.0 - g["closed_share"])
+        half = aperture_travel(g)
         out[f"lid_upper_{side}"] = np.array([0.0, -f_up * half, 0.0])
         out[f"lid_lower_{side}"] = np.array([0.0, f_lo * half, 0.0])
     return out

@@ -165,7 +165,7 @@ def derive(rig) -> dict[str, dict]:
     ``rig.arkit`` (its poses widen the boxes); computes the pose of every single control once.
     """
     from .arkit import EYE_LOOK_DEG
-    from .expressions import face_anchors
+    from .expressions import aperture_travel, face_anchors
     from .kinematics import rest_offsets
 
     sk = rig.skeleton
@@ -218,8 +218,7 @@ def derive(rig) -> dict[str, dict]:
         elif name.startswith("lid_") and "aperture_top" in lids.get(name[-1], {}):
             # a bare eyeball's lid: a slide along the head's y axis, from the most open control to
             # the closed line exactly (never past it: the halves would cross)
-            g = lids[name[-1]]
-            half = 0.5 * (g["aperture_top"] - g["aperture_bottom"]) * (1.0 - g["closed_share"])
+            half = aperture_travel(lids[name[-1]])
             s = (trs[:, j] - rest[j]) @ R[1]
             if name.startswith("lid_upper"):
                 a, b = -half, max(0.0, s.max())

@@ -31,6 +31,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .constants import MAX_INFLUENCES, WEIGHT_CLIP, WELD_TOL
 from .topology import weld
+from .weights import fade_to_cut
 
 #: Input vertices above which the rig is solved on a proxy (at or below: on the input itself).
 PROXY_ABOVE = 60_000
@@ -500,10 +501,8 @@ def carry_influences(
         pos = (low - (top & low)).T * r + cols  # (k + 1, r) flat positions in Wm / Js
         w = Wm.ravel()[pos[:k]]
         j = Js.ravel()[pos[:k]].astype(np.int64)
-        # faded to the k largest continuously, as facebones.weights.taper_to_top does on the proxy
-        c = Wm.ravel()[pos[k]]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.where(w > c, w - c * c / w, 0.0)
+        # faded to the k largest continuously, as weights.taper_to_top does on the proxy
+        t = fade_to_cut(w, Wm.ravel()[pos[k]])
         w = np.where(t.sum(0) > 0, t, w)
         w = np.where(w >= WEIGHT_CLIP, w, 0.0)
         w[0] = np.where(w.sum(0) > 0, w[0], 1.0)

@@ -488,9 +488,8 @@ def face_fit(glb: dict, R: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     (``facebones.landmarks.points``, as in the rig report: eye corners, brows, mouth, chin) and the
     eye and brow joints, widened for the cheeks and raised for the forehead; the facial bones
     (``face_*`` joints, k-means centroids of the face mask) and eye joints; else the upper part of
-    the head (the
-    top of the mesh, as tall as it is wide, front half). The points returned are the drawn
-    rest vertices inside that box in the head frame (the box corners when none are).
+    the head (the top of the mesh, as tall as it is wide, front half). The points returned are the
+    drawn rest vertices inside that box in the head frame (the box corners when none are).
 
     Returns
     -------

@@ -147,13 +147,13 @@ def build_skeleton(
             add(f"eye_{side}", i_head, eyes[side])
     i_eye = {n[-1]: i for i, n in enumerate(names) if n.startswith("eye_")}
     for side in ("L", "R"):
-        if side in (lids or {}):
+        if side in lids:
             # a bare eyeball's lids are the eye itself: they turn with it (children of its bone)
-            parent = i_eye[side] if side in (apertures or ()) and side in i_eye else i_head
+            parent = i_eye[side] if side in apertures and side in i_eye else i_head
             add(f"lid_upper_{side}", parent, lids[side])
             add(f"lid_lower_{side}", parent, lids[side])
     for side in ("L", "R"):
-        if side in (brows or {}):
+        if side in brows:
             add(f"brow_{side}", i_head, brows[side])
     # stable names: units (mirrored pairs, single bones) top to bottom, then right to left; the two
     # bones of a pair share the rank (the pair is ordered by its R member)

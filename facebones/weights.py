@@ -148,6 +148,12 @@ def fill_unreached(V: np.ndarray, W: np.ndarray, reached: np.ndarray) -> np.ndar
     return W
 
 
+def fade_to_cut(w: np.ndarray, cut: np.ndarray) -> np.ndarray:
+    """The fade of :func:`taper_to_top`: w (1 − (cut / w)²) where w > cut, else 0 (broadcasting)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(w > cut, w - cut * cut / w, 0.0)
+
+
 def taper_to_top(W: np.ndarray, k: int = MAX_INFLUENCES) -> np.ndarray:
     """Rows of W faded to their k largest weights continuously: w → w (1 − (c / w)²), c the row's
     (k+1)-th largest weight, clipped at 0 and renormalised.
@@ -180,8 +186,7 @@ def taper_to_top(W: np.ndarray, k: int = MAX_INFLUENCES) -> np.ndarray:
     if W.shape[1] <= k:
         return W.copy()
     cut = -np.partition(-W, k, axis=1)[:, k : k + 1]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        T = np.where(W > cut, W - cut * cut / W, 0.0)
+    T = fade_to_cut(W, cut)
     tot = T.sum(1, keepdims=True)
     T = np.where(tot > 0, T, W)
     tot = T.sum(1, keepdims=True)
@@ -411,7 +416,8 @@ def lip_seal_strength(U: np.ndarray, idx: np.ndarray, feats):
     above the upper lip on the maxilla. A seal that faded one lip height past the vermilion let the
     heat that crossed a closed mouth come back below the lower lip (the low-poly Suzanne: 23-29 %
     of the upper-lip bone on the chin, none on the lower lip above it), so the jaw-side share grew
-    upward there and the jaw drop folded the skin between (see :func:`top_influences`). Depends on
+    upward there and the jaw drop folded the skin between (a jaw drop moves a vertex by its jaw-side
+    share times the jaw's motion, so a share that grows upward folds the skin). Depends on
     |x| only.
     """
     corner = mouth_corner(feats)
