@@ -256,7 +256,10 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     if system is None:
         return off, jaw
     face, P, A, G = system
-    T = au_field(rig, aus, P)
+    fields = [au_field(rig, {au: w}, P) for au, w in aus.items()]
+    T = np.zeros_like(P)
+    for f_au in fields:  # the mix's field (au_field(rig, aus, P) to rounding: each unit summed first)
+        T += f_au
     if not T.any():
         return off, jaw
     # only the bones the field reaches move: a bone whose weighted share of a unit's field is below
@@ -267,8 +270,8 @@ def au_offsets(rig, aus: dict) -> tuple[np.ndarray, float]:
     # anger's lip tightener fell below half the brows' field and its lip bones stayed put).
     core = A.argmax(1)  # each face vertex's strongest facial bone
     active = np.zeros(len(fac), bool)
-    for au, w in aus.items():
-        mag = np.linalg.norm(au_field(rig, {au: w}, P), axis=1) if len(aus) > 1 else np.linalg.norm(T, axis=1)
+    for f_au in fields:
+        mag = np.linalg.norm(f_au, axis=1)
         if not mag.any():
             continue
         reach = A.T @ mag
