@@ -47,7 +47,7 @@ from . import __version__
 from . import pipeline as _pl
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, KMEANS_RUNS
 from .errors import FacebonesError
-from .io import Mesh, load_mesh
+from .io import Mesh, load_mesh, os_fault
 
 __all__ = [
     "rig",
@@ -257,11 +257,14 @@ class Rig(_pl.Rig):
         Raises
         ------
         FacebonesError
-            An unknown extension, a missing or unwritable folder, Blender missing for FBX.
-            Nothing is left behind on failure.
+            An unknown extension, a missing or unwritable folder, a full disk, Blender missing for
+            FBX, or ``path`` is the input file itself. Nothing is left behind on failure.
         """
+        from .io import refuse_overwrite
+
         out = Path(path)
         kind = check_output(out)
+        refuse_overwrite({"path": out}, {"input": self.source if os.path.exists(self.source) else None})
         if kind == "usd":
             from .usd import write_usd
 
@@ -445,7 +448,13 @@ def _as_mesh(mesh_or_path: MeshLike) -> tuple[Mesh, float | None]:
         return mesh_or_path, None
     if isinstance(mesh_or_path, (str, os.PathLike)):
         t = time.perf_counter()
-        mesh = load_mesh(mesh_or_path)
+        try:
+            mesh = load_mesh(mesh_or_path)
+        except OSError as exc:  # unreadable (permissions, a vanished file, an I/O error): in words
+            fault = os_fault(exc, mesh_or_path, "cannot read")
+            if fault is None:
+                raise
+            raise fault from None
         return mesh, time.perf_counter() - t
     if isinstance(mesh_or_path, tuple) and len(mesh_or_path) == 2:
         V, second = mesh_or_path
@@ -636,6 +645,8 @@ def rig(
             custom = parse_expressions(expressions, "expressions")
     mesh, load_s = _as_mesh(mesh_or_path)
     where = mesh.source or "mesh"
+    for note in mesh.assets.notes if mesh.assets is not None else ():  # a missing .mtl or texture
+        log.warning("warning: %s", note)
     bar = _Bar() if progress is True else None
     try:
         r = _pl.rig(
@@ -651,6 +662,10 @@ def rig(
             where=where,
             landmarks=lm_data,
         )
+    except FacebonesError as exc:  # every message names the file
+        if isinstance(exc, ParameterError) or str(exc).startswith(where):
+            raise
+        raise FacebonesError(f"{where}: {exc}") from None
     finally:
         if bar is not None:
             bar.close()

@@ -10,8 +10,31 @@ whose output exists, or whose earlier run failed on its input (the same bytes fa
 ``retry_failed`` runs them again; workers that died, write errors and internal errors are always
 retried); so a batch killed half way resumes where it stopped.
 
-Every file is written atomically (:mod:`facebones.io`): the rigs by :meth:`facebones.Rig.save`,
-the manifest rewritten whole at most every :data:`MANIFEST_EVERY_S` seconds and at the end.
+Every rig written is recorded. The order, for each asset that finishes:
+
+1. the worker writes the rig atomically under a temporary name, ``OUT_DIR/.facebones-partial/<name>``
+   (:data:`PARTIAL_DIR`), never under its final name;
+2. the batch removes an earlier rig at the final name (a row of another run never stands for a new
+   file), then appends the asset's row to ``manifest.jsonl`` (one ``write`` of one line);
+3. then renames the rig to its final name.
+
+So a rig is in the manifest before it is visible under its final name: a batch killed at any point
+(SIGKILL, out of memory) leaves no unrecorded rig in ``OUT_DIR``; a row whose rig never got its name
+is rerun (a ``done`` row stands only with its file). While a batch runs, and after it is killed, the
+manifest may hold several rows for one output: the last one stands. At the end the manifest is
+rewritten whole, atomically (:func:`facebones.io.write_text`): this run's rows in input order, then
+the earlier rows of assets not in this run. Temporary rigs of a killed batch are removed by the next
+run.
+
+SIGINT and SIGTERM (to the batch or its process group) stop it cleanly: no more assets are handed out,
+the running ones finish and are recorded, the manifest is rewritten, and :class:`Interrupted` (a
+:class:`KeyboardInterrupt`: ``facebones batch`` exits 130) is raised; a second signal stops the
+running assets too. A rerun resumes. The workers die with the batch however it dies
+(:mod:`facebones.engines`).
+
+Input is sacred: a batch whose rig or manifest would be written onto one of its inputs (a head, a
+landmarks or expressions file, an input manifest: same file by device and inode, as
+:func:`os.path.samefile`) is refused before any work.
 """
 
 from __future__ import annotations
@@ -23,7 +46,9 @@ import io
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -34,7 +59,7 @@ from . import __version__
 from .engines.task import RIG_OPTIONS, sha256_file
 from .errors import FacebonesError
 
-__all__ = ["batch", "discover", "read_manifest", "MANIFEST_NAME", "FORMATS"]
+__all__ = ["batch", "discover", "read_manifest", "Interrupted", "MANIFEST_NAME", "FORMATS"]
 
 log = logging.getLogger("facebones.batch")
 
@@ -44,8 +69,10 @@ MANIFEST_NAME = "manifest.jsonl"
 FORMATS = {"glb": ".glb", "usda": ".usda", "usdc": ".usdc", "fbx": ".fbx"}
 #: Input files read as manifests (lists of assets), not meshes.
 MANIFEST_SUFFIXES = (".csv", ".jsonl", ".ndjson", ".json")
-#: The manifest file is rewritten (atomically) at most this often while a batch runs.
-MANIFEST_EVERY_S = 2.0
+#: The folder of ``OUT_DIR`` where workers write rigs before the batch records and renames them.
+PARTIAL_DIR = ".facebones-partial"
+#: The signals that stop a batch cleanly (where the platform has them).
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM") if hasattr(signal, n))
 _INT_OPTIONS = ("bones", "seed", "runs")
 _BOOL_OPTIONS = ("clips", "arkit")
 _FILE_OPTIONS = ("landmarks", "expressions")
@@ -412,30 +439,179 @@ def _can_skip(prev: dict | None, row: dict, retry_failed: bool) -> bool:
 
 class _Manifest:
     """The manifest file: this run's rows in input order (an earlier row where this run has none yet),
-    then the earlier rows of assets not in this run; rewritten atomically, at most every few seconds."""
+    then the earlier rows of assets not in this run. A finished asset's row is appended at once
+    (:meth:`record`); the file is rewritten whole, atomically, at the end (:meth:`write`)."""
 
     def __init__(self, path: Path, n: int, previous: list[dict], names: list[str]):
         self.path = path
         self.rows: list[dict | None] = [None] * n
-        by_name = {Path(r["output"]).name: r for r in previous}
+        by_name = {Path(r["output"]).name: r for r in previous}  # several rows for one output: the last
         self.previous = [by_name.get(nm) for nm in names]
         mine = set(names)
-        self.others = [r for r in previous if Path(r["output"]).name not in mine]
-        self.last = 0.0
+        self.others = [r for r in by_name.values() if Path(r["output"]).name not in mine]
+        self._fd: int | None = None
 
-    def set(self, i: int, row: dict) -> None:
+    def record(self, i: int, row: dict) -> None:
+        """Row ``i`` of this run, appended to the file now (one line, one ``write``)."""
         self.rows[i] = row
-        if time.monotonic() - self.last >= MANIFEST_EVERY_S:
-            self.write()
+        data = (json.dumps(row, allow_nan=False) + "\n").encode("utf-8")
+        try:
+            if self._fd is None:
+                self._fd = os.open(self.path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o666)
+                size = os.fstat(self._fd).st_size
+                if size and os.pread(self._fd, 1, size - 1) != b"\n":  # a line cut by a killed writer
+                    data = b"\n" + data
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._fd, view) :]
+        except OSError as exc:
+            raise FacebonesError(f"{self.path}: cannot write the manifest ({exc.strerror})") from None
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
     def write(self) -> None:
+        """The whole file, rewritten atomically."""
         from .io import write_text
 
+        self.close()
         rows = [r if r is not None else p for r, p in zip(self.rows, self.previous, strict=True)]
         lines = [json.dumps(r, allow_nan=False) for r in rows if r is not None]
         lines += [json.dumps(r) for r in self.others]
         write_text(self.path, "".join(line + "\n" for line in lines))
-        self.last = time.monotonic()
+
+
+class Interrupted(KeyboardInterrupt):
+    """A batch stopped by SIGINT or SIGTERM, after recording every asset that finished.
+
+    Attributes
+    ----------
+    rows : list of dict
+        The rows of this run written to the manifest (the assets that finished or were skipped).
+    signum : int
+        The signal.
+    """
+
+    def __init__(self, rows: list[dict], signum: int | None):
+        name = signal.Signals(signum).name if signum else "a signal"
+        super().__init__(f"batch interrupted by {name}")
+        self.rows = rows
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop):
+    """SIGINT / SIGTERM set ``stop`` (the engine stops handing out work) while the batch runs; only in
+    the main thread (where Python runs handlers), and never for a signal this process ignores."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _handler(signum, frame):
+        first = not stop.requested
+        stop.request(signum)
+        if first:
+            log.warning(
+                "%s: finishing the running heads and writing the manifest; again to stop them now",
+                signal.Signals(signum).name,
+            )
+
+    saved = {}
+    for sig in STOP_SIGNALS:
+        prev = signal.getsignal(sig)
+        if prev is signal.SIG_IGN:  # nohup, a background job: keep ignoring it
+            continue
+        saved[sig] = prev
+        signal.signal(sig, _handler)
+    try:
+        yield
+    finally:
+        for sig, prev in saved.items():
+            signal.signal(sig, prev if prev is not None else signal.SIG_DFL)
+
+
+def _clear_partial(folder: Path) -> None:
+    """Remove the temporary rigs (of this run, or of a killed one) and their folder."""
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    for e in entries:
+        if not e.is_dir(follow_symlinks=False):
+            with contextlib.suppress(OSError):
+                os.unlink(e.path)
+    with contextlib.suppress(OSError):
+        folder.rmdir()
+
+
+def _check_sacred(
+    inputs: Sequence, assets: list[Asset], options: list[dict], outputs: list[Path], out: Path
+) -> None:
+    """Refuse, before any work, a batch that would write onto one of its inputs (same device and inode,
+    as :func:`os.path.samefile`): a rig or the manifest onto a head, a landmarks / expressions file or
+    an input manifest; or an input inside :data:`PARTIAL_DIR`, whose files a batch removes."""
+    held: dict[tuple[int, int], tuple[str, str]] = {}
+
+    def hold(p: str | os.PathLike, what: str) -> None:
+        try:
+            st = os.stat(p)
+        except OSError:
+            return
+        held.setdefault((st.st_dev, st.st_ino), (str(p), what))
+
+    for a, opts in zip(assets, options, strict=True):
+        hold(a.input, "a head")
+        for k in _FILE_OPTIONS:
+            if isinstance(opts.get(k), str):
+                hold(opts[k], f"the {k} file of {a.input.name}")
+    for item in inputs:
+        if Path(item).suffix.lower() in MANIFEST_SUFFIXES and Path(item).is_file():
+            hold(Path(item).resolve(), "an input manifest")
+    targets = [(p, f"the rig of {a.input}") for p, a in zip(outputs, assets, strict=True)]
+    targets.append((out / MANIFEST_NAME, "the batch manifest"))
+    for target, what in targets:
+        try:
+            st = os.stat(target)
+        except OSError:
+            continue
+        hit = held.get((st.st_dev, st.st_ino))
+        if hit is not None:
+            raise FacebonesError(
+                f"{target}: {what} would be written onto the input {hit[0]} ({hit[1]}); "
+                "choose an output folder (-o) where no input is overwritten"
+            )
+    partial = os.path.realpath(out / PARTIAL_DIR)
+    for p, what in held.values():
+        if _is_within(Path(os.path.realpath(p)), Path(partial)):
+            raise FacebonesError(f"{p}: {what} inside {partial}, the batch's temporary folder; move it")
+
+
+def _commit(manifest: _Manifest, job: dict, row: dict) -> dict:
+    """Record a finished asset, in the order that leaves no unrecorded rig: an earlier rig at the final
+    name removed, the row appended, then the rig renamed from its temporary name. Returns the row
+    standing (a rename that fails makes it a failed ``output`` row)."""
+    final, part = Path(job["output"]), Path(job["partial"])
+    if row["status"] != "done":
+        manifest.record(job["index"], row)
+        return row
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(final)
+    manifest.record(job["index"], row)
+    try:
+        os.replace(part, final)
+    except OSError as exc:
+        row = {
+            **row,
+            "status": "failed",
+            "error": f"facebones: error: {final}: cannot move the rig into place ({exc.strerror}); "
+            "a rerun retries it",
+            "error_kind": "output",
+            "bones": None,
+        }
+        manifest.record(job["index"], row)
+    return row
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -512,14 +688,21 @@ def batch(
     FacebonesError
         Before any work: a missing input, a bad manifest, a bad batch-wide option
         (:class:`~facebones.api.ParameterError`), Ray or Blender or usd-core missing for the chosen
-        engine or format, an output folder that cannot be made. A bad asset never raises: it is a
-        ``failed`` row.
+        engine or format, an output folder that cannot be made, a rig or the manifest that would be
+        written onto an input (a head, a landmarks / expressions file, an input manifest). A bad
+        asset never raises: it is a ``failed`` row (a bad value in a manifest's cell is reported
+        with the manifest's file and line, the asset and the column).
+    Interrupted
+        SIGINT or SIGTERM while the batch ran (in the main thread): the running assets finished and
+        were recorded, the manifest written; a :class:`KeyboardInterrupt` (the CLI exits 130).
 
     Notes
     -----
     Rerunning with the same inputs resumes: assets whose input path, bytes and options are unchanged
     and whose output exists are ``skipped`` in milliseconds. Failed assets leave no file (an older
-    output at their path is removed). Warnings and failures are logged (``facebones.batch``).
+    output at their path is removed). Warnings and failures are logged (``facebones.batch``). A rig
+    is recorded in the manifest before it gets its final name (the module's docstring): whatever
+    stops a batch, every rig in ``out_dir`` has its row.
 
     Examples
     --------
@@ -537,7 +720,7 @@ def batch(
     ['skipped', 'skipped']
     """
     from .api import ParameterError, _is_int
-    from .engines import make_engine
+    from .engines import Stop, make_engine
 
     t0 = time.perf_counter()
     if workers is not None and (not _is_int(workers) or workers < 1):
@@ -550,8 +733,8 @@ def batch(
         raise FacebonesError(f"{out}: cannot create the output folder ({exc.strerror})") from None
     out = out.resolve()
     ext = _check_format(format, out)
-    assets = discover(inputs, out)
-    eng = make_engine(engine, workers, address)  # Ray missing: an error before any work
+    inputs_list = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
+    assets = discover(inputs_list, out)
 
     defaults = _rig_defaults()
     common = {  # option files by absolute path: a cluster's workers do not share our folder
@@ -560,9 +743,14 @@ def batch(
     }
     options = [_effective(defaults, common, a.options) for a in assets]
     names = _output_names(assets, options, ext)
+    partial = out / PARTIAL_DIR
+    _check_sacred(inputs_list, assets, options, [out / n for n in names], out)
+    eng = make_engine(engine, workers, address)  # Ray missing: an error before any work
     manifest = _Manifest(out / MANIFEST_NAME, len(assets), _read_previous(out / MANIFEST_NAME), names)
+    _clear_partial(partial)  # a killed batch's temporary rigs
 
     jobs = []
+    stop = Stop()
     bar = _progress_bar(len(assets), progress)
     try:
         for i, (a, opts, name) in enumerate(zip(assets, options, names, strict=True)):
@@ -577,20 +765,39 @@ def batch(
                 manifest.rows[i] = _row(row["input"], opts, row["option_files"], row["output"], kept)
                 bar.update(1)
             else:
-                jobs.append({"index": i, "input": row["input"], "output": row["output"], "options": opts})
+                job = {"index": i, "input": row["input"], "output": row["output"], "options": opts}
+                job.update(partial=str(partial / name), origin=a.origin, cells=sorted(a.options))
+                jobs.append(job)
                 manifest.rows[i] = None
         if jobs:
             jobs.sort(key=_size, reverse=True)  # largest first: no big head left alone at the end
-            with contextlib.closing(eng.run(jobs)) as results:  # interrupted: the engine stops its workers
-                for job, res in results:
+            try:
+                partial.mkdir(exist_ok=True)
+            except OSError as exc:
+                raise FacebonesError(
+                    f"{partial}: cannot create the batch's temporary folder ({exc.strerror})"
+                ) from None
+            eng.start()  # before our handlers: Ray sets its own
+            with _stop_on_signals(stop), contextlib.closing(eng.run(jobs, stop=stop)) as results:
+                for job, res in results:  # closed early (an error): the engine kills its workers
                     files = _option_files(job["options"])
                     row = _row(job["input"], job["options"], files, job["output"], res)
-                    manifest.set(job["index"], row)
+                    row = _commit(manifest, job, row)
                     _report_line(row)
                     bar.update(1)
     finally:
         bar.close()
         manifest.write()
+        _clear_partial(partial)
+    if stop.requested:
+        done = [r for r in manifest.rows if r is not None]
+        log.warning(
+            "interrupted: %d of %d heads recorded in %s; rerun the same command to resume",
+            len(done),
+            len(assets),
+            manifest.path,
+        )
+        raise Interrupted(done, stop.signum)
     rows = [r for r in manifest.rows if r is not None]
     n_fail = sum(1 for r in rows if r["error"])
     log.info(
@@ -641,4 +848,3 @@ def _progress_bar(total: int, progress: bool | None):
 
     bar.close = _close
     return bar
-

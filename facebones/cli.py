@@ -11,17 +11,22 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from . import __version__
 from .batching import FORMATS
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DEFAULT_SMOOTH, DENSITIES, DEPTH_GROUPS, KMEANS_RUNS
 from .engines import ENGINES
-from .errors import FacebonesError
+from .errors import FacebonesError, count, error_line
 
 log = logging.getLogger("facebones")
+
+#: ``render --size`` bounds: below 32 px a face is a few pixels; above 4096 a sheet of 60 cells is GBs.
+MIN_RENDER_SIZE, MAX_RENDER_SIZE = 32, 4096
 
 
 class _Parser(argparse.ArgumentParser):
@@ -136,7 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
     rt.add_argument(
         "capture", help="Live Link Face CSV, JSON frames ({time, weights}) or a GLB with ARKit morph weights"
     )
-    rt.add_argument("-o", "--output", required=True, help="output .glb: the rig with the new clip")
+    rt.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="output .glb: the rig with the new clip (may be RIG itself: an in-place edit, written "
+        "atomically)",
+    )
     rt.add_argument("--clip", default=None, help="clip name (default: the capture file's stem)")
     rt.add_argument("--fps", type=float, default=None, help="resample the capture to this rate")
     rt.add_argument(
@@ -147,6 +158,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"Gaussian smoothing of the weights, seconds (default {DEFAULT_SMOOTH:g}: none)",
     )
     rt.add_argument("--no-head", action="store_true", help="ignore the capture's head rotation")
+    rt.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a clip of the same name (a built-in one or an earlier take)",
+    )
     rt.add_argument("--report", default=None, metavar="OUT.json", help="write what was replayed as JSON")
     rt.add_argument("--quiet", action="store_true", help="no summary")
     v = sub.add_parser("view", help="show a rig in a local three.js page (loopback only, offline)")
@@ -201,7 +217,7 @@ def _summary(rep: dict, out: str, write_s: float) -> str:
     b = rep["bones"]
     lines = [
         f"facebones {__version__}: {rep['vertices']} vertices, {rep['faces']} faces, "
-        f"{len(rep['parts'])} parts "
+        f"{count(len(rep['parts']), 'part')} "
         f"({rep['kind']}, units ≈ {rep['frame'].get('units_guess')})",
         f"  bones: {b['total']} ({b['facial']} facial; "
         + ", ".join(n for n in b["names"] if not n.startswith("face_"))
@@ -219,44 +235,19 @@ def _summary(rep: dict, out: str, write_s: float) -> str:
     return "\n".join(lines)
 
 
-#: API parameter → CLI option, for the messages of :class:`facebones.api.ParameterError`.
-OPTION_OF = {
-    "bones": "--bones",
-    "density": "--density",
-    "seed": "--seed",
-    "runs": "--runs",
-    "up": "--up",
-    "forward": "--forward",
-    "landmarks": "--landmarks",
-    "expressions": "--expressions",
-    "clips": "--no-clips",
-    "mesh_or_path": "input",
-    "workers": "--workers",
-    "format": "--format",
-}
-
-
-def error_line(exc: BaseException) -> str:
-    """The one line ``facebones`` prints for an error (also a failed asset's ``error`` in a batch manifest).
-
-    A :class:`~facebones.errors.FacebonesError` gives ``facebones: error: <message>`` (a
-    :class:`~facebones.api.ParameterError` named by its option); anything else is an internal error.
-    """
-    if isinstance(exc, FacebonesError):
-        param = getattr(exc, "param", None)  # facebones.api.ParameterError: name the option
-        msg = f"{OPTION_OF.get(param, param)} {exc.detail}" if param else str(exc)
-        return f"facebones: error: {msg}"
-    return (
-        f"facebones: error: internal error ({type(exc).__name__}: {exc}); rerun with --debug and report it"
-    )
-
-
 def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
     """``facebones.rig(...)`` → ``.save()``, the report and the summary."""
     from . import api
-    from .io import write_text
+    from .io import check_writable, refuse_overwrite, write_text
 
     api.check_output(out_path)  # an unknown extension or a missing Blender fails before rigging
+    refuse_overwrite(
+        {"-o": out_path, "--report": report_path},
+        {"input": source, "--landmarks": args.landmarks, "--expressions": args.expressions},
+    )
+    for path in (out_path, report_path):
+        if path is not None:
+            check_writable(path)  # a missing, read-only or full folder fails before the work
     r = api.rig(
         source,
         bones=args.bones,
@@ -330,30 +321,34 @@ def _cmd_batch(args) -> int:
 
 
 def _cmd_groups(args) -> int:
+    """The rig's own depth grouping (paper step 2) of the head's skin, cut into ``-k`` groups."""
     import numpy as np
 
-    from .face.frame import detect_frame
-    from .grouping import DepthGrouping
-    from .io import load_mesh
-    from .pipeline import validate_mesh
+    from .api import rig
+    from .io import check_writable, refuse_overwrite
 
-    mesh = load_mesh(args.input)
-    V, F = validate_mesh(mesh.V, mesh.parts, mesh.source)
-    fr = detect_frame(V, F, up=args.up, forward=args.forward)
-    z = fr.to_frame(V)[:, 2]
+    if args.plot:
+        refuse_overwrite({"--plot": args.plot}, {"input": args.input})
+        check_writable(args.plot)
+    r = rig(args.input, bones=1, runs=1, up=args.up, forward=args.forward, clips=False)
+    g = r.grouping
     k = args.groups
-    if k < 1 or k > len(z):
-        raise FacebonesError(f"--groups must be between 1 and {len(z)}, got {k}")
-    g = DepthGrouping(n_clusters=k).fit(z)
+    if not 1 <= k <= g.n_samples_:
+        raise FacebonesError(f"--groups must be between 1 and {g.n_samples_}, got {k}")
+    grouped = r.depth_group >= 0  # the head's skin; inner parts (eyes, teeth) and a bust's body are not
+    z = r.frame.to_frame(r.V)[grouped, 2]
+    labels = g.predict(z, k)
     h = g.heights_[-args.last :]
     print(
-        f"{len(z)} vertices; depth axis {np.round(fr.R[2], 3).tolist()}; last {len(h)} merge heights "
-        "(largest last; a big jump means a natural group count):"
+        f"{count(int(grouped.sum()), 'vertex', 'vertices')} of the head's skin grouped (of {len(r.V)}; "
+        f"inner parts and body are not); depth axis {np.round(r.frame.R[2], 3).tolist()}; last "
+        f"{len(h)} merge heights (largest last; a big jump means a natural group count):"
     )
     for i, hh in enumerate(h):
         print(f"  {len(h) - i + 1:>4} -> {len(h) - i:<4} groups at {hh:.6g}")
-    sizes = np.bincount(g.labels_, minlength=k)
-    print(f"{k} groups (back → front): sizes {sizes.tolist()}, mean depth {np.round(g.means_, 4).tolist()}")
+    sizes = np.bincount(labels, minlength=k)
+    means = np.bincount(labels, weights=z, minlength=k) / np.maximum(sizes, 1)
+    print(f"{k} groups (back → front): sizes {sizes.tolist()}, mean depth {np.round(means, 4).tolist()}")
     if args.plot:
         from .plots import dendrogram_figure, save_png
 
@@ -368,16 +363,34 @@ def _cmd_render(args) -> int:
 
     from . import render as rd
     from .gltf_read import read_glb
+    from .io import check_writable, os_fault, refuse_overwrite
 
-    if not (args.sheet or args.aus or args.arkit or args.gif or args.bones):
+    outputs = {"--sheet": args.sheet, "--aus": args.aus, "--arkit": args.arkit, "--gif": args.gif}
+    outputs["--bones"] = args.bones
+    if not any(outputs.values()):
         raise FacebonesError("render needs at least one of --sheet, --aus, --arkit, --gif, --bones")
+    if not MIN_RENDER_SIZE <= args.size <= MAX_RENDER_SIZE:
+        raise FacebonesError(
+            f"--size must be from {MIN_RENDER_SIZE} to {MAX_RENDER_SIZE} pixels, got {args.size}"
+        )
+    if not (math.isfinite(args.fps) and 0 < args.fps <= rd.MAX_FPS):
+        raise FacebonesError(
+            f"--fps must be a number of frames per second in (0, {rd.MAX_FPS:g}], got {args.fps}"
+        )
     src = Path(args.rig)
     if not src.exists():
-        raise FacebonesError(f"{src}: no such file")
+        raise FacebonesError(f"{src}: no such file; give a GLB written by facebones rig")
+    refuse_overwrite(outputs, {"RIG": src})
+    for path in outputs.values():
+        if path:
+            check_writable(path)
     try:
         glb = read_glb(src.read_bytes())
-    except FacebonesError:
-        raise
+    except FacebonesError as exc:
+        msg = str(exc)
+        raise (exc if msg.startswith(str(src)) else FacebonesError(f"{src}: {msg}")) from None
+    except OSError as exc:
+        raise os_fault(exc, src, "cannot read") or FacebonesError(f"{src}: cannot read ({exc})") from None
     except Exception as exc:
         raise FacebonesError(
             f"{src}: not a readable GLB ({type(exc).__name__}); give a file from facebones rig"
@@ -432,8 +445,13 @@ def _cmd_render(args) -> int:
             frames = rd.turntable_frames(glb, fps=args.fps, size=size, R=R)
         else:
             frames = rd.animation_frames(glb, clip, fps=args.fps, size=size, R=R)
-        rd.save_animation(frames, args.gif, fps=args.fps)
-        print(f"wrote {args.gif} ({len(frames)} frames)", file=sys.stderr)
+        stored = rd.save_animation(frames, args.gif, fps=args.fps)
+        held = f"; the file stores {stored}: held poses are merged" if stored != len(frames) else ""
+        print(
+            f"wrote {args.gif} ({len(frames)} frames at {args.fps:g} fps, "
+            f"{len(frames) / args.fps:.2f} s{held})",
+            file=sys.stderr,
+        )
     if args.bones:
         from .api import rig
 
@@ -472,9 +490,15 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_retarget(args) -> int:
-    from .io import write_text
+    from .io import check_writable, refuse_overwrite, write_text
     from .replay import retarget
 
+    refuse_overwrite(
+        {"-o": args.output, "--report": args.report}, {"RIG": args.rig, "CAPTURE": args.capture},
+        allow=(("-o", "RIG"),),
+    )
+    if args.report:
+        check_writable(args.report)
     res = retarget(
         args.rig,
         args.capture,
@@ -483,6 +507,7 @@ def _cmd_retarget(args) -> int:
         fps=args.fps,
         smooth=args.smooth,
         head=not args.no_head,
+        force=args.force,
     )
     if args.report:
         write_text(args.report, json.dumps(res.report, indent=2, allow_nan=False))
@@ -510,10 +535,63 @@ def _glue_axis_values(argv: list) -> list:
     return out
 
 
+class _Deferred(logging.Handler):
+    """Holds facebones' warnings until the command ends: shown when it succeeds, dropped when it fails
+    (a failed run prints one line, the error, not the warnings met on the way to it)."""
+
+    def __init__(self):
+        super().__init__()
+        self.lines: list[str] = []
+        self.setFormatter(logging.Formatter("facebones: %(message)s"))
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append(self.format(record))
+
+
+#: Commands whose warnings are shown as they happen (long runs: a batch's per-head lines, a server).
+LIVE_LOG_COMMANDS = ("batch", "view")
+
+
+def _configure_logging(debug: bool, live: bool) -> _Deferred | None:
+    """facebones' own log lines on stderr as ``facebones: …``; other libraries' only with --debug.
+
+    Returns the handler holding the warnings of a command that shows them at its end (None: live).
+    """
+    root = logging.getLogger()
+    if root.handlers:  # configured by the host program (or a test's log capture): leave it
+        return None
+    h: logging.Handler = logging.StreamHandler() if live or debug else _Deferred()
+    if not isinstance(h, _Deferred):
+        h.setFormatter(logging.Formatter("facebones: %(message)s"))
+    if not debug:
+        h.addFilter(lambda r: r.name == "facebones" or r.name.startswith("facebones."))
+    root.addHandler(h)
+    root.setLevel(logging.DEBUG if debug else logging.WARNING)
+    return h if isinstance(h, _Deferred) else None
+
+
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(_glue_axis_values(list(sys.argv[1:] if argv is None else argv)))
-    logging.basicConfig(level=logging.WARNING, format="facebones: %(message)s")
+    held = _configure_logging(args.debug, live=args.command in LIVE_LOG_COMMANDS)
+    try:
+        with warnings.catch_warnings():
+            if not args.debug:  # numpy's and the libraries' warnings: ours to put in words, not theirs
+                warnings.simplefilter("ignore")
+            rc = _dispatch(args)
+    finally:
+        if held is not None:
+            logging.getLogger().removeHandler(held)
+    if held is not None and rc == 0:
+        for line in held.lines:
+            print(line, file=sys.stderr)
+    return rc
+
+
+def _dispatch(args) -> int:
+    """Run the command: 0 done, 2 the user's input or system (one line), 1 our bug, 130 interrupted."""
+    from .io import os_fault
+
     try:
         if args.command == "rig":
             return _run_rig(args, args.input, Path(args.output), args.report)
@@ -547,6 +625,10 @@ def main(argv=None) -> int:
         print("facebones: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # never a traceback for users; --debug shows it
+        fault = os_fault(exc) if isinstance(exc, OSError) else None
+        if fault is not None:  # a full disk, a quota, a read-only folder: the user's system, in words
+            print(error_line(fault), file=sys.stderr)
+            return 2
         if args.debug:
             raise
         print(error_line(exc), file=sys.stderr)

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from facebones.constants import DEPTH_GROUPS, MIDDLE_GROUPS
-from facebones.errors import FacebonesError
+from facebones.errors import FacebonesError, count
 
 __all__ = ["average_linkage_1d", "cut_tree_1d", "DepthGrouping", "group_along"]
 
@@ -539,6 +539,37 @@ class DepthGrouping(EstimatorMixin):
         k = _check_n_clusters(k, self.n_samples_, name="k")
         return _cut(self.linkage_, self._x, k)
 
+    def predict(self, x, k: int | None = None) -> np.ndarray:
+        """Group of new values: the fitted ``k``-group cut's interval each value falls in.
+
+        In 1-D each group of an average-linkage cut is an interval of the sorted samples; a value
+        goes to the group whose interval holds it, and a value in the gap between two groups to
+        the nearer group's edge (the gap's midpoint decides).
+
+        Parameters
+        ----------
+        x : array_like, shape (m,) or (m, 1)
+        k : int, optional
+            Group count of the cut (default ``n_clusters``).
+
+        Returns
+        -------
+        labels : ndarray, shape (m,), int64
+            For the fitted samples, equal to :meth:`labels_for` (``k``).
+
+        Examples
+        --------
+        >>> g = DepthGrouping(n_clusters=2).fit([0.0, 0.1, 5.0, 5.2, 0.2])
+        >>> g.predict([-1.0, 2.0, 3.0, 9.0]).tolist()
+        [0, 0, 1, 1]
+        """
+        labels = self.labels_for(self.n_clusters if k is None else k)
+        n = int(labels.max()) + 1
+        lo = np.array([self._x[labels == j].min() for j in range(n)])
+        hi = np.array([self._x[labels == j].max() for j in range(n)])
+        cuts = 0.5 * (hi[:-1] + lo[1:])  # groups are increasing intervals: 0 lowest mean
+        return np.searchsorted(cuts, _check_x(x), side="right").astype(np.int64)
+
 
 def group_along(V, axis: int, k: int = DEPTH_GROUPS) -> np.ndarray:
     """Group vertices by average linkage on one coordinate.
@@ -657,6 +688,12 @@ def group_head(U: np.ndarray, skin: np.ndarray, kind: str, y_body: float | None)
         body[skin[U[skin, 1] < y_body]] = True
     head_idx = skin[~body[skin]]
     H = U[head_idx]
+    if len(np.unique(H[:, 1])) < MIDDLE_GROUPS:
+        n = count(len(np.unique(H, axis=0)), "distinct vertex", "distinct vertices")
+        raise FacebonesError(
+            f"the head's skin has {n} at fewer than {MIDDLE_GROUPS} heights: the mesh is broken or "
+            "degenerate, or not a head; check it in a viewer"
+        )
     n_depth = min(DEPTH_GROUPS, len(np.unique(H[:, 2])))
     grouping = DepthGrouping(n_clusters=n_depth).fit(H[:, 2])
     depth = np.full(len(U), -1, np.int64)

@@ -16,7 +16,7 @@ import numpy as np
 from . import proxy as px_mod
 from . import topology as tp
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, KMEANS_RUNS, MOBILITY_GAIN, WELD_TOL
-from .errors import FacebonesError
+from .errors import FacebonesError, count
 from .face import FRAME_WARN, Face, body_cut, find_frame, locate_face
 from .face.eyes import APERTURE_CLOSED, BLINK_MEET
 from .face.frame import Frame
@@ -28,6 +28,12 @@ from .weights import skin_weights
 
 log = logging.getLogger(__name__)
 
+#: A vertex farther than OUTLIER_SPANS times the mesh's robust size (the span between the
+#: OUTLIER_QUANTILE and 1 − OUTLIER_QUANTILE quantiles) from its median is no part of a head or its
+#: character: a corrupt coordinate (3e38 where 0.3 was meant). Accessories and whole bodies lie within
+#: a few sizes; a thousand leaves three orders of magnitude of room.
+OUTLIER_SPANS = 1000.0
+OUTLIER_QUANTILE = 0.1
 FACE_EVIDENCE = 1.4  # below this roughness contrast (a sphere 1.18, a capsule 1.25, ICT 1.57) no face
 STAGES = ("frame", "parts", "grouping", "features", "placement", "skeleton", "weights")
 #: Extra timings of a rig solved on a proxy (not reported to ``progress``).
@@ -175,8 +181,20 @@ def validate_mesh(V: np.ndarray, parts: list, where: str = "mesh") -> tuple[np.n
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FacebonesError(
-            f"{where}: vertex {i} has a NaN or infinite coordinate ({bad.sum()} such "
-            "vertices); fix or remove them"
+            f"{where}: vertex {i} has a NaN or infinite coordinate "
+            f"({count(int(bad.sum()), 'such vertex', 'such vertices')}); the file is broken: fix or remove "
+            "them"
+        )
+    lo, mid, hi = np.percentile(V, [100 * OUTLIER_QUANTILE, 50, 100 * (1 - OUTLIER_QUANTILE)], axis=0)
+    span = float((hi - lo).max())
+    far = (np.abs(V - mid) > OUTLIER_SPANS * max(span, np.finfo(float).tiny)).any(1) if span > 0 else None
+    if far is not None and far.any():
+        i = int(np.flatnonzero(far)[0])
+        ratio = float(np.abs(V[i] - mid).max() / span)
+        raise FacebonesError(
+            f"{where}: vertex {i} at ({', '.join(f'{c:.3g}' for c in V[i])}) lies {ratio:.2g} mesh sizes "
+            f"away from the rest ({count(int(far.sum()), 'such vertex', 'such vertices')}); the file is "
+            "broken: fix or remove them"
         )
     F = (
         np.concatenate([np.asarray(f, np.int64).reshape(-1, 3) for _, f in parts])

@@ -27,9 +27,12 @@ from scipy.cluster.vq import vq
 from scipy.spatial import cKDTree
 
 from .constants import DEFAULT_SEED, KMEANS_MAX_ITER, KMEANS_MAX_POINTS, KMEANS_RUNS, KMEANS_TOL
-from .errors import FacebonesError
+from .errors import FacebonesError, count
 from .grouping import EstimatorMixin
 
+#: Fewer distinct face-mask points than a face's basic landmarks (four eye corners, two brows, nose tip,
+#: two alar points, two mouth corners, chin) is no face: a broken or degenerate mesh, not a bone count.
+MIN_FACE_MASK = 12
 DENSITY_NEIGHBOURS = 8  # density ∝ 1 / r_8^d, r_8 = distance to the 8th nearest neighbour
 
 
@@ -536,7 +539,6 @@ def place_bones(
     fit_idx : (g,) int
         The vertices clustered (the outer skin, or the whole mask when it is too small).
     """
-    from facebones.errors import FacebonesError
     from facebones.face.landmarks import ANCHOR_SIGMA, anchor_points, mobility
 
     # the outer skin of the face mask, else the whole mask, else the front group with the neck
@@ -544,9 +546,15 @@ def place_bones(
     fit_idx = next((c for c in candidates if len(np.unique(U[c], axis=0)) >= k), None)
     if fit_idx is None:
         n_distinct = len(np.unique(U[feats.front_idx], axis=0))
+        if n_distinct < MIN_FACE_MASK:  # no face to speak of: the geometry, not the bone count
+            raise FacebonesError(
+                f"{where}: the face mask found has only "
+                f"{count(n_distinct, 'distinct vertex', 'distinct vertices')} of the mesh's {len(U)}: the "
+                "mesh is broken or degenerate, or not a head; check it in a viewer"
+            )
         raise FacebonesError(
             f"{where}: the face mask has {n_distinct} distinct vertices, fewer than "
-            f"the {k} facial bones asked for; use --bones with a smaller number"
+            f"the {k} facial bones asked for; use --bones {n_distinct} or fewer"
         )
     # mobility around the proportional anchors (not the measured AU anchors: on ICT those gave a
     # mean rigid capacity of 0.907 against 0.929 over seeds 0-4 at 20 bones; development-set figure)

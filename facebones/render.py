@@ -863,8 +863,8 @@ def animation_frames(
         If the clip is missing or ``fps`` is not positive.
     """
     c = _get_clip(glb, clip)
-    if not (np.isfinite(fps) and 0 < fps <= 120):
-        raise FacebonesError(f"fps must be in (0, 120], got {fps!r}")
+    if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise FacebonesError(f"fps must be in (0, {MAX_FPS:g}], got {fps!r}")
     times = np.asarray(c["times"], dtype=np.float64)
     t0, t1 = float(times[0]), float(times[-1])
     count = int(round((t1 - t0) * fps)) + 1
@@ -895,8 +895,8 @@ def turntable_frames(
     FacebonesError
         If ``fps`` is not in (0, 120].
     """
-    if not (np.isfinite(fps) and 0 < fps <= 120):
-        raise FacebonesError(f"fps must be in (0, 120], got {fps!r}")
+    if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise FacebonesError(f"fps must be in (0, {MAX_FPS:g}], got {fps!r}")
     R = _head_frame(glb, R)
     rest = np.asarray(glb["V"], dtype=np.float64)
     F_all, _ = _faces_and_colours(glb["parts"], len(rest))
@@ -923,12 +923,17 @@ def _as_pil(image) -> Image.Image:
     return Image.fromarray(a[..., :3])
 
 
+#: Highest animation frame rate written (a GIF's frames last whole 10 ms steps; players slow down
+#: below 20 ms, so a GIF plays at most 50 fps whatever is asked).
+MAX_FPS = 120.0
+
+
 def _gif_duration(fps: float) -> int:
     """Frame duration in ms for a GIF: GIF counts in 10 ms steps and players slow down below 20 ms."""
     return int(max(2, round(100 / fps)) * 10)
 
 
-def save_animation(frames: Sequence, path: str | os.PathLike, fps: float = 15) -> None:
+def save_animation(frames: Sequence, path: str | os.PathLike, fps: float = 15) -> int:
     """Write frames as an animated GIF (``.gif``) or an H.264 MP4 (``.mp4``), atomically.
 
     GIF uses Pillow: an adaptive palette per frame, looping forever, each frame lasting
@@ -937,6 +942,11 @@ def save_animation(frames: Sequence, path: str | os.PathLike, fps: float = 15) -
     count fewer frames than given while the playback time is unchanged. MP4 (H.264,
     yuv420p; odd sizes padded by one pixel) needs the optional ``imageio-ffmpeg`` package,
     which bundles an ffmpeg binary.
+
+    Returns
+    -------
+    int
+        The number of frames the file stores (for a GIF, after Pillow merged held poses).
 
     Raises
     ------
@@ -949,8 +959,8 @@ def save_animation(frames: Sequence, path: str | os.PathLike, fps: float = 15) -
         raise FacebonesError(
             f"{p}: animations are written as .gif or .mp4, got {p.suffix or 'no extension'!r}"
         )
-    if not (np.isfinite(fps) and 0 < fps <= 120):
-        raise FacebonesError(f"fps must be in (0, 120], got {fps!r}")
+    if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise FacebonesError(f"fps must be in (0, {MAX_FPS:g}], got {fps!r}")
     ims = [_as_pil(f) for f in frames]
     if not ims:
         raise FacebonesError(f"{p}: no frames to write")
@@ -967,7 +977,9 @@ def save_animation(frames: Sequence, path: str | os.PathLike, fps: float = 15) -
             loop=0,
         )
         write_bytes(p, buf.getvalue())
-        return
+        buf.seek(0)
+        with Image.open(buf) as stored:
+            return int(stored.n_frames)
     try:
         import imageio_ffmpeg
     except ImportError:
@@ -998,6 +1010,7 @@ def save_animation(frames: Sequence, path: str | os.PathLike, fps: float = 15) -
                 writer.send(np.ascontiguousarray(np.asarray(im)).tobytes())
         finally:
             writer.close()
+    return len(ims)
 
 
 # ----------------------------------------------------------------------------- bones

@@ -126,6 +126,7 @@ def retarget(
     fps: float | None = None,
     smooth: float = DEFAULT_SMOOTH,
     head: bool = True,
+    force: bool = False,
 ) -> Retargeted:
     """Replay a capture on a rig: write ``out_path``, the rig's GLB with one more clip.
 
@@ -137,15 +138,19 @@ def retarget(
         Live Link Face CSV, JSON frames or a GLB with an ARKit morph-weight animation
         (:func:`facebones.capture.read_capture`).
     out_path : path
-        The output ``.glb`` (may be ``rig_path`` itself; written atomically).
+        The output ``.glb``. It may be ``rig_path`` itself, an in-place edit written atomically
+        (the old file stays whole until the new one is complete); it may not be the capture.
     clip : str, optional
-        Clip name (default: the capture file's stem). An existing clip of that name is replaced.
+        Clip name (default: the capture file's stem). A name the rig already has is refused
+        unless ``force``.
     fps : float, optional
         Resample the capture to this rate (default: its own frames).
     smooth : float
         Gaussian smoothing of the weights, seconds (0: none).
     head : bool
         Let the capture's head rotation turn the neck and head joints.
+    force : bool
+        Replace an existing clip of the same name (a built-in emotion or an earlier capture).
 
     Returns
     -------
@@ -154,12 +159,13 @@ def retarget(
     Raises
     ------
     FacebonesError
-        A rig without ARKit poses, an unreadable capture, a bad option value.
+        A rig without ARKit poses, an unreadable capture, a bad option value, a clip name the rig
+        has (without ``force``), ``out_path`` the capture file.
     """
     from .capture import read_capture, resample
     from .capture import smooth as smooth_weights
     from .export import append_clips, split_glb
-    from .io import write_bytes
+    from .io import check_writable, refuse_overwrite, write_bytes
 
     if fps is not None and (isinstance(fps, bool) or not np.isfinite(fps) or fps <= 0):
         raise FacebonesError(f"--fps must be a positive number of frames per second, got {fps!r}")
@@ -170,6 +176,8 @@ def retarget(
         raise FacebonesError(f"{out_path}: retarget writes a .glb; give an output ending in .glb")
     if not rig_path.is_file():
         raise FacebonesError(f"{rig_path}: no such file")
+    refuse_overwrite({"-o": out_path}, {"RIG": rig_path, "CAPTURE": capture_path}, allow=(("-o", "RIG"),))
+    check_writable(out_path)
     data = rig_path.read_bytes()
     try:
         doc, _ = split_glb(data)
@@ -193,6 +201,11 @@ def retarget(
     name = clip or Path(capture_path).stem
     if not name.strip():
         raise FacebonesError("--clip must be a non-empty name")
+    if not force and any(a.get("name") == name for a in doc.get("animations") or []):
+        raise FacebonesError(
+            f"--clip {name}: {rig_path} already has a clip {name!r}; choose another --clip, or --force "
+            "to replace it"
+        )
     use_head = head and cap.head is not None and frame is not None
     c = capture_clip(
         poses,
@@ -205,7 +218,7 @@ def retarget(
         frame=frame,
         limits=limits,
     )
-    write_bytes(out_path, append_clips(data, [c], replace=True))
+    write_bytes(out_path, append_clips(data, [c], replace=force))
     report = {
         "clip": name,
         "frames": int(len(cap.times)),

@@ -14,7 +14,25 @@ daemon thread and returns it with the page's URL. It serves
   the folder named by the environment variable ``FACEBONES_THREE``); the page's import map points
   ``three`` and ``three/addons/`` there. Nothing is fetched from the network.
 
-Paths outside these folders are refused (404), and so is any host that is not a loopback address.
+Paths outside these folders are refused (404), and so is any ``--host`` that is not a loopback
+address. The server is hardened against other programs on the same machine and web pages in the
+user's browser:
+
+* **Host check** (DNS rebinding): a request is answered only when its ``Host`` header is exactly
+  ``127.0.0.1:PORT``, ``localhost:PORT``, ``[::1]:PORT`` or the address the server listens on, with
+  the server's own port (:func:`allowed_hosts`; compared case-insensitively). Anything else, a
+  missing or repeated ``Host`` header, or an absolute-form request target gets **403** with a short
+  plain-text body and the connection is closed. So a page on ``evil.example`` whose name is rebound
+  to 127.0.0.1 cannot read the rig.
+* **Methods**: ``GET`` and ``HEAD`` only; any other method gets **405 Method Not Allowed** with
+  ``Allow: GET, HEAD`` (and the connection is closed, since an unread request body may follow).
+* **Timeouts and limits**: every connection has a socket timeout (:data:`CONNECTION_TIMEOUT`, 10 s;
+  ``serve(timeout=…)``), so an idle keep-alive or half-open connection, or a client that stops in
+  the middle of a request, is closed when a read or write waits longer than that. Each connection
+  runs in a daemon thread; at most :data:`MAX_CONNECTIONS` are served at once (``serve(
+  max_connections=…)``) and further ones get an immediate **503** instead of a thread. The listen
+  backlog is :data:`REQUEST_QUEUE_SIZE` (the kernel caps it at ``net.core.somaxconn``), so a burst
+  of hundreds of simultaneous connections waits in the queue instead of timing out.
 """
 
 from __future__ import annotations
@@ -32,7 +50,19 @@ from urllib.parse import unquote, urlsplit
 
 from .errors import FacebonesError
 
-__all__ = ["serve", "find_three", "add_view_arguments", "main_view", "VIEWER_DIR", "MIME_TYPES"]
+__all__ = [
+    "serve",
+    "find_three",
+    "allowed_hosts",
+    "add_view_arguments",
+    "main_view",
+    "VIEWER_DIR",
+    "MIME_TYPES",
+    "CONNECTION_TIMEOUT",
+    "MAX_CONNECTIONS",
+    "REQUEST_QUEUE_SIZE",
+    "ALLOWED_METHODS",
+]
 
 VIEWER_DIR = Path(__file__).resolve().parent / "viewer"
 REPO_THREE = Path(__file__).resolve().parents[1] / "tools" / "node_modules" / "three"
@@ -52,6 +82,23 @@ MIME_TYPES = {
     ".map": "application/json",
 }
 _THREE_FILES = ("build/three.module.js", "examples/jsm/loaders/GLTFLoader.js")
+
+#: Seconds a connection may wait for the client (one read or one complete write) before it is closed.
+CONNECTION_TIMEOUT = 10.0
+#: Connections served at once (one thread each); more get an immediate 503. Well above what a
+#: browser opens (about 6 per host) and above a flood of a few hundred half-open sockets.
+MAX_CONNECTIONS = 512
+#: ``listen()`` backlog; the kernel caps it at ``net.core.somaxconn``.
+REQUEST_QUEUE_SIZE = max(128, socket.SOMAXCONN)
+#: The only methods answered; the rest get 405 with ``Allow: GET, HEAD``.
+ALLOWED_METHODS = ("GET", "HEAD")
+#: Host names a browser may put in the ``Host`` header (with the server's port) besides the bound address.
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+_BUSY_BODY = b"too many connections; retry\n"
+_BUSY = (
+    b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
+    b"Content-Length: %d\r\nRetry-After: 1\r\nConnection: close\r\n\r\n%s" % (len(_BUSY_BODY), _BUSY_BODY)
+)
 
 
 def find_three() -> Path:
@@ -111,13 +158,70 @@ def _inside(root: Path, rel: str) -> Path | None:
     return p if p.is_file() else None
 
 
-def _make_handler(glb: Path, three: Path, viewer: Path):
+def allowed_hosts(host: str, port: int) -> frozenset[str]:
+    """The ``Host`` header values the viewer answers, lower case.
+
+    Parameters
+    ----------
+    host : str
+        The address the server listens on (as given to :func:`serve`, e.g. ``127.0.0.1``, ``::1``).
+    port : int
+        The bound TCP port.
+
+    Returns
+    -------
+    frozenset of str
+        ``127.0.0.1:PORT``, ``localhost:PORT``, ``[::1]:PORT`` and ``host:PORT`` (IPv6 in brackets).
+        Browsers always send the port for a port other than 80, so the forms without it are not
+        accepted.
+    """
+    shown = f"[{host}]" if ":" in host else host
+    return frozenset(f"{name}:{port}".lower() for name in (*LOOPBACK_NAMES, shown))
+
+
+def _make_handler(glb: Path, three: Path, viewer: Path, hosts: frozenset[str], conn_timeout: float):
     class Handler(BaseHTTPRequestHandler):
         server_version = "facebones-view"
         protocol_version = "HTTP/1.1"
+        timeout = conn_timeout  # StreamRequestHandler.setup: connection.settimeout(timeout)
 
         def log_message(self, format, *args):  # noqa: A002 - quiet: the CLI prints the URL only
             pass
+
+        def _refuse(self, status: HTTPStatus, msg: str, headers: dict | None = None) -> None:
+            """A short plain-text answer; the connection is closed after it."""
+            data = msg.encode() + b"\n"
+            self.close_connection = True
+            self.send_response(status)
+            for key, value in (headers or {}).items():
+                self.send_header(key, value)
+            self.send_header("Content-Type", "text/plain; charset=utf-8")
+            self.send_header("Content-Length", str(len(data)))
+            self.send_header("Connection", "close")
+            self.end_headers()
+            if self.command != "HEAD":
+                self.wfile.write(data)
+
+        def _host_ok(self) -> bool:
+            if not self.path.startswith("/"):  # absolute-form or "*": a Host of its own
+                return False
+            values = self.headers.get_all("Host") or []
+            return len(values) == 1 and values[0].strip().lower() in hosts
+
+        def parse_request(self) -> bool:
+            # Runs before the do_* dispatch: refuse foreign hosts (403), then other methods (405).
+            if not super().parse_request():
+                return False
+            if not self._host_ok():
+                self._refuse(HTTPStatus.FORBIDDEN, "forbidden: unknown Host header (facebones view)")
+                return False
+            if self.command not in ALLOWED_METHODS:
+                allow = ", ".join(ALLOWED_METHODS)
+                self._refuse(
+                    HTTPStatus.METHOD_NOT_ALLOWED, f"method not allowed; use {allow}", {"Allow": allow}
+                )
+                return False
+            return True
 
         def _resolve(self) -> Path | None:
             path = unquote(urlsplit(self.path).path)
@@ -162,8 +266,8 @@ def _make_handler(glb: Path, three: Path, viewer: Path):
             if body:
                 try:
                     self.wfile.write(data)
-                except (BrokenPipeError, ConnectionResetError):
-                    pass
+                except (BrokenPipeError, ConnectionResetError, TimeoutError):
+                    self.close_connection = True
 
         def do_GET(self):  # noqa: N802 - http.server's naming
             self._send(True)
@@ -175,15 +279,62 @@ def _make_handler(glb: Path, three: Path, viewer: Path):
 
 
 class _Server(ThreadingHTTPServer):
+    """One daemon thread per connection, at most ``max_connections`` at once, a deep backlog."""
+
     daemon_threads = True
+    block_on_close = False
     allow_reuse_address = True
+    request_queue_size = REQUEST_QUEUE_SIZE
+
+    def __init__(self, address, handler, max_connections: int = MAX_CONNECTIONS):
+        self._slots = threading.BoundedSemaphore(max_connections)
+        super().__init__(address, handler)
+
+    def process_request(self, request, client_address):
+        if not self._slots.acquire(blocking=False):
+            self._busy(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self._slots.release()
+            raise  # _handle_request_noblock closes the socket
+
+    def process_request_thread(self, request, client_address):
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self._slots.release()
+
+    def _busy(self, request) -> None:
+        """Answer 503 without a thread (never blocks the accept loop) and close."""
+        try:
+            request.setblocking(False)
+            request.send(_BUSY)
+        except OSError:
+            pass
+        self.shutdown_request(request)
+
+    def handle_error(self, request, client_address):
+        # A client that resets or times out is not an error worth a traceback on stderr.
+        if isinstance(sys.exc_info()[1], OSError):
+            return
+        super().handle_error(request, client_address)
 
 
 class _Server6(_Server):
     address_family = socket.AF_INET6
 
 
-def serve(glb_path, host: str = "127.0.0.1", port: int = 0, open_browser: bool = True):
+def serve(
+    glb_path,
+    host: str = "127.0.0.1",
+    port: int = 0,
+    open_browser: bool = True,
+    *,
+    timeout: float = CONNECTION_TIMEOUT,
+    max_connections: int = MAX_CONNECTIONS,
+):
     """Serve the viewer for one rig on loopback, in a background thread.
 
     Parameters
@@ -196,6 +347,10 @@ def serve(glb_path, host: str = "127.0.0.1", port: int = 0, open_browser: bool =
         TCP port; 0 picks a free one.
     open_browser : bool
         Open the page in the default browser.
+    timeout : float
+        Seconds a connection may wait for the client before it is closed (:data:`CONNECTION_TIMEOUT`).
+    max_connections : int
+        Connections served at once; more get 503 (:data:`MAX_CONNECTIONS`).
 
     Returns
     -------
@@ -207,7 +362,8 @@ def serve(glb_path, host: str = "127.0.0.1", port: int = 0, open_browser: bool =
     Raises
     ------
     FacebonesError
-        Missing or non-GLB input, a non-loopback host, three.js not installed, or a port in use.
+        Missing or non-GLB input, a non-loopback host, three.js not installed, a port in use, or a
+        non-positive ``timeout`` / ``max_connections``.
     """
     glb = _check_glb(glb_path)
     _check_host(host)
@@ -216,12 +372,18 @@ def serve(glb_path, host: str = "127.0.0.1", port: int = 0, open_browser: bool =
         raise FacebonesError(f"{VIEWER_DIR}: the viewer files are missing; reinstall facebones")
     if not isinstance(port, int) or not 0 <= port <= 65535:
         raise FacebonesError(f"--port must be between 0 and 65535, got {port!r}")
+    if not (isinstance(timeout, (int, float)) and timeout > 0):
+        raise FacebonesError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    if not (isinstance(max_connections, int) and max_connections > 0):
+        raise FacebonesError(f"max_connections must be a positive integer, got {max_connections!r}")
     cls = _Server6 if ":" in host else _Server
     try:
-        server = cls((host, port), _make_handler(glb, three, VIEWER_DIR))
+        server = cls((host, port), BaseHTTPRequestHandler, max_connections=max_connections)
     except OSError as exc:
         raise FacebonesError(f"cannot listen on {host}:{port} ({exc.strerror}); try another --port") from None
     bound = server.server_address[1]
+    # the handler needs the bound port (port 0 picks one) for its Host check; nothing is served yet
+    server.RequestHandlerClass = _make_handler(glb, three, VIEWER_DIR, allowed_hosts(host, bound), timeout)
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{bound}/"
     t = threading.Thread(target=server.serve_forever, name="facebones-view", daemon=True)

@@ -189,7 +189,8 @@ def test_manifest_per_asset_options(heads, tmp_path):
     assert suz8["options"]["bones"] == 8 and suz8["options"]["clips"] is False
     assert read_rig(suz8["output"]).settings["facial_bones"] == 8 and not read_rig(suz8["output"]).clips
     assert mp["options"]["bones"] == 12 and read_rig(mp["output"]).settings["facial_bones"] == 12
-    assert robot["error"] == "facebones: error: --bones must be a positive integer, got 'abc'"
+    where = f"{csv}:4: {heads / 'sub' / 'robot_head_neutral.obj'}"  # the manifest's line, the asset
+    assert robot["error"] == f"facebones: error: {where}: column bones must be a positive integer, got 'abc'"
     assert suz_dense["options"]["bones"] is None and suz_dense["options"]["density"] == "dense"
     assert read_rig(suz_dense["output"]).settings["facial_bones"] == 40
     # one path listed twice with other options: two assets, two names (a hash of path and options)
@@ -215,6 +216,76 @@ def test_discover_and_names(tmp_path):
     assert names == _output_names(assets[::-1], [{}] * 3, ".glb")[::-1]  # not order-dependent
     assert discover([tmp_path / "c.ply", tmp_path / "c.ply"])[0].input == (tmp_path / "c.ply").resolve()
     assert len(discover([tmp_path / "c.ply", tmp_path / "c.ply"])) == 1
+
+
+def test_output_onto_an_input_refused(local_run, tmp_path):
+    """Input is sacred: a rig that would be written onto an input head, or the manifest onto an input
+    manifest, is one line naming both, exit 2, before any work (nothing written)."""
+    out, _, _ = local_run
+    d = tmp_path / "in"
+    d.mkdir()
+    shutil.copyfile(out / "suzanne.glb", d / "a.glb")  # a rig is a head too (glTF input)
+    (d / "b.obj").write_bytes(b"")
+    before = sorted(p.name for p in d.iterdir())
+    p = _cli("batch", d, "-o", d)  # a.glb would be rigged onto a.glb
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert p.stderr.startswith(f"facebones: error: {(d / 'a.glb').resolve()}: the rig of ")
+    assert f"would be written onto the input {(d / 'a.glb').resolve()} (a head)" in p.stderr
+    assert sorted(p.name for p in d.iterdir()) == before  # no manifest, no temporary folder
+    listing = d / "manifest.jsonl"
+    listing.write_text(json.dumps({"path": "b.obj"}) + "\n")
+    p = _cli("batch", listing, "-o", tmp_path / "in")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert "the batch manifest would be written onto the input" in p.stderr
+    assert "(an input manifest)" in p.stderr
+    assert listing.read_text() == json.dumps({"path": "b.obj"}) + "\n"
+    ok = _cli("batch", d / "b.obj", "-o", d / "rigs")  # an output folder inside the inputs' is fine
+    assert ok.returncode == 1 and "b.obj: the file is empty" in ok.stderr, ok.stderr
+
+
+def test_manifest_journal(tmp_path):
+    """Rows are appended as assets finish (a line cut by a killed writer is left alone, the new row on a
+    line of its own); the last row of an output stands; the end rewrites one row per output."""
+    from facebones.batching import _Manifest, _read_previous
+
+    path = tmp_path / "manifest.jsonl"
+    old = {"input": "/x/a.obj", "output": str(tmp_path / "a.glb"), "status": "done"}
+    path.write_text(json.dumps(old) + "\n" + '{"input": "/x/b.obj", "outp')  # killed mid-line
+    m = _Manifest(path, 2, _read_previous(path), ["a.glb", "b.glb"])
+    new = {**old, "status": "failed"}
+    m.record(0, new)
+    lines = path.read_text().splitlines()
+    assert json.loads(lines[-1]) == new and len(lines) == 3
+    assert [r["status"] for r in _read_previous(path)] == ["done", "failed"]  # the cut line ignored
+    again = _Manifest(path, 1, _read_previous(path), ["a.glb"])
+    assert again.previous == [new]  # the last row of an output stands
+    m.write()
+    assert [json.loads(x) for x in path.read_text().splitlines()] == [new]
+
+
+def nap(job: dict) -> dict:
+    """A stand-in for run_asset that takes a while."""
+    time.sleep(job["s"])
+    return {"status": "done"}
+
+
+def test_local_engine_stop(tmp_path):
+    """A stop request: no job starts after it, the running ones are yielded, then the engine returns."""
+    from facebones.engines import Stop
+    from facebones.engines.local import LocalEngine
+
+    stop = Stop()
+    jobs = [{"input": str(tmp_path / str(i)), "output": "", "s": 0.5} for i in range(12)]
+    got = []
+    for job, res in LocalEngine(workers=2).run(jobs, fn=nap, stop=stop):
+        assert res["status"] == "done"
+        got.append(job["input"])
+        stop.request()
+    assert 1 < len(got) <= 4, got  # the first, and those already running or handed to a worker
+    stop = Stop()
+    stop.request()
+    stop.request()  # twice: abort, nothing is waited for
+    assert stop.abort and list(LocalEngine(workers=2).run(jobs, fn=nap, stop=stop)) == []
 
 
 def test_cli_usage_errors(tmp_path, heads):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import corpus_file
+from conftest import corpus_file, require
 
 from facebones.gltf_read import read_glb
 from facebones.validate import validate_glb
@@ -160,17 +160,37 @@ def test_unwritable_output(tmp_path):
 
 
 def test_output_folder_not_writable(tmp_path, monkeypatch):
-    """The "not writable" branch, made to happen even as root (which ignores a folder's mode bits)."""
+    """The "permission denied" branch, made to happen even as root (which ignores a folder's mode bits)."""
+    import errno
+    import tempfile
+
     from facebones.errors import FacebonesError
     from facebones.io import write_bytes
 
     ro = tmp_path / "ro"
     ro.mkdir()
-    real_access = os.access
-    monkeypatch.setattr(os, "access", lambda p, mode, **kw: Path(p) != ro and real_access(p, mode, **kw))
-    with pytest.raises(FacebonesError, match=r"x\.glb: the output folder .* is not writable"):
+
+    def refuse(*a, **kw):
+        raise PermissionError(errno.EACCES, "Permission denied", str(ro))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(FacebonesError, match=r"x\.glb: cannot write \(Permission denied\): permission"):
         write_bytes(ro / "x.glb", b"data")
     assert list(ro.iterdir()) == []
+
+
+def test_output_on_a_read_only_file_system(tmp_path):
+    """A real read-only mount (root mounts a tmpfs ro): one line naming the path, exit 2, before rigging."""
+    mnt = tmp_path / "ro"
+    mnt.mkdir()
+    ok = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(mnt)], capture_output=True)
+    require(ok.returncode == 0, "mounting a tmpfs needs root (CI runs as root)")
+    try:
+        res = run("rig", corpus_file("ict-facekit/generic_neutral_mesh.obj"), "-o", mnt / "x.glb")
+        one_error_line(res, str(mnt / "x.glb"), "read-only")
+        assert "k-means" not in res.stderr  # refused before the work, no summary
+    finally:
+        subprocess.run(["umount", str(mnt)], check=True)
 
 
 def test_output_must_be_glb(tmp_path):

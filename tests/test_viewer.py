@@ -6,13 +6,17 @@ action units, ``AU12`` and ``AU26``), serve it with :func:`facebones.view.serve`
 Without Chromium they skip locally and fail under ``CI=true`` (``scripts/setup_browser.sh`` installs it).
 """
 
+import http.client
 import json
 import os
 import re
+import selectors
 import shutil
+import socket
 import subprocess
 import sys
 import threading
+import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -31,6 +35,14 @@ CHECK = REPO / "tools" / "viewer_check.mjs"
 # Share of mouth-region pixels that must change (by > 16/255 in some channel) when happiness is
 # posed at its apex. Measured: ICT head 0.11, Suzanne 0.17; two renders of the same pose differ by 0.
 MOUTH_MIN = 0.02
+
+# Hardening tests (server only): a burst of BURST concurrent requests must each be answered within
+# ANSWER_S; a half-open connection must be closed within SHORT_TIMEOUT + CLOSE_SLACK_S.
+BURST = 200
+ANSWER_S = 5.0
+SHORT_TIMEOUT = 0.5
+CLOSE_SLACK_S = 2.5
+HALF_OPEN = 150
 
 
 def _get(url):
@@ -174,6 +186,283 @@ def test_cli_view_serves_until_interrupted(small_glb):
     assert "stopped" in out and "Traceback" not in err
 
 
+# ----------------------------------------------------------------------------- hardening (server only)
+
+
+@pytest.fixture()
+def fake_glb(tmp_path):
+    """A file with the GLB magic: enough for the server, which never parses the rig."""
+    p = tmp_path / "fake.glb"
+    p.write_bytes(b"glTF" + bytes(range(256)) * 64)
+    return p
+
+
+@pytest.fixture()
+def start(fake_glb):
+    """``start(**serve_kwargs) -> (server, port)``; every server is stopped after the test."""
+    servers = []
+
+    def _start(**kw):
+        server, _ = view.serve(fake_glb, open_browser=False, **kw)
+        servers.append(server)
+        return server, server.server_address[1]
+
+    yield _start
+    for server in servers:
+        server.shutdown()
+        server.server_close()
+
+
+def _raw(port: int, data: bytes, timeout: float = ANSWER_S) -> bytes:
+    """Send ``data`` to 127.0.0.1:port and read until the server closes (or ``timeout`` passes)."""
+    with socket.create_connection(("127.0.0.1", port), timeout=timeout) as s:
+        s.sendall(data)
+        chunks = []
+        while chunk := s.recv(65536):
+            chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def _status(response: bytes) -> int:
+    return int(response.split(b" ", 2)[1])
+
+
+def _get_with_host(port: int, host: str | None, method: str = "GET") -> bytes:
+    head = f"{method} /rig.glb HTTP/1.1\r\n" + (f"Host: {host}\r\n" if host is not None else "")
+    return _raw(port, (head + "Connection: close\r\n\r\n").encode())
+
+
+def _closed_after(sock: socket.socket, limit: float) -> float:
+    """Seconds until the server closes ``sock`` (recv returns b""); fails if it stays open ``limit`` s."""
+    t0 = time.monotonic()
+    sock.settimeout(limit)
+    try:
+        data = sock.recv(65536)
+    except TimeoutError:
+        pytest.fail(f"the server kept an idle connection open for over {limit} s")
+    assert data == b"", data[:200]
+    return time.monotonic() - t0
+
+
+def test_good_host_headers_are_answered(start, fake_glb):
+    _, port = start()
+    for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"[::1]:{port}", f"LocalHost:{port}"):
+        res = _get_with_host(port, host)
+        assert _status(res) == 200, host
+        assert res.endswith(fake_glb.read_bytes()), host
+
+
+def test_foreign_host_headers_are_refused(start):
+    """DNS rebinding: a page on another name pointed at 127.0.0.1 must not read the rig."""
+    _, port = start()
+    other = port + 1 if port < 65535 else port - 1
+    bad = [
+        "evil.example",
+        f"evil.example:{port}",
+        f"127.0.0.1.evil.example:{port}",
+        f"localhost.evil.example:{port}",
+        f"127.0.0.1:{other}",
+        f"localhost:{other}",
+        "127.0.0.1",  # browsers always send a non-80 port
+        "localhost",
+        f"127.0.0.2:{port}",  # not the address we listen on
+        "",
+        None,  # no Host header at all
+    ]
+    for host in bad:
+        res = _get_with_host(port, host)
+        assert _status(res) == 403, (host, res[:200])
+        head, _, body = res.partition(b"\r\n\r\n")
+        assert b"glTF" not in body and 0 < len(body) < 200, (host, body)
+    # a second Host header and an absolute-form target naming another host are refused too
+    twice = (
+        f"GET /rig.glb HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nHost: evil.example\r\nConnection: close\r\n\r\n"
+    )
+    assert _status(_raw(port, twice.encode())) == 403
+    absolute = (
+        f"GET http://evil.example/rig.glb HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
+    )
+    assert _status(_raw(port, absolute.encode())) == 403
+    assert _status(_get_with_host(port, "evil.example", method="POST")) == 403  # the Host check comes first
+
+
+def test_ipv6_server_takes_its_own_bracketed_host(start):
+    if not socket.has_ipv6:
+        pytest.skip("no IPv6")
+    try:
+        server, port = start(host="::1")
+    except FacebonesError as exc:
+        pytest.skip(f"no IPv6 loopback here: {exc}")
+    with socket.create_connection(("::1", port), timeout=ANSWER_S) as s:
+        s.sendall(f"GET / HTTP/1.1\r\nHost: [::1]:{port}\r\nConnection: close\r\n\r\n".encode())
+        assert s.recv(64).startswith(b"HTTP/1.1 200 ")
+    assert view.allowed_hosts("::1", port) >= {f"[::1]:{port}", f"localhost:{port}"}
+
+
+def _burst(port: int, n: int, request: bytes, limit: float) -> list:
+    """Open ``n`` non-blocking connections to 127.0.0.1:port at once (one tight loop of connects,
+    so the SYNs reach the listen queue together), send ``request`` on each as it connects and read
+    each answer to EOF. Returns per connection ``(response bytes or None, seconds or error)``."""
+    sel = selectors.DefaultSelector()
+    out: list = [None] * n
+    t0 = time.monotonic()
+    socks = []
+    try:
+        for k in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.setblocking(False)
+            socks.append(s)
+            s.connect_ex(("127.0.0.1", port))
+            sel.register(s, selectors.EVENT_WRITE, [k, b""])
+        pending = n
+        while pending and time.monotonic() - t0 < limit:
+            for key, ev in sel.select(timeout=0.2):
+                s, (k, buf) = key.fileobj, key.data
+                if ev & selectors.EVENT_WRITE:
+                    err = s.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
+                    if err:
+                        out[k], pending = (None, os.strerror(err)), pending - 1
+                        sel.unregister(s)
+                        continue
+                    s.send(request)
+                    sel.modify(s, selectors.EVENT_READ, key.data)
+                    continue
+                try:
+                    chunk = s.recv(65536)
+                except OSError as exc:
+                    out[k], pending = (None, repr(exc)), pending - 1
+                    sel.unregister(s)
+                    continue
+                if chunk:
+                    key.data[1] = buf + chunk
+                else:
+                    out[k], pending = (buf, time.monotonic() - t0), pending - 1
+                    sel.unregister(s)
+    finally:
+        sel.close()
+        for s in socks:
+            s.close()
+    return [r if r is not None else (None, f"no answer within {limit} s") for r in out]
+
+
+def test_burst_of_concurrent_requests_is_answered(start, fake_glb):
+    """BURST clients connect at the same moment; each gets 200 and the whole rig within ANSWER_S
+    (a listen queue of 5 drops most of the SYNs, and the kernel retries them after 1, 3, 7 s)."""
+    _, port = start()
+    want = fake_glb.read_bytes()
+    request = f"GET /rig.glb HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n".encode()
+    results = _burst(port, BURST, request, limit=ANSWER_S + 2)
+    bad = [
+        (k, (res or b"")[:40], t)
+        for k, (res, t) in enumerate(results)
+        if res is None or not res.startswith(b"HTTP/1.1 200 ") or not res.endswith(want) or t > ANSWER_S
+    ]
+    assert not bad, f"{len(bad)} of {BURST} requests failed or were slow: {bad[:5]}"
+
+
+@pytest.mark.parametrize("method", ["POST", "PUT", "DELETE", "PATCH", "OPTIONS", "TRACE", "FROB"])
+def test_other_methods_get_405_with_allow(start, method):
+    _, port = start()
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=ANSWER_S)
+    try:
+        conn.request(method, "/rig.glb", body=b"x" * 10 if method in ("POST", "PUT", "PATCH") else None)
+        r = conn.getresponse()
+        body = r.read()
+        assert r.status == 405, (r.status, body)
+        assert r.getheader("Allow") == "GET, HEAD"
+        assert r.getheader("Connection") == "close" and b"glTF" not in body
+    finally:
+        conn.close()
+
+
+def test_head_answers_headers_only(start, fake_glb):
+    _, port = start()
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=ANSWER_S)
+    try:
+        conn.request("HEAD", "/rig.glb")
+        r = conn.getresponse()
+        assert r.status == 200 and r.read() == b""
+        assert int(r.getheader("Content-Length")) == fake_glb.stat().st_size
+        conn.request("GET", "/rig.glb")  # the keep-alive connection is still usable after HEAD
+        assert conn.getresponse().read() == fake_glb.read_bytes()
+    finally:
+        conn.close()
+
+
+@pytest.mark.parametrize(
+    "sent",
+    [b"", b"GET /rig", b"GET /rig.glb HTTP/1.1\r\nHost: 127.0.0.1"],
+    ids=["nothing", "partial-request-line", "partial-headers"],
+)
+def test_half_open_connection_is_closed_after_the_timeout(start, sent):
+    _, port = start(timeout=SHORT_TIMEOUT)
+    with socket.create_connection(("127.0.0.1", port), timeout=ANSWER_S) as s:
+        s.sendall(sent)
+        waited = _closed_after(s, SHORT_TIMEOUT + CLOSE_SLACK_S)
+    assert waited >= SHORT_TIMEOUT * 0.8  # closed by the timeout, not at once
+
+
+def test_idle_keep_alive_connection_is_closed_after_the_timeout(start, fake_glb):
+    _, port = start(timeout=SHORT_TIMEOUT)
+    with socket.create_connection(("127.0.0.1", port), timeout=ANSWER_S) as s:
+        s.sendall(f"GET /rig.glb HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode())
+        want = len(fake_glb.read_bytes())
+        got = b""
+        while b"\r\n\r\n" not in got or len(got.partition(b"\r\n\r\n")[2]) < want:
+            chunk = s.recv(65536)
+            assert chunk, "closed before the whole response"
+            got += chunk
+        assert _status(got) == 200
+        _closed_after(s, SHORT_TIMEOUT + CLOSE_SLACK_S)
+
+
+def test_many_half_open_connections_do_not_block_a_request(start):
+    """HALF_OPEN idle or stalled connections (the timeout far away) and a normal request still gets 200."""
+    _, port = start(timeout=60)
+    idle = []
+    try:
+        for k in range(HALF_OPEN):
+            s = socket.create_connection(("127.0.0.1", port), timeout=ANSWER_S)
+            if k % 2:
+                s.sendall(b"GET /ri")
+            idle.append(s)
+        t0 = time.monotonic()
+        res = _get_with_host(port, f"127.0.0.1:{port}")
+        assert _status(res) == 200 and time.monotonic() - t0 < ANSWER_S
+    finally:
+        for s in idle:
+            s.close()
+
+
+def test_connections_over_the_cap_get_503_at_once(start):
+    cap = 4
+    _, port = start(timeout=60, max_connections=cap)
+    idle = [socket.create_connection(("127.0.0.1", port), timeout=ANSWER_S) for _ in range(cap)]
+    try:
+        t0 = time.monotonic()
+        res = _get_with_host(port, f"127.0.0.1:{port}")
+        assert _status(res) == 503 and time.monotonic() - t0 < ANSWER_S, res[:200]
+        assert res.endswith(b"\r\n\r\ntoo many connections; retry\n")
+    finally:
+        for s in idle:
+            s.close()
+    deadline = time.monotonic() + ANSWER_S  # the closed connections free their slots
+    while True:
+        res = _get_with_host(port, f"127.0.0.1:{port}")
+        if _status(res) == 200 or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    assert _status(res) == 200
+
+
+def test_serve_rejects_bad_limits(fake_glb):
+    with pytest.raises(FacebonesError, match="timeout"):
+        view.serve(fake_glb, open_browser=False, timeout=0)
+    with pytest.raises(FacebonesError, match="max_connections"):
+        view.serve(fake_glb, open_browser=False, max_connections=0)
+    assert view.CONNECTION_TIMEOUT > 0 and view.REQUEST_QUEUE_SIZE >= 128
+
+
 # ----------------------------------------------------------------------------- browser
 def _require_browser() -> None:
     """Chromium, node and playwright-core, or stop the test (``require``)."""
@@ -203,8 +492,6 @@ def _run_page_script(script: Path, source: str, glbs: list, timeout: int = 600):
             server.server_close()
     assert run.returncode == 0, run.stderr[-3000:]
     return json.loads(run.stdout.strip().splitlines()[-1])
-
-
 
 
 @pytest.fixture(scope="module")
@@ -276,6 +563,111 @@ def test_no_console_errors(page_check):
     assert result["viewerErrors"] == []
     # a request the browser cancelled itself is tolerated only if the rig still loaded
     assert result["ready"] is True
+
+
+# ----------------------------------------------------------------------------- clip names are readable
+
+# Opens each URL and reports every clip-row name and slider label: its text, whether its content is
+# wider or taller than its box (cut, e.g. by an ellipsis), whether it leaves the panel, the width of
+# the slider beside it, and whether the panel scrolls sideways.
+LABEL_CHECK = """
+import { createRequire } from 'node:module';
+const require = createRequire(process.env.FB_TOOLS + '/');
+const { chromium } = require('playwright-core');
+const FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
+               '--use-angle=swiftshader', '--no-first-run', '--disable-background-networking'];
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: FLAGS });
+const out = [];
+try {
+  for (const url of process.argv.slice(2)) {
+    const page = await browser.newPage({ viewport: { width: 760, height: 480 }, deviceScaleFactor: 1 });
+    const errors = [];
+    page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+    page.on('pageerror', (e) => errors.push(String(e)));
+    await page.goto(url, { waitUntil: 'load', timeout: 60000 });
+    const done = () => { const v = window.facebonesViewer; return v && (v.ready || v.failed); };
+    await page.waitForFunction(done, null, { timeout: 60000, polling: 100 });
+    const res = await page.evaluate(() => {
+      const panel = document.getElementById('panel').getBoundingClientRect();
+      const pane = document.getElementById('panel');
+      const spans = [...document.querySelectorAll('#clips li .name, .sliders label span')];
+      const labels = spans.map((el) => {
+        const r = el.getBoundingClientRect();
+        const row = el.closest('label');
+        const slider = row ? row.querySelector('input[type=range]') : null;
+        return { text: el.textContent, kind: row ? 'slider' : 'clip',
+                 cutX: el.scrollWidth > el.clientWidth, cutY: el.scrollHeight > el.clientHeight,
+                 width: r.width, inside: r.left >= panel.left - 0.5 && r.right <= panel.right + 0.5,
+                 sliderWidth: slider ? slider.getBoundingClientRect().width : null };
+      });
+      return { ready: window.facebonesViewer.ready, clips: window.facebonesViewer.clips, labels,
+               panelScrollsX: pane.scrollWidth > pane.clientWidth };
+    });
+    out.push({ url, consoleErrors: errors, ...res });
+    await page.close();
+  }
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + '\\n');
+"""
+
+# Clip names longer than the old fixed label column (88 px) and the clip row; without spaces too.
+LONG_CLIPS = {
+    "AU12_lip_corner_puller_with_a_long_name": {"aus": {"12": 1.0}},
+    "a_rather_long_custom_expression_name_without_spaces": {"aus": {"26": 1.0}},
+    "smile with the mouth corners raised": {"aus": {"12": 0.6, "6": 0.6}},
+}
+# A slider beside a long name keeps at least this width (px) to stay usable.
+SLIDER_MIN_PX = 72
+
+
+@pytest.fixture(scope="module")
+def label_check(tmp_path_factory):
+    """Suzanne rigged with LONG_CLIPS, and the morph-target rig (ARKit-named shapes)."""
+    _require_browser()
+    from test_morphs import morph_rig_glb
+
+    tmp = tmp_path_factory.mktemp("viewer_labels")
+    extra = tmp / "long.json"
+    extra.write_text(json.dumps({"clips": LONG_CLIPS}))
+    glb = tmp / "suz_long.glb"
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "facebones.cli",
+            "rig",
+            str(corpus_file("suzanne/suzanne.obj")),
+            "-o",
+            str(glb),
+        ]
+        + ["--quiet", "--expressions", str(extra)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr
+    morph_glb, _ = morph_rig_glb(tmp / "suz_morphs.glb")
+    return _run_page_script(tmp / "label_check.mjs", LABEL_CHECK, [glb, morph_glb])
+
+
+def test_clip_names_are_not_cut(label_check):
+    long_page, morph_page = label_check
+    for page in label_check:
+        assert page["ready"] and page["consoleErrors"] == [], page
+        assert page["panelScrollsX"] is False, page["url"]
+    assert set(LONG_CLIPS) <= set(long_page["clips"])
+    shown = [d["text"] for d in long_page["labels"]]
+    for name in LONG_CLIPS:  # a play row and a slider row each
+        assert shown.count(name) == 2, (name, shown)
+    assert {"happiness", "showcase"} <= set(shown)
+    for page in label_check:
+        for d in page["labels"]:
+            assert not d["cutX"] and not d["cutY"] and d["inside"] and d["width"] > 0, d
+            if d["kind"] == "slider":
+                assert d["sliderWidth"] >= SLIDER_MIN_PX, d
+    assert any(d["kind"] == "slider" for d in morph_page["labels"])  # the Shapes rows were checked too
 
 
 # ----------------------------------------------------------------------------- textures in the page

@@ -8,6 +8,14 @@ batch goes on. Tasks read their input and write their output by path: on a clust
 the output folder must be on storage every node mounts at the same path (NFS, a ReadWriteMany
 volume). Only the small result rows travel through the object store.
 
+On a stop request (:class:`~facebones.engines.Stop`, the batch's SIGINT / SIGTERM) no more tasks
+are submitted and the ones in flight (at most two per CPU) are collected as they finish; a second
+request cancels them. Errors of tasks that end while the batch stops (a Ctrl-C that reached the
+workers too) are not recorded: a rerun runs those assets. A local Ray started here shares the
+driver's fate: Ray starts its processes with a parent-death watch, so a driver killed with SIGKILL
+takes its workers with it; tasks on a cluster joined with ``--address`` belong to the driver's job,
+which the cluster ends when the driver is gone.
+
 Ray is an optional extra: ``pip install 'facebones[ray]'``.
 """
 
@@ -17,7 +25,7 @@ import logging
 from collections.abc import Callable, Iterable, Iterator
 
 from ..errors import FacebonesError
-from . import task
+from . import STOP_POLL_S, Stop, task
 
 #: Ray's retries of a task whose worker process or node died (application errors never reach Ray:
 #: :func:`~facebones.engines.task.run_asset` returns them as failed rows).
@@ -87,14 +95,23 @@ class RayEngine:
             ray.init("local", num_cpus=self.workers, object_store_memory=LOCAL_OBJECT_STORE_BYTES, **kw)
         self._started = True
 
+    def start(self) -> None:
+        """Start (or join) Ray now: ``ray.init`` sets its own SIGTERM handler, which the batch's
+        handlers, installed after this, replace while it runs."""
+        self._init()
+
     def close(self) -> None:
         if self._started:
             self.ray.shutdown()
             self._started = False
 
-    def run(self, jobs: Iterable[dict], fn: Callable[[dict], dict] = task.run_asset) -> Iterator[tuple]:
+    def run(
+        self, jobs: Iterable[dict], fn: Callable[[dict], dict] = task.run_asset, stop: Stop | None = None
+    ) -> Iterator[tuple]:
         """Yield ``(job, result)`` as tasks finish; ``fn`` (:func:`~facebones.engines.task.run_asset`)
-        runs in the tasks."""
+        runs in the tasks. ``stop``: no more tasks submitted, those in flight yielded as they finish
+        (``stop.abort``: cancelled)."""
+        stop = stop or Stop()
         jobs = list(jobs)
         if not jobs:
             return
@@ -115,15 +132,17 @@ class RayEngine:
                 running[remote.remote(job)] = job
                 if len(running) >= limit:
                     break
-            while running:
-                ready, _ = ray.wait(list(running), num_returns=1)
+            while running and not stop.abort:
+                ready, _ = ray.wait(list(running), num_returns=1, timeout=STOP_POLL_S)
                 for ref in ready:
                     job = running.pop(ref)
                     try:
                         res = ray.get(ref)
                     except ray.exceptions.RayError as exc:  # the worker or node died past the retries
+                        if stop.requested:  # interrupted with the batch: a rerun runs it
+                            continue
                         res = task.lost_result(job, f"{type(exc).__name__} after {self.max_retries} retries")
-                    nxt = next(todo, None)
+                    nxt = None if stop.requested else next(todo, None)
                     if nxt is not None:
                         running[remote.remote(nxt)] = nxt
                     yield job, res

@@ -43,6 +43,12 @@ RIG_OPTIONS = (
 #: worker died: killed, out of memory); all but ``input`` are retried by a rerun.
 ERROR_KINDS = ("input", "output", "internal", "lost")
 _HASH_CHUNK = 1 << 20
+#: ``prctl`` option of Linux: the signal a process gets when its parent dies.
+PR_SET_PDEATHSIG = 1
+#: Exit status of a worker whose parent (the batch) died.
+ORPHAN_EXIT = 70
+#: How often (s) the portable parent watch polls ``os.getppid()`` when it has no pipe to wait on.
+PARENT_POLL_S = 0.5
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -54,14 +60,78 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def init_worker() -> float:
+def _orphaned() -> None:
+    os._exit(ORPHAN_EXIT)
+
+
+def watch_parent(parent_pid: int, pdeathsig: bool = True) -> None:
+    """Make this worker process die with its parent (the batch), however the parent dies.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, so the kernel kills the worker when its parent
+    exits, SIGKILL included. Everywhere: a daemon thread that waits on the pipe
+    :func:`multiprocessing.parent_process` holds from the parent (end of file when the parent is
+    gone), or polls :func:`os.getppid` without one, and ends the process (:data:`ORPHAN_EXIT`).
+
+    Parameters
+    ----------
+    parent_pid : int
+        The batch's process id (a worker already orphaned when this runs exits at once).
+    pdeathsig : bool
+        Use ``prctl`` where there is one (False: the portable watch alone, as tested).
+    """
+    import signal
+    import sys
+    import threading
+
+    if pdeathsig and sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
+            pass
+    if os.getppid() != parent_pid:  # the parent died before the watch was set
+        _orphaned()
+    import multiprocessing
+    import multiprocessing.connection
+
+    parent = multiprocessing.parent_process()
+    sentinel = getattr(parent, "sentinel", None)
+
+    def _watch() -> None:
+        if sentinel is not None:
+            try:
+                multiprocessing.connection.wait([sentinel])
+            except OSError:
+                pass
+            if parent is not None and not parent.is_alive():
+                _orphaned()
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        _orphaned()
+
+    threading.Thread(target=_watch, name="facebones-parent-watch", daemon=True).start()
+
+
+def init_worker(parent_pid: int | None = None) -> float:
     """Set the thread limits, then import the rig's modules: paid once per worker process.
+
+    Parameters
+    ----------
+    parent_pid : int, optional
+        The batch's process id: the worker dies with it (:func:`watch_parent`) and ignores SIGINT
+        (a Ctrl-C reaches the whole process group: the batch decides, and collects what the
+        running workers finish).
 
     Returns the import time (s). If NumPy was imported before (by a ``__main__`` that imports it), the
     limits are applied through threadpoolctl when it is installed.
     """
+    import signal
     import sys
 
+    if parent_pid is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        watch_parent(parent_pid)
     for k, v in THREAD_ENV.items():
         os.environ[k] = v
     if "numpy" in sys.modules:  # pragma: no cover - depends on the parent's __main__
@@ -92,6 +162,7 @@ class _Capture(logging.Handler):
 def lost_result(job: dict, why: str) -> dict:
     """The result of an asset whose worker died (after the engine's retries)."""
     _remove_stale(job)
+    _remove_partial(job)
     return {
         **_empty(),
         "error": f"facebones: error: {job['input']}: the worker process died ({why}); a rerun retries it",
@@ -122,6 +193,26 @@ def _remove_stale(job: dict) -> None:
         pass
 
 
+def _remove_partial(job: dict) -> None:
+    """A failed asset's rig under its temporary name (``job["partial"]``), if it got that far."""
+    if job.get("partial"):
+        try:
+            os.unlink(job["partial"])
+        except OSError:
+            pass
+
+
+def _cell_error(job: dict, exc: Exception) -> str | None:
+    """The error line of a bad per-asset value from a manifest: the manifest file and line, the asset,
+    the column (CSV) or key (JSON); None when the bad value is not the manifest's."""
+    param = getattr(exc, "param", None)
+    if param is None or param not in (job.get("cells") or ()):
+        return None
+    origin = job.get("origin") or "manifest"
+    what = "column" if origin.rsplit(":", 1)[0].lower().endswith(".csv") else "key"
+    return f"facebones: error: {origin}: {job['input']}: {what} {param} {exc.detail}"
+
+
 def face_confidence(rep: dict) -> float:
     """The mean confidence of the named landmarks in a rig report (0 when no face was found)."""
     lm = rep.get("landmarks") or {}
@@ -139,7 +230,10 @@ def run_asset(job: dict) -> dict:
     job : dict
         ``input`` (absolute path of the head), ``output`` (absolute path of the rig file, its
         extension the format) and ``options`` (keyword arguments of :func:`facebones.rig`, names
-        from :data:`RIG_OPTIONS`).
+        from :data:`RIG_OPTIONS`). Optional: ``partial``, where the rig is written instead of
+        ``output`` (the batch renames it once its manifest row is written); ``origin`` (a manifest's
+        ``file:line``) and ``cells`` (the option names that line sets), so a bad value there is
+        reported with them.
 
     Returns
     -------
@@ -150,8 +244,7 @@ def run_asset(job: dict) -> dict:
         (:func:`face_confidence`) and ``warnings`` (the rig's warning lines). Never raises for a bad
         asset: a batch goes on.
     """
-    from ..cli import error_line
-    from ..errors import FacebonesError
+    from ..errors import FacebonesError, error_line
 
     t0 = time.perf_counter()
     res = _empty()
@@ -169,7 +262,7 @@ def run_asset(job: dict) -> dict:
 
         r = rig(job["input"], **{k: v for k, v in job["options"].items() if k in RIG_OPTIONS}, progress=None)
         stage = "output"
-        r.save(Path(job["output"]))
+        r.save(Path(job.get("partial") or job["output"]))
         rep = r.report()
         res.update(
             status="done",
@@ -179,7 +272,7 @@ def run_asset(job: dict) -> dict:
             face_confidence=face_confidence(rep),
         )
     except FacebonesError as exc:
-        res.update(error=error_line(exc), error_kind=stage)
+        res.update(error=_cell_error(job, exc) or error_line(exc), error_kind=stage)
     except Exception as exc:  # a bug on one head: recorded with its traceback, the batch goes on
         res.update(error=error_line(exc), error_kind="internal", traceback=traceback.format_exc())
     finally:
@@ -187,6 +280,7 @@ def run_asset(job: dict) -> dict:
         fb_log.propagate = propagate
     if res["status"] != "done":
         _remove_stale(job)
+        _remove_partial(job)
     res["warnings"] = cap.lines
     res["wall_s"] = round(time.perf_counter() - t0, 3)
     return res
