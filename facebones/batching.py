@@ -127,9 +127,14 @@ def _is_within(p: Path, folder: Path) -> bool:
 
 
 def _folder_meshes(folder: Path, exclude: Path | None) -> list[Path]:
-    """Mesh files under ``folder`` (recursive), by the loader's extensions; hidden files and folders and
-    the batch's own output folder left out; sorted by relative path."""
+    """Mesh files under ``folder`` (recursive), by the loader's extensions; hidden files and folders,
+    the batch's own output folder and the rigs its manifest records (an output folder that is the
+    input folder) left out; sorted by relative path."""
     from .io import SUPPORTED
+
+    rigs = set()
+    if exclude is not None:
+        rigs = {(exclude / Path(r["output"]).name) for r in _read_previous(exclude / MANIFEST_NAME)}
 
     exts = set(SUPPORTED) | {".obj.gz"}
     found = []
@@ -140,7 +145,7 @@ def _folder_meshes(folder: Path, exclude: Path | None) -> list[Path]:
         )
         for n in filenames:
             p = d / n
-            if not n.startswith(".") and _mesh_suffix(p) in exts:
+            if not n.startswith(".") and _mesh_suffix(p) in exts and p.resolve() not in rigs:
                 found.append(p.resolve())
     return sorted(found, key=lambda p: p.relative_to(folder.resolve()).as_posix())
 

@@ -218,6 +218,25 @@ def test_discover_and_names(tmp_path):
     assert len(discover([tmp_path / "c.ply", tmp_path / "c.ply"])) == 1
 
 
+def test_rigs_in_an_output_folder_that_is_the_input_folder_are_no_inputs(tmp_path):
+    """``batch heads/ -o heads/`` twice: the second run finds the first run's rigs in the manifest and
+    leaves them out of the inputs, so it skips the heads instead of rigging the rigs."""
+    from facebones.batching import MANIFEST_NAME, discover
+
+    d = tmp_path / "heads"
+    d.mkdir()
+    shutil.copyfile(corpus_file("suzanne/suzanne.obj"), d / "s.obj")
+    first = _cli("batch", d, "-o", d, "--bones", "6", "--runs", "1", "--no-clips", "--quiet")
+    assert first.returncode == 0, first.stderr
+    assert (d / "s.glb").is_file()
+    assert [a.input.name for a in discover([d], out_dir=d)] == ["s.obj"]
+    second = _cli("batch", d, "-o", d, "--bones", "6", "--runs", "1", "--no-clips", "--quiet")
+    assert second.returncode == 0, second.stderr
+    rows = [json.loads(x) for x in (d / MANIFEST_NAME).read_text().splitlines()]
+    assert [Path(r["input"]).name for r in rows] == ["s.obj"] and rows[0]["status"] == "skipped"
+    assert sorted(p.name for p in d.iterdir()) == ["manifest.jsonl", "s.glb", "s.obj"]
+
+
 def test_output_onto_an_input_refused(local_run, tmp_path):
     """Input is sacred: a rig that would be written onto an input head, or the manifest onto an input
     manifest, is one line naming both, exit 2, before any work (nothing written)."""

@@ -374,6 +374,12 @@ def _ict_landmarks(tmp_path, lm: dict):
     return res, strict_json(rep.read_text())
 
 
+def _landmark_warnings(stderr: str) -> list[str]:
+    """Warning lines other than ICT's own: its OBJ names a material library the corpus does not ship."""
+    lines = stderr.splitlines()
+    return [ln for ln in lines if ln.startswith("facebones: warning:") and "material library" not in ln]
+
+
 def test_far_landmark_warns_once(tmp_path):
     from facebones.api import LANDMARK_FAR_SHARE
     from facebones.io import load_mesh
@@ -381,7 +387,7 @@ def test_far_landmark_warns_once(tmp_path):
     V = load_mesh(corpus_file("ict-facekit/generic_neutral_mesh.obj")).V
     side = int(np.argmax(V[:, 0]))  # a vertex on the side of the head, not the nose tip
     res, report = _ict_landmarks(tmp_path, {"nose_tip": side})
-    warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("facebones: warning:")]
+    warnings = _landmark_warnings(res.stderr)
     assert len(warnings) == 1, res.stderr
     assert "nose_tip" in warnings[0] and "LANDMARK_FAR_SHARE" in warnings[0], warnings[0]
     assert LANDMARK_FAR_SHARE == 0.15
@@ -390,5 +396,5 @@ def test_far_landmark_warns_once(tmp_path):
 
 def test_correct_landmarks_give_no_warning(tmp_path):
     res, report = _ict_landmarks(tmp_path, {"nose_tip": 4857, "chin": [0.0, -7.98, 9.57]})  # README example
-    assert "warning" not in res.stderr, res.stderr
+    assert not _landmark_warnings(res.stderr), res.stderr
     assert report["landmarks"]["landmarks_given"] == ["chin", "nose_tip"]

@@ -341,3 +341,31 @@ def test_summary_counts_in_words(tmp_path):
     rc, text = run_forked(["rig", str(corpus_file("suzanne/suzanne.obj")), "-o", str(tmp_path / "o.glb")])
     assert rc == 0, text
     assert " 1 part (" in text and "1 parts" not in text, text
+
+
+@pytest.mark.parametrize("kind", ["fin", "sliver"])
+def test_non_manifold_fins_do_not_stop_a_head(tmp_path, kind):
+    """1 % extra triangles on existing edges (non-manifold fins standing off the skin, or slivers to a
+    far vertex): a real scan still rigs, the fins are no reason to refuse it."""
+    import trimesh
+
+    from facebones.io import load_mesh
+
+    m = load_mesh(corpus_file("lee-perry-smith/LeePerrySmith.obj"))
+    V, F = m.V, m.F
+    rng = np.random.default_rng(7)
+    pick = rng.choice(len(F), len(F) // 100, replace=False)
+    a, b = F[pick, 0], F[pick, 1]
+    if kind == "fin":
+        normals = trimesh.Trimesh(V, F, process=False).face_normals[pick]
+        tip = 0.5 * (V[a] + V[b]) + normals * np.linalg.norm(V[a] - V[b], axis=1)[:, None]
+        c = len(V) + np.arange(len(pick))
+        V = np.vstack([V, tip])
+    else:
+        c = rng.integers(0, len(V), len(pick))
+    p = tmp_path / f"{kind}.obj"
+    p.write_text(obj_text(V, np.vstack([F, np.column_stack([a, b, c])])))
+    out = tmp_path / "o.glb"
+    rc, text = run_forked(["rig", str(p), "-o", str(out), "--quiet", "--no-clips"])
+    assert rc == 0, text
+    assert out.is_file()

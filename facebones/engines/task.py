@@ -13,6 +13,7 @@ import logging
 import os
 import time
 import traceback
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -245,6 +246,7 @@ def run_asset(job: dict) -> dict:
         asset: a batch goes on.
     """
     from ..errors import FacebonesError, error_line
+    from ..io import os_fault
 
     t0 = time.perf_counter()
     res = _empty()
@@ -260,9 +262,13 @@ def run_asset(job: dict) -> dict:
             pass  # missing, a folder, unreadable: the loader's message says which
         from ..api import rig
 
-        r = rig(job["input"], **{k: v for k, v in job["options"].items() if k in RIG_OPTIONS}, progress=None)
-        stage = "output"
-        r.save(Path(job.get("partial") or job["output"]))
+        with warnings.catch_warnings():  # numpy's and the libraries' warnings never reach a terminal
+            warnings.simplefilter("ignore")
+            r = rig(
+                job["input"], **{k: v for k, v in job["options"].items() if k in RIG_OPTIONS}, progress=None
+            )
+            stage = "output"
+            r.save(Path(job.get("partial") or job["output"]))
         rep = r.report()
         res.update(
             status="done",
@@ -274,7 +280,15 @@ def run_asset(job: dict) -> dict:
     except FacebonesError as exc:
         res.update(error=_cell_error(job, exc) or error_line(exc), error_kind=stage)
     except Exception as exc:  # a bug on one head: recorded with its traceback, the batch goes on
-        res.update(error=error_line(exc), error_kind="internal", traceback=traceback.format_exc())
+        fault = (
+            os_fault(exc, verb="cannot read" if stage == "input" else "cannot write")
+            if isinstance(exc, OSError)
+            else None
+        )
+        if fault is not None:  # a full disk, a quota, a read-only folder: the user's system, in words
+            res.update(error=error_line(fault), error_kind=stage)
+        else:
+            res.update(error=error_line(exc), error_kind="internal", traceback=traceback.format_exc())
     finally:
         fb_log.removeHandler(cap)
         fb_log.propagate = propagate
