@@ -1,7 +1,10 @@
 """Scale (issue 12): wall and peak RSS per stage for ICT subdivided to 27k, 106k, 429k and 1.69M vertices.
 
 Run: nice -n 5 .venv/bin/python bench/bench_scale.py [--sizes 0,1,2,3] [--fragments] [--skin-only]
-(writes bench/RESULTS_scale.md). ICT is midpoint-subdivided (trimesh.remesh.subdivide, each face's 4
+(writes bench/RESULTS_scale.md). --read [--sections 9] (issue 19) instead writes ICT split 9 x 9
+(2.12M vertices) as OBJs, times load_mesh against NumPy's parse of the same numbers and `facebones rig`
+end to end (wall, peak RSS), and puts that section at the end of RESULTS_scale.md (the rows above kept).
+ICT is midpoint-subdivided (trimesh.remesh.subdivide, each face's 4
 children kept together, so the 17 parts carry over); each case runs in its own process (peak RSS from
 getrusage belongs to it alone): rig with clips (facebones.rig, what `facebones rig` does), then the GLB
 bytes. The load average before and after is written next to the figures (a shared 2-core machine).
@@ -43,6 +46,265 @@ def make(level: int, path: Path) -> int:
         path, V=V, names=np.array([n for n, _ in parts]), **{f"f{i}": f for i, (_, f) in enumerate(parts)}
     )
     return len(V)
+
+
+def nsect(X, T, n):
+    """Split every triangle of T into n*n (edges cut into n equal pieces); X linear on the lattice."""
+    import numpy as np
+
+    m = len(T)
+    e = np.stack([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]], axis=1)  # (m, 3, 2)
+    lo, hi = e.min(2), e.max(2)
+    ue, einv = np.unique((lo * len(X) + hi).ravel(), return_inverse=True)
+    einv = einv.reshape(m, 3)
+    elo, ehi = ue // len(X), ue % len(X)
+    w = np.arange(1, n) / n
+    edge_pts = X[elo][:, None] + (X[ehi] - X[elo])[:, None] * w[None, :, None]  # (E, n-1, d)
+    lat = [(i, j) for j in range(n + 1) for i in range(n + 1 - j)]
+    pos = {p: k for k, p in enumerate(lat)}
+    L = len(lat)
+    interior = [(i, j) for (i, j) in lat if i > 0 and j > 0 and i + j < n]
+    nE, nI = len(ue), len(interior)
+    base_e, base_i = len(X), len(X) + nE * (n - 1)
+    table = np.empty((m, L), np.int64)
+    A, B, C = T[:, 0], T[:, 1], T[:, 2]
+    ii = 0
+    for k, (i, j) in enumerate(lat):
+        if (i, j) == (0, 0):
+            table[:, k] = A
+        elif (i, j) == (n, 0):
+            table[:, k] = B
+        elif (i, j) == (0, n):
+            table[:, k] = C
+        elif j == 0:  # A -> B, step i
+            fwd = A < B
+            s = np.where(fwd, i, n - i) - 1
+            table[:, k] = base_e + einv[:, 0] * (n - 1) + s
+        elif i + j == n:  # B -> C, step j
+            fwd = B < C
+            s = np.where(fwd, j, n - j) - 1
+            table[:, k] = base_e + einv[:, 1] * (n - 1) + s
+        elif i == 0:  # C -> A, step n - j
+            fwd = C < A
+            s = np.where(fwd, n - j, j) - 1
+            table[:, k] = base_e + einv[:, 2] * (n - 1) + s
+        else:
+            table[:, k] = base_i + np.arange(m) * nI + ii
+            ii += 1
+    bary = np.array([[(n - i - j) / n, i / n, j / n] for (i, j) in interior]).reshape(
+        -1, 3
+    )  # weights of A, B, C
+    int_pts = np.einsum("kc,mcd->mkd", bary, X[T]).reshape(-1, X.shape[1])
+    Xn = np.concatenate([X, edge_pts.reshape(-1, X.shape[1]), int_pts])
+    sub = []
+    for j in range(n):
+        for i in range(n - j):
+            sub.append((pos[i, j], pos[i + 1, j], pos[i, j + 1]))
+            if i + j <= n - 2:
+                sub.append((pos[i + 1, j], pos[i + 1, j + 1], pos[i, j + 1]))
+    Tn = table[:, np.array(sub)].reshape(-1, 3)
+    return Xn, Tn
+
+
+def vertex_normals(V, F):
+    import numpy as np
+
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for c in range(3):
+        for k in range(3):
+            N[:, k] += np.bincount(F[:, c], fn[:, k], minlength=len(V))
+    L = np.linalg.norm(N, axis=1)
+    N[L > 0] /= L[L > 0, None]
+    return N
+
+
+def write_rows(fh, fmt, arr, chunk=200_000):
+    for s in range(0, len(arr), chunk):
+        a = arr[s : s + chunk]
+        fh.write(((fmt + "\n") * len(a) % tuple(a.ravel().tolist())).encode())
+
+
+def big_obj(path: Path, n: int, full: bool) -> int:
+    """ICT with every triangle split into n x n, written as an OBJ; returns its vertex count.
+
+    ``full``: v, vt (ICT's UVs, split the same way, seams kept), vn (area-weighted vertex normals)
+    and ``f v/vt/vn`` lines; else v and ``f v v v`` lines only (a scan as the issue's 174 MB file).
+    n = 9 gives 2,119,679 vertices (161 MB / 448 MB); n = 8 the 1,675,289 of three midpoint steps.
+    """
+    import numpy as np
+
+    from facebones.io import load_mesh
+
+    m = load_mesh(ICT)
+    a = m.assets
+    sizes = [len(f) for _, f in m.parts]
+    F = np.concatenate([f for _, f in m.parts])
+    Fuv = np.concatenate(a.faces)
+    V, Fn = nsect(m.V, F, n)
+    uv = a.uv0.copy()
+    uv[:, 1] = 1.0 - uv[:, 1]
+    UV, Fuvn = nsect(uv, Fuv, n)
+    N = vertex_normals(V, Fn)
+    with open(path, "wb") as fh:
+        fh.write(b"# ICT-FaceKit neutral head, every triangle split into %d x %d (bench_scale.py)\n" % (n, n))
+        if full:
+            fh.write(b"mtllib ICTFaceModelMaterial.mtl\n")
+        write_rows(fh, "v %.6g %.6g %.6g", V)
+        if full:
+            write_rows(fh, "vt %.6g %.6g", UV)
+            write_rows(fh, "vn %.4f %.4f %.4f", N)
+        off = 0
+        for (name, _), k in zip(m.parts, sizes, strict=True):
+            sl = slice(off * n * n, (off + k) * n * n)
+            off += k
+            fh.write(f"g {name}\nusemtl {name}\n".encode())
+            if full:
+                c = np.stack([Fn[sl] + 1, Fuvn[sl] + 1, Fn[sl] + 1], axis=2).reshape(-1, 9)
+                write_rows(fh, "f %d/%d/%d %d/%d/%d %d/%d/%d", c)
+            else:
+                write_rows(fh, "f %d %d %d", Fn[sl] + 1)
+    return len(V)
+
+
+#: Figures of the reader before issue 19 (no longer in the tree), kept next to the new ones.
+BEFORE_19 = (
+    "Before issue 19 (io.py of 0a6a647, the same v + f file, /usr/bin/time -v by hand, load average"
+    " 3-6): load_mesh 25.4 s and 3.01 GB peak (v/vt/vn: 68.0 s, 4.39 GB); `facebones rig` 40.7 s, 3.06 GB."
+)
+
+
+def read_case(path: str) -> dict:
+    """load_mesh on one file (own process: its peak RSS), and the line reader on the same bytes."""
+    import numpy as np
+
+    from facebones import io
+
+    t0 = time.perf_counter()
+    m = io.load_mesh(path)
+    t1 = time.perf_counter()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    del m
+    raw = Path(path).read_bytes()
+    t2 = time.perf_counter()
+    text = raw.decode("utf-8")
+    lines = list(map(str.strip, text.splitlines()))
+    del text
+    scan = io._scan_obj_fast(lines)  # issue 10's reader (the fallback now)
+    io._obj_assets(scan, Path(path).parent, path)
+    t3 = time.perf_counter()
+    del lines, scan
+    # the floor: NumPy parsing the file's numbers, given them already split out of the lines
+    floats, ints = [], []
+    for line in raw.split(b"\n"):
+        if line[:2] in (b"v ", b"vt", b"vn"):
+            floats.append(line.split(b" ", 1)[1])
+        elif line[:2] == b"f ":
+            ints.append(line[2:].replace(b"/", b" "))
+    del raw
+    ftext, itext = b" ".join(floats), b" ".join(ints)
+    del floats, ints
+    best = {}
+    for name, fn in (
+        ("fromstring", lambda: (np.fromstring(ftext, sep=" "), np.fromstring(itext, np.int64, sep=" "))),
+        ("split+array", lambda: (np.array(ftext.split(), float), np.array(itext.split(), np.int64))),
+    ):
+        t = time.perf_counter()
+        fn()
+        best[name] = time.perf_counter() - t
+    return {
+        "read_s": t1 - t0,
+        "read_peak_mb": peak,
+        "line_reader_s": t3 - t2,
+        "floor_s": min(best.values()),
+        "floor_how": min(best, key=best.get),
+        "floor_all": best,
+        "numbers": len(ftext.split()) + len(itext.split()),
+    }
+
+
+def read_mode():
+    """Issue 19: read time of big OBJs against NumPy's parse of their numbers, and the CLI end to end."""
+    n = int(sys.argv[sys.argv.index("--sections") + 1]) if "--sections" in sys.argv else 9
+    rows = []
+    load_before = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="fb_read_") as tmp:
+        for full in (False, True):
+            path = Path(tmp) / f"ict_x{n}{'_full' if full else ''}.obj"
+            verts = big_obj(path, n, full)
+            out = subprocess.run(
+                [sys.executable, __file__, "--read-case", str(path)], capture_output=True, text=True
+            )
+            if out.returncode:
+                sys.exit(out.stderr)
+            row = json.loads(out.stdout.strip().splitlines()[-1])
+            row |= {"vertices": verts, "mb": path.stat().st_size / 1e6, "full": full}
+            rep = Path(tmp) / "rep.json"
+            t = time.perf_counter()
+            cli = subprocess.run(
+                [
+                    "/usr/bin/time",
+                    "-v",
+                    str(Path(sys.executable).parent / "facebones"),
+                    "rig",
+                    str(path),
+                    "-o",
+                    str(Path(tmp) / "out.glb"),
+                    "--quiet",
+                    "--report",
+                    str(rep),
+                ],
+                capture_output=True,
+                text=True,
+            )
+            row["e2e_s"] = time.perf_counter() - t
+            if cli.returncode:
+                sys.exit(cli.stderr)
+            rss = [ln for ln in cli.stderr.splitlines() if "Maximum resident set size" in ln]
+            row["e2e_peak_mb"] = int(rss[0].split(":")[1]) / 1024.0
+            row["stages"] = json.loads(rep.read_text())["timings_s"]
+            rows.append(row)
+            print(row, flush=True)
+            path.unlink()
+    load_after = os.getloadavg()
+    sec = [
+        "## Reading at disk speed (issue 19): `bench/bench_scale.py --read`",
+        "",
+        f"ICT with every triangle split into {n} x {n} (`big_obj`), written as OBJ: v + `f v v v` (a scan,",
+        "as the issue's 174 MB file) and the same head with vt, vn and `f v/vt/vn`. Load average (1 min)",
+        f"before {load_before[0]:.2f}, after {load_after[0]:.2f} (2 cores, shared with other jobs: one run"
+        " each, not best of).",
+        "read = `facebones.io.load_mesh` (file to Mesh with assets, own process); floor = the fastest NumPy",
+        "parse of the file's numbers already split out of their lines (np.fromstring on the floats and on",
+        "the indices, or np.array of bytes.split()); line reader = issue 10's reader on the same bytes (the",
+        "fallback now). End to end = `facebones rig X.obj -o out.glb --quiet` under /usr/bin/time -v.",
+        "",
+        "| file | vertices | MB | read | floor | read / floor | line reader | read peak | end to end"
+        " | e2e peak |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        sec.append(
+            f"| {'v/vt/vn' if r['full'] else 'v + f'} | {r['vertices']:,} | {r['mb']:.0f} | "
+            f"{r['read_s']:.2f} s | "
+            f"{r['floor_s']:.2f} s ({r['floor_how']}) | {r['read_s'] / r['floor_s']:.2f} | "
+            f"{r['line_reader_s']:.2f} s | {r['read_peak_mb'] / 1024:.2f} GB | {r['e2e_s']:.2f} s | "
+            f"{r['e2e_peak_mb'] / 1024:.2f} GB |"
+        )
+    sec += ["", BEFORE_19, "", "Stages of the end-to-end runs (s, the rig report's `timings_s`):", ""]
+    names = list(rows[0]["stages"])
+    sec += ["| file | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for r in rows:
+        sec.append(
+            f"| {'v/vt/vn' if r['full'] else 'v + f'} | "
+            + " | ".join(f"{r['stages'][k]:.2f}" for k in names)
+            + " |"
+        )
+    res = HERE / "RESULTS_scale.md"
+    old = res.read_text() if res.exists() else ""
+    keep = old.split("## Reading at disk speed")[0].rstrip()
+    res.write_text(keep + "\n\n" + "\n".join(sec) + "\n")
+    print("\n".join(sec))
 
 
 def case(path: str, clips: bool = True) -> dict:
@@ -99,6 +361,12 @@ def fragments(n: int) -> float:
 def main():
     if len(sys.argv) > 2 and sys.argv[1] == "--case":
         print(json.dumps(case(sys.argv[2], clips="--skin-only" not in sys.argv)))
+        return
+    if len(sys.argv) > 2 and sys.argv[1] == "--read-case":
+        print(json.dumps(read_case(sys.argv[2])))
+        return
+    if "--read" in sys.argv:
+        read_mode()
         return
     if len(sys.argv) > 2 and sys.argv[1] == "--fragments-case":
         print(json.dumps({"fragments": int(sys.argv[2]), "classify_s": fragments(int(sys.argv[2]))}))
@@ -163,7 +431,10 @@ def main():
             "classify_parts, ICT + loose tiny triangles: "
             + ", ".join(f"{f['fragments']:,} fragments {f['classify_s']:.2f} s" for f in frag),
         ]
-    (HERE / "RESULTS_scale.md").write_text("\n".join(lines) + "\n")
+    res = HERE / "RESULTS_scale.md"
+    tail = res.read_text().split("## Reading at disk speed", 1) if res.exists() else [""]
+    keep = "\n\n## Reading at disk speed" + tail[1] if len(tail) > 1 else ""
+    res.write_text("\n".join(lines) + "\n" + keep)
     print("\n".join(lines))
 
 

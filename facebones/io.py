@@ -331,6 +331,25 @@ class _ObjScan:
     mtllibs: list
 
 
+_COUNTING_SPAN = 4  # codes spanning at most this many times their number: counted, not sorted
+
+
+def _unique_codes(code: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(code, return_inverse=True)`` for non-negative int64 codes.
+
+    Codes within a span of a few times their number (a mesh without UVs or normals: the vertex
+    numbers) are found with a table of the span in O(n) instead of a sort.
+    """
+    span = int(code.max()) + 1 if len(code) else 0
+    if span > _COUNTING_SPAN * len(code):
+        ucode, inv = np.unique(code, return_inverse=True)
+        return ucode, inv.reshape(-1)
+    seen = np.zeros(span, bool)
+    seen[code] = True
+    rank = np.cumsum(seen) - 1
+    return np.flatnonzero(seen), rank[code]
+
+
 def _unique_corner_rows(keys: np.ndarray, n_uv: int, n_nrm: int) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(keys, axis=0, return_inverse=True)`` for (v, vt, vn) rows, several times faster.
 
@@ -351,16 +370,25 @@ def _unique_corner_rows(keys: np.ndarray, n_uv: int, n_nrm: int) -> tuple[np.nda
     Notes
     -----
     Each row is packed into one int64 in mixed radix (``vt + 1`` and ``vn + 1`` as digits), which
-    keeps the lexicographic order, so the result is the one of ``np.unique(..., axis=0)``; rows
-    that do not fit in 63 bits take ``np.unique(..., axis=0)`` itself.
+    keeps the lexicographic order, so the result is the one of ``np.unique(..., axis=0)``. Rows
+    that do not fit in 63 bits are packed in two steps (``(v, vt)`` first, then its rank with
+    ``vn``), and only beyond that take ``np.unique(..., axis=0)`` itself (tens of times slower).
     """
     t1, q1 = n_uv + 1, n_nrm + 1
     top = int(keys[:, 0].max()) + 1 if len(keys) else 1
     if top * t1 * q1 >= 2**63:
+        if top * t1 < 2**63 and len(keys) * q1 < 2**63:  # (v, vt) ranked first: ranks keep the order
+            first, rank = _unique_codes(keys[:, 0] * t1 + (keys[:, 1] + 1))
+            both, inv = _unique_codes(rank * q1 + (keys[:, 2] + 1))
+            out = np.empty((len(both), 3), np.int64)
+            out[:, 0], out[:, 1] = np.divmod(first[both // q1], t1)
+            out[:, 1] -= 1
+            out[:, 2] = both % q1 - 1
+            return out, inv
         u, inv = np.unique(keys, axis=0, return_inverse=True)
         return u, inv.reshape(-1)
     code = (keys[:, 0] * t1 + (keys[:, 1] + 1)) * q1 + (keys[:, 2] + 1)
-    ucode, inv = np.unique(code, return_inverse=True)
+    ucode, inv = _unique_codes(code)
     out = np.empty((len(ucode), 3), np.int64)
     rest, out[:, 2] = np.divmod(ucode, q1)
     out[:, 0], out[:, 1] = np.divmod(rest, t1)
@@ -768,6 +796,462 @@ def _resolve_refs(ref: np.ndarray, count: np.ndarray) -> np.ndarray:
     return np.where((idx >= 0) & (idx < count), idx, -1)
 
 
+# --- the whole-buffer OBJ reader (issue 19) ------------------------------------------------------
+#
+# Approaches tried on a 2.12M-vertex, 161 MB OBJ (v + f) and its 448 MB v/vt/vn twin, timings from
+# bench/bench_scale.py --read on a shared 2-core machine (load average in RESULTS_scale.md):
+# - lines as Python strings (splitlines, strip, a "U3" array of their heads, object arrays per tag,
+#   str.join / split / replace per tag; the reader before issue 19): 18-25 s and 3.0 GB for the
+#   161 MB file, 68 s and 4.4 GB for the 448 MB one. The 6.3M line objects and their copies are
+#   most of both.
+# - np.fromstring(sep=" ") / np.array(bytes.split(), float) / np.loadtxt of the v numbers: all
+#   three spend ~0.2-0.6 us a number (NumPy's strtod wrapper asks for the locale on every call), so
+#   float parsing alone is seconds; np.fromstring of integers is ~7x faster a number.
+# - kept: lines stay in the file's bytes; one chunked pass finds the newlines and control
+#   characters, the first bytes of each line classify it, consecutive lines of one kind form runs
+#   (a few dozen in real files) that are checked by their "signature" (the bytes left once the
+#   number characters are deleted: every line of a run must read the same) and parsed by one C
+#   call each. Decimals (no exponent, at most 15-16 digits) are read as integers with the dot
+#   removed and divided by an exact power of ten, which is correctly rounded (Clinger's fast
+#   path), so bit for bit what float() gives; anything else is read by np.fromstring, and any file
+#   the checks do not accept goes to the line readers below, as before. 161 MB file: 7.1 s against
+#   a NumPy floor of 2.9 s (np.fromstring of its numbers, already split out) and 14.0 s for the line
+#   reader at the same load; 1.5 GB peak. Left: the copies of each run (bytes.join, translate), the
+#   (c, 3) corner table and _obj_assets' unique corners (~1.4 s) are most of the gap to the floor.
+
+_LINE_CHUNK = 1 << 24  # bytes per step of the newline scan (bounds its boolean temporaries)
+_MAX_RUNS = 20_000  # more alternations of line kinds than this: the line readers are as fast
+_MAX_EXACT_INT = 2**53  # integers up to this are exact in float64
+_EXACT_POW10 = np.array([float(10**k) for k in range(23)])  # 10^0 .. 10^22, exact in float64
+_MAX_INDEX = 10**18  # np.fromstring saturates at the int64 bounds; bigger indices are not read here
+_FACE_BLANKS = bytes.maketrans(b"f/", b"  ")
+_SKIP, _V, _VT, _VN, _F, _OTHER = range(6)  # line kinds
+_BLANK_OR_COMMENT = (0, ord("#"))
+
+
+def _fromstring(data: bytes, dtype) -> np.ndarray | None:
+    """``np.fromstring(data, dtype, sep=" ")``, or None when it stops before the end."""
+    import warnings
+
+    with warnings.catch_warnings():  # NumPy < 2.3 warns where 2.3+ raises
+        warnings.simplefilter("error", DeprecationWarning)
+        try:
+            return np.fromstring(data, dtype=dtype, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+
+
+def _signs_ok(b: np.ndarray, sign: int, after: tuple[int, ...]) -> bool:
+    """Every byte ``sign`` of ``b`` follows one of ``after`` and precedes a digit (or a dot and a digit)."""
+    at = np.flatnonzero(b == sign)
+    if not len(at):
+        return True
+    if at[0] == 0 or at[-1] >= len(b) - 1 or not np.isin(b[at - 1], after).all():
+        return False
+    nxt = b[at + 1]
+    dot = nxt == 46
+    if dot.any():
+        far = at[dot] + 2
+        if far[-1] >= len(b) or not np.all((b[far] >= 48) & (b[far] <= 57)):
+            return False
+    return bool(np.all(((nxt >= 48) & (nxt <= 57)) | dot))
+
+
+_SPACE, _NEWLINE, _DOT, _MINUS, _PLUS, _LOWER_E, _UPPER_E = (ord(c) for c in " \n.-+eE")
+
+
+def _parse_decimals(blk: bytes, tag: bytes, n_lines: int, k: int) -> np.ndarray | None:
+    """The numbers of ``n_lines`` lines ``tag x1 ... xk`` (single spaces), as float() reads them.
+
+    Parameters
+    ----------
+    blk : bytes
+        The lines joined by newlines; besides the tags only ``0-9 . + - e E`` (checked by the caller).
+    tag : bytes
+        ``v``, ``vt`` or ``vn``.
+    n_lines, k : int
+        Lines, and numbers per line.
+
+    Returns
+    -------
+    (n_lines, k) float64 or None
+        None when a number is one float() would not read (the general reader then reports it).
+
+    Notes
+    -----
+    A number is read as the integer of its sign and digits (the dot deleted; an exponent an integer
+    of its own, its ``e`` turned into a space) by one np.fromstring call on integers, then divided
+    or multiplied by an exact power of ten: both operands are exact in float64, so the result is
+    the correctly rounded value float() gives (Clinger's fast path). Blocks with a number of more
+    than 15 digits, or a power of ten beyond 10^22, are read by np.fromstring on floats.
+    """
+    count = n_lines * (k + 1)  # the tag is a token too
+    b = np.frombuffer(blk, np.uint8)
+    bounds = np.concatenate(([-1], np.flatnonzero((b == _SPACE) | (b == _NEWLINE)), [len(b)]))
+    if len(bounds) - 1 != count or int(np.diff(bounds).min()) < 2:
+        return None
+    end = bounds[1:].copy()  # where each token's digits end: its end, or its exponent
+    marks = np.flatnonzero((b == _LOWER_E) | (b == _UPPER_E))
+    tok_e = np.searchsorted(bounds, marks) - 1
+    if len(tok_e) > 1 and np.any(tok_e[1:] == tok_e[:-1]):
+        return None  # two exponents in one number
+    end[tok_e] = marks
+    dots = np.flatnonzero(b == _DOT)
+    tok = np.searchsorted(bounds, dots) - 1  # token holding each dot
+    if len(tok) > 1 and np.any(tok[1:] == tok[:-1]):
+        return None  # two dots in one number
+    frac = end[tok] - dots - 1  # digits after the dot
+    del end
+    if len(frac) and int(frac.min()) < 0:
+        return None  # a dot in an exponent
+    lead = (_SPACE, _NEWLINE, _LOWER_E, _UPPER_E)
+    if not (_signs_ok(b, _MINUS, lead) and _signs_ok(b, _PLUS, lead)):
+        return None
+    blank = bytes.maketrans(tag + b"eE", b" " * (len(tag) + 2))
+    ints = _fromstring(blk.translate(blank, b"."), np.int64)  # per number: its digits (+ exponent)
+    if ints is None or len(ints) != n_lines * k + len(marks):
+        return None
+    scale = np.zeros(count, np.int64)  # the power of ten of each token
+    scale[tok] = -frac
+    del frac
+    if len(marks):  # the exponents follow their numbers in ints
+        has_e = np.bincount(tok_e, minlength=count)
+        at = np.arange(count) - np.arange(count) // (k + 1) - 1 + np.cumsum(has_e) - has_e
+        scale[tok_e] += ints[at[tok_e] + 1]
+        keep = np.ones(len(ints), bool)
+        keep[at[tok_e] + 1] = False
+        ints = ints[keep]
+        del has_e, at, keep
+    scale = scale.reshape(n_lines, k + 1)[:, 1:].reshape(-1)
+    top = len(_EXACT_POW10) - 1
+    if int(np.abs(scale).max(initial=0)) > top or int(np.abs(ints).max(initial=0)) > _MAX_EXACT_INT:
+        vals = _fromstring(blk.translate(bytes.maketrans(tag, b" " * len(tag))), np.float64)
+        if vals is None or len(vals) != n_lines * k:
+            return None  # long, huge or tiny numbers: NumPy's strtod
+        return vals.reshape(n_lines, k)
+    if int(scale.max(initial=0)) > 0:
+        vals = ints.astype(np.float64)
+        down, up = scale < 0, scale > 0
+        vals[down] /= _EXACT_POW10[-scale[down]]  # both exact, so correctly rounded
+        vals[up] *= _EXACT_POW10[scale[up]]
+    else:
+        vals = ints / _EXACT_POW10[-scale]
+    zero = np.flatnonzero(ints == 0)
+    if len(zero):  # "-0" and "-0.0" are -0.0
+        first = bounds[:-1].reshape(n_lines, k + 1)[:, 1:].reshape(-1)[zero] + 1
+        vals[zero[b[first] == _MINUS]] = -0.0
+    return vals.reshape(n_lines, k)
+
+
+def _bytes_numbers(
+    blk: bytes, tag: bytes, n_lines: int, k_min: int, cols: int
+) -> tuple[np.ndarray, int] | None:
+    """:func:`_fast_numbers` on the bytes of ``n_lines`` lines ``tag n n ...`` joined by newlines."""
+    if not n_lines:
+        return np.zeros((0, cols)), cols
+    sig = blk.translate(None, _FLOAT_CHARS)
+    cut = sig.find(b"\n")
+    first = sig if cut < 0 else sig[:cut]
+    head = tag + b" "
+    if not first.startswith(head) or first.strip(b" ") != tag:
+        return None
+    k = len(first) - len(tag)  # spaces = numbers per line
+    if k < k_min or sig != b"\n".join([first] * n_lines):
+        return None
+    del sig
+    vals = _parse_decimals(blk, tag, n_lines, k)
+    if vals is None:
+        return None
+    return np.ascontiguousarray(vals[:, : min(cols, k)]), k
+
+
+def _bytes_faces(blk: bytes, n_lines: int) -> tuple[np.ndarray, np.ndarray, int, int] | None:
+    """:func:`_fast_faces` on the bytes of ``n_lines`` ``f`` lines joined by newlines.
+
+    Returns
+    -------
+    (nums, arity, form, nfield) or None
+        ``nums`` (c, nfield) int64 as written (v; v, vt; v, vn; or v, vt, vn per corner).
+    """
+    sig = blk.translate(None, _INT_CHARS)
+    cut = sig.find(b"\n")
+    first = sig if cut < 0 else sig[:cut]
+    if not first.startswith(b"f "):
+        return None
+    groups = first[2:].split(b" ")
+    g0 = groups[0]
+    if g0 not in (b"", b"/", b"//") or groups.count(g0) != len(groups) or len(groups) < 3:
+        return None
+    if sig == b"\n".join([first] * n_lines):
+        arity = np.full(n_lines, len(groups), np.int64)
+    else:
+        unit = b" " + g0
+        if sig.replace(unit, b"") != b"\n".join([b"f"] * n_lines):
+            return None
+        s = np.frombuffer(sig, np.uint8)
+        ends = np.concatenate(([-1], np.flatnonzero(s == 10), [len(s)]))
+        arity = (np.diff(ends) - 2) // len(unit)
+        if int(arity.min()) < 3:
+            return None
+    del sig
+    n_corners = int(arity.sum())
+    if g0 == b"":
+        form, nfield = 1, 1
+    elif g0 == b"/":
+        form, nfield = 2, 2
+    else:
+        pairs = blk.count(b"//")
+        if pairs == n_corners:
+            form, nfield = 3, 2
+        elif pairs == 0:
+            form, nfield = 4, 3
+        else:
+            return None
+    if b"-" in blk and not _signs_ok(np.frombuffer(blk, np.uint8), _MINUS, (_SPACE, ord("/"))):
+        return None
+    nums = _fromstring(blk.translate(_FACE_BLANKS), np.int64)
+    if nums is None or len(nums) != n_corners * nfield:
+        return None
+    if len(nums) and max(int(nums.max()), -int(nums.min())) >= _MAX_INDEX:
+        return None
+    return nums.reshape(n_corners, nfield), arity, form, nfield
+
+
+def _resolve_all(ref: np.ndarray, count) -> np.ndarray:
+    """:func:`_resolve_refs`, without its temporaries when every index is positive and in range."""
+    if np.ndim(count) == 0 and len(ref) and int(ref.min()) > 0 and int(ref.max()) <= count:
+        return ref - 1
+    return _resolve_refs(ref, count)
+
+
+def _obj_groups(v_idx, t_idx, n_idx, arity, seg, states) -> tuple:
+    """Fan-triangulate the faces and sort them into parts (both vectorised readers).
+
+    Parameters
+    ----------
+    v_idx, t_idx, n_idx : (c,) int64
+        Per corner, 0-based; -1 for a missing vt / vn.
+    arity : (m,) int64
+        Corners per face line.
+    seg : (m,) int64
+        Per face line, its (object, group, material) state: an index into ``states``.
+    states : list of (str, str, str)
+
+    Returns
+    -------
+    order, tris, corners, part_mtl, part_node
+        The :class:`_ObjScan` fields of that name.
+    """
+    order: list[str] = []
+    tris: dict[str, np.ndarray] = {}
+    corners: dict[str, np.ndarray] = {}
+    part_mtl: dict[str, str] = {}
+    part_node: dict[str, str] = {}
+    if int(arity.min()) == int(arity.max()) == 3:  # triangles only: the corners already are the fan
+        line_of_tri = np.arange(len(arity))
+        tri_v = v_idx.reshape(-1, 3)
+        tri_w = np.stack([v_idx, t_idx, n_idx], axis=1).reshape(-1, 3, 3)
+    else:  # fan triangulation (c0, ci, ci+1) of every polygon, in line order
+        first = np.cumsum(arity) - arity
+        n_tri = arity - 2
+        line_of_tri = np.repeat(np.arange(len(arity)), n_tri)
+        step = np.arange(int(n_tri.sum())) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri) + 1
+        c_first = first[line_of_tri]
+        tri_c = np.column_stack([c_first, c_first + step, c_first + step + 1])
+        tri_v = v_idx[tri_c]
+        tri_w = np.stack([v_idx, t_idx, n_idx], axis=1)[tri_c]  # (T, 3 corners, 3 fields)
+    used, first_line = np.unique(seg, return_index=True)
+    name_of_state = {}
+    for s in used[np.argsort(first_line, kind="stable")].tolist():
+        o_nm, g_nm, m_nm = states[s]
+        name = m_nm or g_nm or o_nm or "mesh"
+        name_of_state[s] = name
+        if name not in part_node:
+            order.append(name)
+            if m_nm:
+                part_mtl[name] = m_nm
+            part_node[name] = g_nm or o_nm or name
+    part_of_state = np.full(len(states), -1, np.int64)
+    for s, name in name_of_state.items():
+        part_of_state[s] = order.index(name)
+    part_of_tri = part_of_state[seg][line_of_tri]
+    if len(part_of_tri) < 2 or np.all(part_of_tri[1:] >= part_of_tri[:-1]):  # parts in blocks: views
+        cuts = np.searchsorted(part_of_tri, np.arange(len(order) + 1))
+        for p, name in enumerate(order):
+            tris[name] = np.ascontiguousarray(tri_v[cuts[p] : cuts[p + 1]])
+            corners[name] = tri_w[cuts[p] : cuts[p + 1]].reshape(-1, 3)
+        return order, tris, corners, part_mtl, part_node
+    for p, name in enumerate(order):
+        sel = part_of_tri == p
+        tris[name] = np.ascontiguousarray(tri_v[sel])
+        corners[name] = tri_w[sel].reshape(-1, 3)
+    return order, tris, corners, part_mtl, part_node
+
+
+def _scan_obj_bytes(raw: bytes) -> _ObjScan | None:
+    """Read an OBJ file's bytes with a few passes over the whole buffer, or say None.
+
+    The approach (and the ones tried before it) is described above. Lines are classified by
+    their first bytes; runs of ``v``, ``vt``, ``vn`` and ``f`` lines are joined per kind and
+    parsed in one call each, with the number of positions (UVs, normals) defined before each run
+    of faces taken from the runs before it, so relative indices and interleaved files read as in
+    :func:`_scan_obj_general`. The other lines (``o``, ``g``, ``usemtl``, ``mtllib``, ...) go
+    through the same state machine as there.
+
+    Parameters
+    ----------
+    raw : bytes
+        The file's bytes.
+
+    Returns
+    -------
+    _ObjScan or None
+        Field for field what :func:`_scan_obj_general` returns; None for anything these passes
+        do not cover (non-ASCII bytes, control characters other than tab and CRLF, anything
+        :func:`_scan_obj_fast` would not take, many alternations of line kinds), which the line
+        readers then read or report.
+    """
+    if not raw or not raw.isascii():
+        return None
+    buf = np.frombuffer(raw, np.uint8)
+    pieces, n_ctrl, n_tab = [], 0, 0
+    for s in range(0, len(buf), _LINE_CHUNK):
+        c = buf[s : s + _LINE_CHUNK]
+        pieces.append(np.flatnonzero(c == 10) + s)
+        n_ctrl += int(np.count_nonzero(c < 32))
+        n_tab += int(np.count_nonzero(c == 9))
+    nl = np.concatenate(pieces)
+    del pieces
+    if n_ctrl != len(nl) + n_tab:
+        n_cr = raw.count(b"\r")
+        if n_cr and n_ctrl == len(nl) + n_tab + n_cr and raw.count(b"\r\n") == n_cr:
+            return _scan_obj_bytes(raw.replace(b"\r\n", b"\n"))  # CRLF: the CR is trailing space
+        return None  # lone CR, vertical tab, form feed, ...: str.splitlines ends lines there
+    if raw.endswith(b"\n"):
+        ends = nl
+        starts = np.concatenate(([0], nl[:-1] + 1))
+    else:
+        ends = np.concatenate((nl, [len(buf)]))
+        starts = np.concatenate(([0], nl + 1))
+    del nl
+    last = len(buf) - 1
+
+    def byte_at(k: int) -> np.ndarray:
+        at = starts + k
+        return np.where(at < ends, buf[np.minimum(at, last)], 0)
+
+    c0, c1 = byte_at(0), byte_at(1)
+    kind = np.full(len(starts), _OTHER, np.int8)
+    kind[np.isin(c0, _BLANK_OR_COMMENT)] = _SKIP
+    is_v = c0 == ord("v")
+    kind[is_v & (c1 == 32)] = _V
+    c2 = byte_at(2)
+    kind[is_v & (c1 == ord("t")) & (c2 == 32)] = _VT
+    kind[is_v & (c1 == ord("n")) & (c2 == 32)] = _VN
+    kind[(c0 == ord("f")) & (c1 == 32)] = _F
+    del c0, c1, c2, is_v
+    cut = np.flatnonzero(kind[1:] != kind[:-1]) + 1
+    if len(cut) >= _MAX_RUNS:
+        return None
+    run_a = np.concatenate(([0], cut))
+    run_b = np.concatenate((cut, [len(kind)]))
+    run_kind = kind[run_a]
+    run_len = run_b - run_a
+
+    # o / g / usemtl / mtllib: the general reader's state machine on the few other lines
+    obj_name, grp_name, mtl_name = "", "", ""
+    change_at, states, mtllibs = [-1], [("", "", "")], []
+    for i in np.flatnonzero(kind == _OTHER).tolist():
+        tag, _, rest = raw[starts[i] : ends[i]].decode("ascii").strip().partition(" ")
+        if tag in ("v", "vt", "vn", "f"):
+            return None
+        if tag == "mtllib":
+            mtllibs.append(rest.strip())
+            continue
+        state = _obj_state(tag, rest, (obj_name, grp_name, mtl_name))
+        if state is None:
+            continue
+        obj_name, grp_name, mtl_name = state
+        change_at.append(i)
+        states.append((obj_name, grp_name, mtl_name))
+    del kind
+
+    def block(k: int) -> tuple[bytes, int]:
+        sel = np.flatnonzero(run_kind == k)
+        view = memoryview(raw)
+        pieces = [view[starts[run_a[r]] : ends[run_b[r] - 1]] for r in sel.tolist()]
+        return b"\n".join(pieces), int(run_len[sel].sum())  # one copy
+
+    got = []
+    for k, tag, k_min, cols in ((_V, b"v", 3, 6), (_VT, b"vt", 1, 2), (_VN, b"vn", 3, 3)):
+        blk, n = block(k)
+        got.append(_bytes_numbers(blk, tag, n, k_min, cols))
+        del blk
+        if got[-1] is None:
+            return None
+    (vals, k), (tv, kt), (nv, _) = got
+    del got
+    V = np.ascontiguousarray(vals[:, :3])
+    colours = None
+    if k in (6, 7) and len(V):
+        colours = np.ascontiguousarray(vals[:, 3:6])
+    del vals
+    uv = np.zeros((len(tv), 2))
+    uv[:, : min(kt, 2)] = tv[:, :2]
+    normals = np.ascontiguousarray(nv[:, :3])
+
+    order: list[str] = []
+    tris: dict[str, np.ndarray] = {}
+    corners: dict[str, np.ndarray] = {}
+    part_mtl: dict[str, str] = {}
+    part_node: dict[str, str] = {}
+    f_runs = np.flatnonzero(run_kind == _F)
+    if len(f_runs):
+        blk, n = block(_F)
+        got_f = _bytes_faces(blk, n)
+        del blk
+        if got_f is None:
+            return None
+        nums, arity, form, nfield = got_f
+        # per run of faces: positions (UVs, normals) defined before it, and its corners
+        before = {}
+        for t in (_V, _VT, _VN):
+            own = np.where(run_kind == t, run_len, 0)
+            before[t] = np.cumsum(own) - own
+        line_end = np.cumsum(run_len[f_runs])
+        corner_end = np.cumsum(arity)[line_end - 1]
+        per_run = np.diff(np.concatenate(([0], corner_end)))
+
+        def counts(t: int):
+            c = before[t][f_runs]
+            return int(c[0]) if np.all(c == c[0]) else np.repeat(c, per_run)
+
+        v_idx = _resolve_all(nums[:, 0], counts(_V))
+        if np.any(v_idx < 0):
+            return None  # the general reader names the line
+        t_idx = n_idx = np.full(len(nums), -1, np.int64)
+        if form in (2, 4):
+            t_idx = _resolve_all(nums[:, 1], counts(_VT))
+        if form in (3, 4):
+            n_idx = _resolve_all(nums[:, nfield - 1], counts(_VN))
+        del nums
+        first_line = run_a[f_runs]
+        seg = np.repeat(np.searchsorted(np.asarray(change_at), first_line, side="right") - 1, run_len[f_runs])
+        order, tris, corners, part_mtl, part_node = _obj_groups(v_idx, t_idx, n_idx, arity, seg, states)
+    return _ObjScan(
+        V=V,
+        colours=colours,
+        uv=uv,
+        normals=normals,
+        order=order,
+        tris=tris,
+        corners=corners,
+        part_mtl=part_mtl,
+        part_node=part_node,
+        mtllibs=mtllibs,
+    )
+
+
 def _scan_obj_fast(lines: list[str]) -> _ObjScan | None:
     """Read OBJ lines with a few vectorised passes, or say None for the general reader.
 
@@ -854,36 +1338,8 @@ def _scan_obj_fast(lines: list[str]) -> _ObjScan | None:
             t_idx = _resolve_refs(refs[:, 1], np.repeat(np.searchsorted(it, i_f), arity))
         if form in (3, 4):
             n_idx = _resolve_refs(refs[:, 2], np.repeat(np.searchsorted(inn, i_f), arity))
-        # fan triangulation (c0, ci, ci+1) of every polygon, in line order
-        first = np.cumsum(arity) - arity
-        n_tri = arity - 2
-        line_of_tri = np.repeat(np.arange(len(arity)), n_tri)
-        step = np.arange(int(n_tri.sum())) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri) + 1
-        c_first = first[line_of_tri]
-        tri_c = np.column_stack([c_first, c_first + step, c_first + step + 1])
-        tri_v = v_idx[tri_c]
-        tri_w = np.stack([v_idx, t_idx, n_idx], axis=1)[tri_c]  # (T, 3 corners, 3 fields)
-        # part of each face line: the state in force at it
-        seg = np.searchsorted(np.asarray(change_at), i_f, side="right") - 1
-        used, first_line = np.unique(seg, return_index=True)
-        name_of_state = {}
-        for s in used[np.argsort(first_line, kind="stable")].tolist():
-            o_nm, g_nm, m_nm = states[s]
-            name = m_nm or g_nm or o_nm or "mesh"
-            name_of_state[s] = name
-            if name not in part_node:
-                order.append(name)
-                if m_nm:
-                    part_mtl[name] = m_nm
-                part_node[name] = g_nm or o_nm or name
-        part_of_state = np.full(len(states), -1, np.int64)
-        for s, name in name_of_state.items():
-            part_of_state[s] = order.index(name)
-        part_of_tri = part_of_state[seg][line_of_tri]
-        for p, name in enumerate(order):
-            sel = part_of_tri == p
-            tris[name] = np.ascontiguousarray(tri_v[sel])
-            corners[name] = tri_w[sel].reshape(-1, 3)
+        seg = np.searchsorted(np.asarray(change_at), i_f, side="right") - 1  # the state at each line
+        order, tris, corners, part_mtl, part_node = _obj_groups(v_idx, t_idx, n_idx, arity, seg, states)
     return _ObjScan(
         V=V,
         colours=colours,
@@ -898,29 +1354,43 @@ def _scan_obj_fast(lines: list[str]) -> _ObjScan | None:
     )
 
 
-def _parse_obj(text: str, where: str, base: Path | None = None, *, fast: bool = True) -> Mesh:
+def _parse_obj(text: str | bytes, where: str, base: Path | None = None, *, fast: bool = True) -> Mesh:
     """Parse OBJ text. Positions are the ``v`` lines in order; ``vt``/``vn``/``usemtl``/``mtllib``
     (MTL files looked up in ``base``) and ``v x y z r g b`` colours go into :class:`MeshAssets`.
 
     Parameters
     ----------
-    text : str
-        The file's text.
+    text : str or bytes
+        The file's text, or its bytes (decoded as UTF-8, else Latin-1, where the line readers
+        need text).
     where : str
         Source for messages.
     base : Path or None
         Folder of the OBJ (MTL and texture files are looked up there).
     fast : bool, default True
-        Try the vectorised reader first (same result); False reads line by line.
+        Try the vectorised readers first (:func:`_scan_obj_bytes`, then :func:`_scan_obj_fast`;
+        same result); False reads line by line.
 
     Returns
     -------
     Mesh
     """
-    lines = list(map(str.strip, text.splitlines()))
-    scan = _scan_obj_fast(lines) if fast else None
+    scan = None
+    if fast:  # the whole-buffer reader on ASCII files; the line readers on the rest
+        raw = text if isinstance(text, bytes) else text.encode("ascii") if text.isascii() else b""
+        scan = _scan_obj_bytes(raw)
+        del raw
     if scan is None:
-        scan = _scan_obj_general(lines, where)
+        if isinstance(text, bytes):
+            try:
+                text = text.decode("utf-8")
+            except UnicodeDecodeError:
+                text = text.decode("latin-1")
+        lines = list(map(str.strip, text.splitlines()))
+        scan = _scan_obj_fast(lines) if fast else None
+        if scan is None:
+            scan = _scan_obj_general(lines, where)
+        del lines
     plist = [(nm, scan.tris[nm]) for nm in scan.order]
     return Mesh(V=scan.V, parts=plist, source=where, assets=_obj_assets(scan, base, where))
 
@@ -1297,11 +1767,7 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
             raw = gzip.decompress(raw)
         if b"\x00" in raw[:4096]:
             raise FacebonesError(f"{p}: binary data in an OBJ file (OBJ is text); check the file")
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            text = raw.decode("latin-1")
-        return _parse_obj(text, str(p), p.parent)
+        return _parse_obj(raw, str(p), p.parent)  # decoded there, only if the bytes reader declines
     if ext == ".fbx":
         return _load_fbx(p)
     return _load_trimesh(p)
