@@ -53,6 +53,7 @@ __all__ = [
     "rig",
     "read_rig",
     "Rig",
+    "CharacterRig",
     "RigFile",
     "ParameterError",
     "check_output",
@@ -564,8 +565,13 @@ def rig(
     progress: Callable[[str], None] | bool | None = None,
     clips: bool = True,
     arkit: bool = False,
-) -> Rig:
+    head_bone: str | None = None,
+) -> Rig | CharacterRig:
     """Rig a head: skeleton, skin weights and expression clips (what ``facebones rig`` does).
+
+    A glTF file (``.glb``, ``.gltf``, ``.vrm``) with a skeleton is a whole character: its head is
+    found (:func:`facebones.character.find_head`), rigged as a head, and the face rig is added to the
+    character's own scene (:class:`CharacterRig`); everything else of the file is kept.
 
     Parameters
     ----------
@@ -599,6 +605,9 @@ def rig(
     arkit : bool
         Also pose the 52 ARKit shapes (:func:`facebones.arkit.arkit_poses`): saved as morph targets
         named after them and as bone poses in the extras, which ``facebones retarget`` replays.
+    head_bone : str, optional
+        A character's head bone by node name, instead of the search (names, then the skeleton's
+        shape).
 
     Returns
     -------
@@ -632,6 +641,17 @@ def rig(
     True
     """
     _check_params(bones, density, seed, runs, up, forward, progress, clips, arkit)
+    if head_bone is not None and not isinstance(head_bone, str):
+        raise ParameterError("head_bone", f"must be a node name (str), got {head_bone!r}")
+    scene = _character_scene(mesh_or_path)
+    if scene is not None:
+        opts = dict(bones=bones, density=density, seed=seed, up=up, forward=forward, landmarks=landmarks)
+        opts |= dict(expressions=expressions, runs=runs, progress=progress, clips=clips, arkit=arkit)
+        return _rig_character(scene, head_bone, opts)
+    if head_bone is not None:
+        raise ParameterError(
+            "head_bone", f"is for characters (a glTF file with a skeleton); {mesh_or_path} has none"
+        )
     lm_data = landmarks
     if isinstance(landmarks, (str, os.PathLike)):
         lm_data = read_json(landmarks, "landmarks")
@@ -711,6 +731,125 @@ def rig(
         if cache in r.__dict__:
             out.__dict__[cache] = r.__dict__[cache]
     return out
+
+
+#: Inputs that may be whole characters (a skeleton, animations): read as scenes, written back whole.
+CHARACTER_EXTENSIONS = (".glb", ".gltf", ".vrm")
+
+
+@dataclass(eq=False)
+class CharacterRig:
+    """A whole character with a face rig added to its own scene.
+
+    Attributes
+    ----------
+    scene : facebones.scene.Scene
+        The input's scene, with the face bones, the head region's new weights and the face clips.
+    head : facebones.character.HeadInfo
+        Where the head is: its bone, how it was found, its region, the input's jaw and eyes.
+    face : Rig
+        The face rig of the head region (its vertices in the order of ``head.pieces``).
+    character : dict
+        The report's ``character`` section.
+    source : str
+    """
+
+    scene: Any
+    head: Any
+    face: Rig
+    character: dict
+    source: str = ""
+
+    @property
+    def clips(self) -> tuple:
+        return self.face.clips
+
+    def report(self) -> dict[str, Any]:
+        """The face rig's report with a ``character`` section."""
+        rep = self.face.report()
+        rep["character"] = self.character
+        return rep
+
+    def to_glb(self) -> bytes:
+        from .formats.gltf import scene_glb
+
+        return scene_glb(self.scene)
+
+    def save(self, path: PathLike) -> Path:
+        """Write the character as a GLB (atomically); ``path`` must not be the input.
+
+        Raises
+        ------
+        FacebonesError
+            Another extension than ``.glb`` (FBX and USD characters: not yet), a missing or
+            unwritable folder, a full disk, ``path`` the input itself.
+        """
+        from .io import refuse_overwrite, write_bytes
+
+        out = Path(path)
+        if out.suffix.lower() != ".glb":
+            raise FacebonesError(
+                f"{out}: a character is written as .glb (whole: skeleton, animations, morphs); FBX and USD "
+                "of characters are not supported yet"
+            )
+        refuse_overwrite({"path": out}, {"input": self.source if os.path.exists(self.source) else None})
+        write_bytes(out, self.to_glb())
+        return out
+
+
+def _character_scene(mesh_or_path) -> Any:
+    """The scene of a glTF input with a skeleton, or None (a head: the usual path)."""
+    if not isinstance(mesh_or_path, (str, os.PathLike)):
+        return None
+    p = Path(mesh_or_path)
+    if p.suffix.lower() not in CHARACTER_EXTENSIONS or not p.is_file():
+        return None
+    from .character import is_character
+    from .formats.gltf import read_scene
+
+    try:
+        scene = read_scene(p)
+    except FacebonesError:
+        return None  # the mesh loader says what is wrong with it
+    return scene if is_character(scene) else None
+
+
+def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
+    """Find the head, rig its region, add the face rig to the scene."""
+    from .character import add_face_rig, find_head
+
+    t = time.perf_counter()
+    info = find_head(scene, head_bone)
+    V = np.concatenate([p["V"] for p in info.pieces])
+    parts, off = [], 0
+    for p in info.pieces:
+        parts.append((p["name"], p["F"] + off))
+        off += len(p["V"])
+    find_s = time.perf_counter() - t
+    face = rig(Mesh(V=V, parts=parts, source=f"{scene.source} (head region)"), **opts)
+    section = add_face_rig(scene, info, face)
+    nodes = scene.nodes
+    section = {
+        "found_by": info.found_by,
+        "head_bone": nodes[info.head].get("name"),
+        "head_region_vertices": info.n_vertices,
+        "parts": [{"name": p["name"], "vertices": len(p["verts"]), "kind": p["kind"]} for p in info.pieces],
+        "own_facial_bones": [nodes[j].get("name") for j in info.facial],
+        **section,
+        "kept": {
+            "nodes": sum(1 for n in nodes) - len(section.get("added_bones", [])),
+            "animations": len(scene.doc.get("animations") or []) - len(section.get("clips", [])),
+            "morph_targets": sum(
+                len(p.get("targets") or []) for m in scene.doc.get("meshes") or [] for p in m["primitives"]
+            ),
+        },
+        "seconds": {"find_head": round(find_s, 3)},
+    }
+    if section["face_rig"] == "kept":
+        log.warning(
+            "warning: %s: %s; the character is written back unchanged", scene.source, section["reason"]
+        )
+    return CharacterRig(scene=scene, head=info, face=face, character=section, source=scene.source)
 
 
 def read_rig(path: PathLike) -> RigFile:

@@ -75,6 +75,13 @@ def _add_rig_options(p: argparse.ArgumentParser) -> None:
         help='override face landmarks: {"nose_tip": 123, "chin": [x, y, z], ...} (vertex index or point); '
         "keys: the report's landmarks.points keys and mouth, eye_L, eye_R",
     )
+    p.add_argument(
+        "--head-bone",
+        default=None,
+        metavar="NAME",
+        help="a character's head bone by node name (default: found by the usual humanoid names, then by "
+        "the skeleton's shape)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
@@ -213,6 +220,23 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _character_line(ch: dict) -> str:
+    """The summary's line about a character: its head bone, what was reused, added and kept."""
+    kept = ch["kept"]
+    what = (
+        f"face rig added ({len(ch['added_bones'])} bones"
+        + (f"; reused {', '.join(ch['reused_bones'])}" if ch.get("reused_bones") else "")
+        + ")"
+        if ch["face_rig"] == "added"
+        else f"face rig not added: {ch['reason']}"
+    )
+    return (
+        f"  character: head bone {ch['head_bone']!r} (by {ch['found_by']}), "
+        f"{ch['head_region_vertices']} head-region vertices; {what}; kept {kept['nodes']} nodes, "
+        f"{kept['animations']} animations, {kept['morph_targets']} morph targets"
+    )
+
+
 def _summary(rep: dict, out: str, write_s: float) -> str:
     b = rep["bones"]
     lines = [
@@ -229,6 +253,7 @@ def _summary(rep: dict, out: str, write_s: float) -> str:
         f"  k-means squared error E = {rep['kmeans']['squared_error']:.6g} (best of "
         f"{len(rep['kmeans']['run_squared_errors'])} runs)",
         f"  clips: {len(rep['clips'])}",
+        *([_character_line(rep["character"])] if "character" in rep else []),
         "  time: " + ", ".join(f"{k} {v:.3f}s" for k, v in {**rep["timings_s"], "write": write_s}.items()),
         f"  wrote {out}",
     ]
@@ -277,6 +302,7 @@ def _rig_options(args) -> dict:
         "expressions": args.expressions,
         "clips": not args.no_clips,
         "arkit": args.arkit,
+        **({"head_bone": args.head_bone} if args.head_bone is not None else {}),
     }
 
 

@@ -1,0 +1,662 @@
+"""A character's head: which bone carries it, which vertices it moves, where the face rig attaches.
+
+A whole character (a skinned body with a skeleton, animations, morphs, accessories) is rigged by
+finding its head (:func:`find_head`), rigging the head's vertices as any head is rigged (the face stage
+and the paper's stages on plain arrays), and adding the result to the character's own scene
+(:func:`add_face_rig`): new face bones as children of the existing head bone, the input's jaw and eye
+bones reused, the head bone's share of the head region's weights handed to the face bones, the face
+clips as new animations on the face bones only. Everything else of the scene is left as it was.
+
+Finding the head bone, in order: ``head_bone`` given by the user; the VRM humanoid's ``head``; a joint
+named like a head by the usual humanoid conventions (:data:`HEAD_NAMES`: Mixamo, Unity/Unreal
+humanoids, 3ds Max Biped, VRoid, Rigify, Character Creator); else the skeleton's shape (the parent of
+the highest leaf joint, a head-top end bone). The head region is what that bone and its children carry
+(any weight on them, so the neck blend is in it) plus meshes parented below it.
+
+Rest transforms: the face rig works on the skinned rest positions (``Σ w_k J_k B_k v``, what an engine
+shows at rest; J the joints' world rest transforms, B their inverse binds). A new face bone f gets
+``B_f = J_f⁻¹ · J_head · B_head``, so a vertex whose head share moves to face bones keeps its rest
+position exactly. A face-rig joint j (world-aligned rest, local pose ``(r_j, t_j)``) drives character
+node c with rest world linear part C_j through the local transform
+``L_c = W'_{parent(c)}⁻¹ · T(p_{parent(j)}) · [r_j, t_j] · C_j``: new bones have C = I, reused ones
+keep their own rest orientation.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .errors import FacebonesError
+from .scene import Scene
+
+log = logging.getLogger(__name__)
+
+__all__ = ["HeadInfo", "find_head", "add_face_rig", "HEAD_NAMES", "is_character"]
+
+#: Normalised names of a head joint (lower case, prefixes like ``mixamorig:`` and separators removed).
+HEAD_NAMES = (
+    "head",
+    "bip01head",
+    "bip001head",
+    "jbipchead",
+    "defhead",
+    "orghead",
+    "headjnt",
+    "ccbasehead",
+    "headx",
+)
+#: ... of a jaw joint.
+JAW_NAMES = (
+    "jaw",
+    "bip01mjaw",
+    "bip001mjaw",
+    "jbipcjaw",
+    "defjaw",
+    "jawjnt",
+    "ccbasejawroot",
+    "lowerjaw",
+    "jawbone",
+)
+#: ... of the eye joints, by the character's side.
+EYE_NAMES = {
+    "L": (
+        "lefteye",
+        "eyel",
+        "eyeleft",
+        "leye",
+        "bip01leye",
+        "bip001leye",
+        "jadjlfaceeye",
+        "defeyel",
+        "ccbaseleye",
+    ),
+    "R": (
+        "righteye",
+        "eyer",
+        "eyeright",
+        "reye",
+        "bip01reye",
+        "bip001reye",
+        "jadjrfaceeye",
+        "defeyer",
+        "ccbasereye",
+    ),
+}
+#: Names the reused / added bones get where the character has none (Unity Humanoid's optional bones).
+NEW_NAMES = {"jaw": "Jaw", "eye_L": "LeftEye", "eye_R": "RightEye"}
+#: Prefix of every other added bone (lids, facial bones), so no name can clash with the input's.
+BONE_PREFIX = "facebones_"
+#: A vertex is in the head region when the head bone and its children carry more than this share.
+HEAD_SHARE_MIN = 1e-3
+#: A skinned piece is part of the head only where the head bone carries at least this share of some
+#: vertex (a collar or a shirt that only takes the neck blend keeps its weights and is not rigged).
+HEAD_CORE_SHARE = 0.5
+#: The head region is no head when it spans more than this share of the figure's height.
+HEAD_MAX_SHARE = 0.45
+#: Joints under the head bone, besides jaw, eyes and their ends, that make a character "already rigged".
+FACIAL_BONES_MIN = 4
+#: Influences below this weight are dropped when a head vertex's weights are recombined.
+WEIGHT_MIN = 1e-6
+#: Face-rig joints whose channels a character's face clips leave out (the body's animations own them).
+BODY_JOINTS = ("root", "neck", "head")
+
+
+def _norm(name: str) -> str:
+    n = name.lower()
+    n = re.sub(r"^(mixamorig\d*|armature|rig|bip0?0?1)?[:|]", "", n)
+    return re.sub(r"[\s_.\-:|]", "", n)
+
+
+def _triangles(scene: Scene, prim: dict, n: int) -> np.ndarray:
+    if prim.get("mode", 4) != 4:
+        return np.zeros((0, 3), np.int64)
+    if "indices" in prim:
+        return scene.accessor(prim["indices"], normalize=False).astype(np.int64).reshape(-1, 3)
+    return np.arange(n - n % 3, dtype=np.int64).reshape(-1, 3)
+
+
+@dataclass
+class HeadInfo:
+    """Where a character's head is.
+
+    Attributes
+    ----------
+    head : int
+        Node index of the head bone.
+    found_by : str
+        ``"given"``, ``"vrm"``, ``"name"`` or ``"shape"``.
+    skin : int or None
+        The skin the head region's skinned meshes use (one; two skins on the head are refused).
+    subtree : list of int
+        The head bone and every node below it.
+    pieces : list of dict
+        One per primitive with head-region vertices: ``node``, ``mesh``, ``prim`` (indices), ``kind``
+        (``"skinned"`` or ``"rigid"``), ``name``, ``verts`` (its vertex indices in the region), ``V``
+        (rest world positions of those), ``F`` (triangles among them, region-local), ``share`` (the
+        head subtree's share per region vertex).
+    jaw, eye_L, eye_R : int or None
+        The input's own jaw and eye nodes under the head, when it has them.
+    facial : list of int
+        Other joints under the head that skin vertices (the input's own facial bones).
+    """
+
+    head: int
+    found_by: str
+    skin: int | None
+    subtree: list
+    pieces: list = field(default_factory=list)
+    jaw: int | None = None
+    eye_L: int | None = None
+    eye_R: int | None = None
+    facial: list = field(default_factory=list)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(sum(len(p["verts"]) for p in self.pieces))
+
+
+def is_character(scene: Scene) -> bool:
+    """True when the scene has a skeleton (a skin) to find a head bone in."""
+    return bool(scene.doc.get("skins"))
+
+
+def _vrm_head(doc: dict) -> int | None:
+    ext = doc.get("extensions") or {}
+    vrm0 = ((ext.get("VRM") or {}).get("humanoid") or {}).get("humanBones")
+    if isinstance(vrm0, list):
+        for b in vrm0:
+            if b.get("bone") == "head" and isinstance(b.get("node"), int):
+                return b["node"]
+    vrm1 = ((ext.get("VRMC_vrm") or {}).get("humanoid") or {}).get("humanBones") or {}
+    node = (vrm1.get("head") or {}).get("node")
+    return node if isinstance(node, int) else None
+
+
+def _head_bone(scene: Scene, head_bone: str | None, where: str) -> tuple[int, str]:
+    nodes = scene.nodes
+    joints = sorted({j for s in scene.doc.get("skins") or [] for j in s["joints"]})
+    if head_bone is not None:
+        hits = [i for i, n in enumerate(nodes) if n.get("name") == head_bone]
+        if not hits:
+            near = [n.get("name") for n in nodes if "head" in str(n.get("name", "")).lower()][:5]
+            raise FacebonesError(
+                f"{where}: --head-bone {head_bone!r}: no node has that name"
+                + (f" (nodes named like a head: {', '.join(map(str, near))})" if near else "")
+            )
+        return hits[0], "given"
+    vrm = _vrm_head(scene.doc)
+    if vrm is not None and 0 <= vrm < len(nodes):
+        return vrm, "vrm"
+    named = [j for j in joints if _norm(str(nodes[j].get("name", ""))) in HEAD_NAMES]
+    if named:
+        return named[0], "name"
+    if not joints:
+        raise FacebonesError(
+            f"{where}: the character has no skeleton joints to find a head in; give --head-bone NAME"
+        )
+    par = scene.parents()
+    W = scene.world_matrices()
+    js = set(joints)
+    leaves = [j for j in joints if not any(c in js for c in nodes[j].get("children") or [])]
+    top = max(leaves, key=lambda j: W[j][1, 3])
+    return (int(par[top]) if par[top] in js else top), "shape"
+
+
+def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
+    """The head of a character scene: its bone, its region, its jaw and eyes.
+
+    Parameters
+    ----------
+    scene : Scene
+    head_bone : str, optional
+        The head bone's node name (``--head-bone``), overriding the search.
+
+    Raises
+    ------
+    FacebonesError
+        No head bone to be found, a head region that is a whole body or empty, two skins on the head.
+    """
+    where = scene.source or "scene"
+    head, found_by = _head_bone(scene, head_bone, where)
+    sub = scene.descendants(head)
+    subset = set(sub)
+    W = scene.world_matrices()
+    info = HeadInfo(head=head, found_by=found_by, skin=None, subtree=sub)
+    skins_used = set()
+    par = scene.parents()
+    all_y = []
+    for i, n in enumerate(scene.nodes):
+        if "mesh" not in n:
+            continue
+        mesh = scene.doc["meshes"][n["mesh"]]
+        if "skin" in n:
+            joints = np.asarray(scene.doc["skins"][n["skin"]]["joints"])
+            in_head = np.isin(joints, list(subset))
+            rests = scene.skinned_positions(i, W)  # what an engine shows at rest
+            for k, (prim, V) in enumerate(zip(mesh["primitives"], rests, strict=True)):
+                J, Wt = scene.influences(prim)
+                all_y.append(V[:, 1])
+                share = (Wt * in_head[J]).sum(1)
+                verts = np.flatnonzero(share > HEAD_SHARE_MIN)
+                if (
+                    len(verts) and share.max() >= HEAD_CORE_SHARE
+                ):  # a collar in the neck blend is no head part
+                    skins_used.add(n["skin"])
+                    piece = _piece(scene, i, n, k, prim, "skinned", V, verts, share)
+                    piece["skin_joints"] = {joints[j] for j in np.unique(J[Wt > HEAD_SHARE_MIN])}
+                    info.pieces.append(piece)
+        else:
+            Mw = W[i]
+            rigid = i in subset
+            for k, prim in enumerate(mesh["primitives"]):
+                V = (
+                    scene.accessor(prim["attributes"]["POSITION"]).astype(np.float64) @ Mw[:3, :3].T
+                    + Mw[:3, 3]
+                )
+                all_y.append(V[:, 1])
+                if rigid:
+                    info.pieces.append(
+                        _piece(scene, i, n, k, prim, "rigid", V, np.arange(len(V)), np.ones(len(V)))
+                    )
+    if len(skins_used) > 1:
+        raise FacebonesError(
+            f"{where}: the head is skinned by {len(skins_used)} skins "
+            f"({', '.join(map(str, sorted(skins_used)))}); facebones rigs a head on one skin: merge them in "
+            "your DCC tool, or give --head-bone of the one to rig"
+        )
+    info.skin = next(iter(skins_used), None)
+    name = scene.nodes[head].get("name", f"node {head}")
+    if not info.pieces:
+        raise FacebonesError(
+            f"{where}: the head bone {name!r} ({found_by}) moves no vertex; give --head-bone NAME of the "
+            "bone that carries the head"
+        )
+    ys = np.concatenate(all_y)
+    V_all = np.concatenate([p["V"] for p in info.pieces])
+    span, fig = float(np.ptp(V_all[:, 1])), float(np.ptp(ys))
+    if fig > 0 and span > HEAD_MAX_SHARE * fig:
+        raise FacebonesError(
+            f"{where}: the head bone {name!r} ({found_by}) carries {span / fig:.0%} of the figure's height: "
+            "that is not a head; give --head-bone NAME of the bone that carries the head"
+        )
+    _face_joints(scene, info, par)
+    return info
+
+
+def _piece(scene, i, n, k, prim, kind, V, verts, share) -> dict:
+    F = _triangles(scene, prim, len(V))
+    keep = np.zeros(len(V), bool)
+    keep[verts] = True
+    F = F[keep[F].all(1)]
+    local = np.full(len(V), -1, np.int64)
+    local[verts] = np.arange(len(verts))
+    mesh = scene.doc["meshes"][n["mesh"]]
+    name = n.get("name") or mesh.get("name") or f"mesh{n['mesh']}"
+    if len(mesh["primitives"]) > 1:
+        name = f"{name}_{k}"
+    return {
+        "node": i,
+        "mesh": n["mesh"],
+        "prim": k,
+        "kind": kind,
+        "name": name,
+        "verts": verts,
+        "V": V[verts],
+        "F": local[F],
+        "share": share[verts],
+    }
+
+
+def _face_joints(scene: Scene, info: HeadInfo, par: np.ndarray) -> None:
+    """The input's jaw, eyes and other facial joints under the head bone."""
+    nodes = scene.nodes
+    for j in info.subtree[1:]:
+        nm = _norm(str(nodes[j].get("name", "")))
+        if info.jaw is None and nm in JAW_NAMES:
+            info.jaw = j
+        for side in ("L", "R"):
+            if getattr(info, f"eye_{side}") is None and nm in EYE_NAMES[side]:
+                setattr(info, f"eye_{side}", j)
+    skinned = set().union(*[p.get("skin_joints", set()) for p in info.pieces])
+    own = {info.head, info.jaw, info.eye_L, info.eye_R}
+    info.facial = [j for j in info.subtree if j in skinned and j not in own]
+
+
+# ------------------------------------------------------------------ adding the face rig
+
+
+def _trs(M: np.ndarray) -> dict:
+    """A node's ``translation`` / ``rotation`` / ``scale`` from a 4×4 (no shear)."""
+    t = M[:3, 3]
+    L = M[:3, :3]
+    s = np.linalg.norm(L, axis=0)
+    R = L / np.where(s > 0, s, 1)
+    if np.linalg.det(R) < 0:
+        s[0], R[:, 0] = -s[0], -R[:, 0]
+    q = Rotation.from_matrix(R).as_quat()
+    out = {}
+    if np.abs(t).max() > 0:
+        out["translation"] = [float(v) for v in t]
+    if np.abs(q - [0, 0, 0, 1]).max() > 1e-12:
+        out["rotation"] = [float(v) for v in q]
+    if np.abs(s - 1).max() > 1e-9:
+        out["scale"] = [float(v) for v in s]
+    return out
+
+
+def _unique_name(names: set, want: str) -> str:
+    name, k = want, 1
+    while name in names:
+        k += 1
+        name = f"{want}_{k}"
+    names.add(name)
+    return name
+
+
+def add_face_rig(scene: Scene, info: HeadInfo, face_rig) -> dict:
+    """Add a face rig of the head region to the character scene (in place); returns the report section.
+
+    Parameters
+    ----------
+    scene : Scene
+        The character, as read; gains nodes, skin joints, weights accessors and animations.
+    info : HeadInfo
+        From :func:`find_head` on the same scene.
+    face_rig : facebones.api.Rig
+        The rig of the head region's vertices (the pieces' ``V`` concatenated, in order).
+
+    Returns
+    -------
+    dict
+        The report's ``character`` section: ``face_rig`` (``"added"`` or ``"kept"``), ``reused_bones``,
+        ``added_bones``, ``clips``, ``skinned_rigid_meshes``.
+
+    Notes
+    -----
+    A rigid head mesh (a node with a mesh below the head bone, no skin: the CC0 robot's) becomes a
+    skinned mesh: it gets a skin of its own over the head and face bones whose inverse binds carry its
+    former world transform, JOINTS_0 / WEIGHTS_0 from the face rig, and its node moves to the scene's
+    root with the identity transform (a skinned mesh's own transform is ignored by glTF and misread by
+    some engines below an animated bone). The node keeps its index, name, mesh and morph animations.
+    """
+    if info.facial and len(info.facial) >= FACIAL_BONES_MIN:
+        return {
+            "face_rig": "kept",
+            "reason": f"the character has {len(info.facial)} facial bones of its own",
+            "reused_bones": [],
+            "added_bones": [],
+            "clips": [],
+            "skinned_rigid_meshes": [],
+        }
+    names = {str(n.get("name")) for n in scene.nodes if n.get("name")}
+    fj = list(face_rig.joint_names)
+    fpar = np.asarray(face_rig.joint_parents)
+    fpos = np.asarray(face_rig.joint_positions, np.float64)
+    W0 = scene.world_matrices()
+    cmap: dict[int, int] = {}
+    reused, added = [], []
+    for j, nm in enumerate(fj):
+        if nm in ("root", "neck"):
+            continue
+        if nm == "head":
+            cmap[j] = info.head
+            continue
+        own = {"jaw": info.jaw, "eye_L": info.eye_L, "eye_R": info.eye_R}.get(nm)
+        if own is not None:
+            cmap[j] = own
+            reused.append(scene.nodes[own].get("name"))
+            continue
+        parent = cmap[int(fpar[j])]
+        T = np.eye(4)
+        T[:3, 3] = fpos[j]
+        node = {"name": _unique_name(names, NEW_NAMES.get(nm, BONE_PREFIX + nm))}
+        node |= _trs(np.linalg.inv(scene.world_matrices()[parent]) @ T)
+        cmap[j] = scene.add_node(node, parent=parent)
+        added.append(node["name"])
+    W1 = scene.world_matrices()
+    face_nodes = list(dict.fromkeys(cmap.values()))
+    slots = {}
+    if info.skin is not None:
+        slots[info.skin] = _extend_skin(scene, info.skin, face_nodes, info.head, W0, W1)
+    offsets = np.cumsum([0] + [len(p["verts"]) for p in info.pieces])
+    to_face = np.array([cmap.get(j, -1) for j in range(len(fj))])  # face joint → node (−1: neck, root)
+    FJ, FW = np.asarray(face_rig.joints), np.asarray(face_rig.weights, np.float64)
+    rigid_nodes = []
+    done = set()
+    for p, o in zip(info.pieces, offsets[:-1], strict=True):
+        key = (p["mesh"], p["prim"])
+        if key in done:  # one mesh drawn by two nodes: weighted once
+            continue
+        done.add(key)
+        rows = slice(o, o + len(p["verts"]))
+        prim = scene.doc["meshes"][p["mesh"]]["primitives"][p["prim"]]
+        if p["kind"] == "rigid":
+            skin = _rigid_skin(scene, p["node"], face_nodes, W0, W1, slots)
+            nv = len(p["verts"])
+            J0, Wt0, in_head = np.zeros((nv, 4), np.int64), np.zeros((nv, 4)), np.zeros(0, bool)
+            if p["node"] not in rigid_nodes:
+                rigid_nodes.append(p["node"])
+        else:
+            skin = info.skin
+            J0, Wt0 = scene.influences(prim)
+            in_head = np.asarray(scene.doc["skins"][skin]["joints"]) == info.head  # its own share only
+        slot_of = np.array([slots[skin].get(int(n), -1) if n >= 0 else -1 for n in to_face])
+        J, Wt = _head_weights(
+            J0, Wt0, in_head, p["verts"], FJ[rows], FW[rows], slot_of, slots[skin][info.head]
+        )
+        _set_influences(scene, prim, J, Wt)
+    for node in rigid_nodes:
+        _to_root(scene, node)
+    return {
+        "face_rig": "added",
+        "reused_bones": reused,
+        "added_bones": added,
+        "clips": _face_clips(scene, face_rig, cmap, fj, fpar, fpos, W1),
+        "skinned_rigid_meshes": [scene.nodes[n].get("name") for n in rigid_nodes],
+    }
+
+
+def _extend_skin(scene: Scene, skin_i: int, face_nodes: list, head: int, W0, W1) -> dict:
+    """Append the face bones to a skin; their inverse binds keep the head's bind (``B_f = J_f⁻¹ J_h B_h``).
+
+    Returns node → slot in the skin's joints.
+    """
+    skin = scene.doc["skins"][skin_i]
+    joints = list(skin["joints"])
+    B_old = _inverse_binds(scene, skin)
+    S_head = W0[head] @ (B_old[joints.index(head)] if head in joints else np.linalg.inv(W0[head]))
+    new_B = []
+    for node in face_nodes:
+        if node not in joints:
+            joints.append(node)
+            new_B.append(np.linalg.inv(W1[node]) @ S_head)
+    if new_B:
+        B = np.concatenate([np.asarray(B_old), np.stack(new_B)])
+        skin["joints"] = joints
+        skin["inverseBindMatrices"] = scene.add_accessor(_mat4(B), type="MAT4")
+    return {node: joints.index(node) for node in joints}
+
+
+def _rigid_skin(scene: Scene, node: int, face_nodes: list, W0, W1, slots: dict) -> int:
+    """A new skin over the head and face bones for a rigid mesh node (``B_j = J_j⁻¹ N``); its index."""
+    n = scene.nodes[node]
+    if "skin" in n:
+        return n["skin"]
+    N = W0[node]
+    B = np.stack([np.linalg.inv(W1[j]) @ N for j in face_nodes])
+    skins = scene.doc.setdefault("skins", [])
+    skins.append(
+        {
+            "name": f"{BONE_PREFIX}{n.get('name', node)}",
+            "joints": list(face_nodes),
+            "inverseBindMatrices": scene.add_accessor(_mat4(B), type="MAT4"),
+            "skeleton": face_nodes[0],
+        }
+    )
+    n["skin"] = len(skins) - 1
+    slots[n["skin"]] = {j: k for k, j in enumerate(face_nodes)}
+    return n["skin"]
+
+
+def _to_root(scene: Scene, node: int) -> None:
+    """Move a node to the root of the scenes that held it, with the identity transform (it is skinned)."""
+    par = scene.parents()
+    root = node
+    while par[root] >= 0:
+        root = int(par[root])
+    if par[node] >= 0:
+        parent = scene.nodes[int(par[node])]
+        parent["children"] = [c for c in parent["children"] if c != node]
+        if not parent["children"]:
+            del parent["children"]
+    for key in ("translation", "rotation", "scale", "matrix"):
+        scene.nodes[node].pop(key, None)
+    for sc in scene.doc.get("scenes") or []:
+        if root in sc.get("nodes", []) and node not in sc["nodes"]:
+            sc["nodes"].append(node)
+
+
+def _inverse_binds(scene: Scene, skin: dict) -> np.ndarray:
+    if "inverseBindMatrices" in skin:
+        return (
+            scene.accessor(skin["inverseBindMatrices"])
+            .reshape(-1, 4, 4)
+            .transpose(0, 2, 1)
+            .astype(np.float64)
+        )
+    return np.tile(np.eye(4), (len(skin["joints"]), 1, 1))
+
+
+def _mat4(M: np.ndarray) -> np.ndarray:
+    """(b, 4, 4) matrices as glTF's column-major MAT4 rows, float32."""
+    return np.asarray(M).transpose(0, 2, 1).reshape(-1, 16).astype(np.float32)
+
+
+def _head_weights(J0, W0, in_head, verts, fj, fw, slot_of, head_slot) -> tuple[np.ndarray, np.ndarray]:
+    """New influences of a primitive: at ``verts`` the head bone's own share goes to the face bones.
+
+    Parameters
+    ----------
+    J0, W0 : (n, k) int, float
+        The primitive's influences (k = 4 per JOINTS set; zeros for a rigid mesh).
+    in_head : (b,) bool
+        Per skin joint slot: the head bone (empty for a rigid mesh: all head). Its share alone is
+        handed on; the input's own eye, jaw and other bones under the head keep theirs.
+    verts : (r,) int
+        The head-region vertices of the primitive.
+    fj, fw : (r, 4) int, float
+        The face rig's influences of those vertices (face joints).
+    slot_of : (face joints,) int
+        Skin slot of each face joint, −1 for the face rig's neck and root (their share stays the body's).
+    head_slot : int
+        The head bone's slot (takes the share where the face rig gave everything to the neck).
+    """
+    J, W = J0.copy(), W0.astype(np.float64).copy()
+    Jr, Wr = J[verts], W[verts]
+    if len(in_head):
+        share = (Wr * in_head[Jr]).sum(1)
+        body = np.where(in_head[Jr], 0.0, Wr)
+    else:
+        share, body = np.ones(len(verts)), np.zeros_like(Wr)
+    fs = slot_of[fj]
+    fw = np.where(fs >= 0, fw, 0.0)
+    tot = fw.sum(1)
+    lost = tot <= 0
+    f = fw / np.where(lost, 1, tot)[:, None]
+    f[lost] = 0.0
+    f[lost, 0] = 1.0
+    fs = np.where(lost[:, None], head_slot, fs)
+    cand_j = np.concatenate([Jr, np.maximum(fs, 0)], 1)
+    cand_w = np.concatenate([body, share[:, None] * f], 1)
+    J[verts], W[verts] = _top(cand_j, cand_w, J.shape[1])
+    return J, W
+
+
+def _set_influences(scene: Scene, prim: dict, J: np.ndarray, W: np.ndarray) -> None:
+    """Point a primitive's JOINTS_n / WEIGHTS_n at new accessors holding ``J``, ``W`` (4 per set)."""
+    a = prim["attributes"]
+    wide = J.max(initial=0) > 255
+    for s in range(J.shape[1] // 4):
+        a[f"JOINTS_{s}"] = scene.add_accessor(
+            J[:, 4 * s : 4 * s + 4].astype(np.uint16 if wide else np.uint8), target=34962
+        )
+        a[f"WEIGHTS_{s}"] = scene.add_accessor(W[:, 4 * s : 4 * s + 4].astype(np.float32), target=34962)
+
+
+def _top(J: np.ndarray, W: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per row: slots naming one joint merged, the K largest kept, renormalised; unused slots (0, 0)."""
+    order = np.argsort(J, 1, kind="stable")
+    Js, Ws = np.take_along_axis(J, order, 1), np.take_along_axis(W, order, 1)
+    for c in range(1, Js.shape[1]):  # a run of one joint: its weight summed into the run's last slot
+        m = Js[:, c] == Js[:, c - 1]
+        Ws[m, c] += Ws[m, c - 1]
+        Ws[m, c - 1] = 0.0
+    keep = np.argsort(-Ws, 1, kind="stable")[:, :K]
+    Jk, Wk = np.take_along_axis(Js, keep, 1), np.take_along_axis(Ws, keep, 1)
+    Wk = np.where(Wk > WEIGHT_MIN, Wk, 0.0)
+    Wk = (Wk / np.where(Wk.sum(1) > 0, Wk.sum(1), 1)[:, None]).astype(np.float32)
+    # the float32 sum is 1 to float32 rounding: the largest weight takes the residual (validators check)
+    big = np.argmax(Wk, 1)
+    rows = np.arange(len(Wk))
+    Wk[rows, big] += np.float32(1) - Wk.sum(1, dtype=np.float32)
+    return np.where(Wk > 0, Jk, 0), Wk.astype(np.float64)
+
+
+def _face_clips(scene: Scene, face_rig, cmap: dict, fj: list, fpar, fpos, W1) -> list:
+    """The face rig's clips as the character's animations, on the face bones only."""
+    par = scene.parents()
+    anims = scene.doc.setdefault("animations", [])
+    taken = {a.get("name") for a in anims}
+    out = []
+    lin = {c: W1[c][:3, :3] for c in cmap.values()}  # a reused bone keeps its rest orientation and scale
+    for clip in face_rig.clips:
+        name = clip.name if clip.name not in taken else f"face_{clip.name}"
+        taken.add(name)
+        t = clip.times.astype(np.float32)
+        samplers, channels = [], []
+        t_acc = None
+        for k, j in enumerate(clip.joints):
+            j = int(j)
+            if fj[j] in BODY_JOINTS or j not in cmap:
+                continue
+            c = cmap[j]
+            pj = int(fpar[j])
+            Tp = np.eye(4)
+            Tp[:3, 3] = fpos[pj]
+            Cj = np.eye(4)
+            Cj[:3, :3] = lin[c]
+            A = np.linalg.inv(W1[par[c]]) @ Tp
+            T = len(t)
+            R = clip.rotations[:, k] if clip.rotations is not None else np.tile([0, 0, 0, 1.0], (T, 1))
+            tr = (
+                clip.translations[:, k]
+                if clip.translations is not None
+                else np.tile(fpos[j] - fpos[pj], (T, 1))
+            )
+            M = np.tile(np.eye(4), (T, 1, 1))
+            M[:, :3, :3] = Rotation.from_quat(R).as_matrix()
+            M[:, :3, 3] = tr
+            L = A @ M @ Cj
+            Lq = np.stack([_quat(Li) for Li in L])
+            Lt = L[:, :3, 3]
+            if t_acc is None:
+                t_acc = scene.add_accessor(t, min_max=True)
+            for path, vals in (("rotation", Lq), ("translation", Lt)):
+                out_acc = scene.add_accessor(vals.astype(np.float32))
+                samplers.append({"input": t_acc, "output": out_acc, "interpolation": "LINEAR"})
+                channels.append({"sampler": len(samplers) - 1, "target": {"node": c, "path": path}})
+        if channels:
+            anims.append({"name": name, "samplers": samplers, "channels": channels})
+            out.append(name)
+    return out
+
+
+def _quat(M: np.ndarray) -> np.ndarray:
+    L = M[:3, :3]
+    s = np.linalg.norm(L, axis=0)
+    return Rotation.from_matrix(L / np.where(s > 0, s, 1)).as_quat()

@@ -1,0 +1,1 @@
+"""Readers and writers of whole scenes, one module per format (the edge of the package)."""

@@ -1,0 +1,243 @@
+"""Whole characters in, whole characters out: the face rig is added, nothing of the input is lost.
+
+On the public characters (Ready Player Me's template, the CC0 robot, Quaternius' fox, a Rocketbox
+woman with facial bones of her own): every input joint keeps its parent, the weights outside the head
+region stay, every input animation and morph target is kept, the face clips move the face and no body
+vertex, and the validator finds no error the input did not have.
+"""
+
+import json
+from collections import Counter
+
+import numpy as np
+import pytest
+from conftest import corpus_file, require
+from fuzzing import run_forked
+
+import facebones
+from facebones.character import _top, find_head
+from facebones.errors import FacebonesError
+from facebones.formats.gltf import parse_glb, read_scene, scene_glb
+from facebones.scene import Scene
+
+#: The face clips may move a vertex outside the head region this share of the figure's size at most.
+BODY_STILL = 0.002
+#: Outside the head region, a vertex keeps its weights when every joint's weight moved less than this.
+WEIGHT_KEPT = 0.01
+
+CHARACTERS = {
+    "rpm": "rpm-template-xr/rpm_core_Template_Mesh_XR.glb",
+    "robot": "robot-expressive/RobotExpressive.glb",
+    "fox": "quaternius-fox/Fox.glb",
+    "rocketbox": "rocketbox-female-adult-01/rocketbox-female-adult-01.glb",
+}
+EMOTIONS = ("happiness", "anger", "sadness", "fear", "disgust", "surprise")
+
+
+@pytest.fixture(scope="module")
+def rigged(tmp_path_factory):
+    """Each public character rigged once (CLI defaults): (input scene, output scene, rig, path)."""
+    d = tmp_path_factory.mktemp("chars")
+    cache = {}
+
+    def get(key):
+        if key not in cache:
+            src = corpus_file(CHARACTERS[key])
+            r = facebones.rig(src)
+            out = r.save(d / f"{key}.glb")
+            cache[key] = (read_scene(src), read_scene(out), r, out)
+        return cache[key]
+
+    return get
+
+
+def test_scene_round_trip_keeps_everything(tmp_path):
+    """read → write, nothing else: the JSON is the same but for buffer layout, every accessor equal."""
+    for rel in [*CHARACTERS.values(), "lee-perry-smith/LeePerrySmith.glb"]:
+        s = read_scene(corpus_file(rel))
+        doc, blob = parse_glb(scene_glb(s))
+        s2 = Scene(doc, [bytearray(blob)])
+        strip = ("buffers", "bufferViews")
+        assert {k: v for k, v in s.doc.items() if k not in strip} == {
+            k: v for k, v in doc.items() if k not in strip
+        }
+        for i in range(len(s.doc.get("accessors") or [])):
+            assert np.array_equal(s.accessor(i), s2.accessor(i)), (rel, i)
+
+
+def test_head_bones_found_by_name():
+    expect = {"rpm": ("Head", "name"), "robot": ("Head", "name"), "fox": ("Head", "name")}
+    expect["rocketbox"] = ("Bip01 Head", "name")
+    for key, (bone, how) in expect.items():
+        s = read_scene(corpus_file(CHARACTERS[key]))
+        info = find_head(s)
+        assert (s.nodes[info.head]["name"], info.found_by) == (bone, how)
+    rpm = read_scene(corpus_file(CHARACTERS["rpm"]))
+    info = find_head(rpm)
+    assert (rpm.nodes[info.eye_L]["name"], rpm.nodes[info.eye_R]["name"]) == ("LeftEye", "RightEye")
+    assert info.jaw is None and not info.facial
+    assert {p["name"] for p in info.pieces} >= {"Wolf3D_Head", "EyeLeft", "EyeRight", "Wolf3D_Teeth"}
+    assert "Wolf3D_Body" not in {p["name"] for p in info.pieces}  # the collar's neck blend is no head part
+
+
+def test_head_found_by_the_skeletons_shape_without_names():
+    s = read_scene(corpus_file(CHARACTERS["rpm"]))
+    for n in s.nodes:
+        if "name" in n:
+            n["name"] = f"n{hash(n['name']) % 10**6}"
+    info = find_head(s)
+    assert info.found_by == "shape"
+    head = read_scene(corpus_file(CHARACTERS["rpm"]))
+    assert head.nodes[info.head]["name"] == "Head"
+
+
+@pytest.mark.parametrize("key", ["rpm", "robot", "fox"])
+def test_nothing_of_the_input_is_lost(rigged, key):
+    a, b, r, _ = rigged(key)
+    pa, pb = a.parents(), b.parents()
+    joints = sorted({j for sk in a.doc["skins"] for j in sk["joints"]})
+    assert all(pa[j] == pb[j] for j in joints)  # every joint under the same parent
+    assert [n.get("name") for n in b.nodes[: len(a.nodes)]] == [n.get("name") for n in a.nodes]
+    # animations: every input animation, its channels and keys as they were
+    assert [x.get("name") for x in b.doc.get("animations", [])[: len(a.doc.get("animations", []))]] == [
+        x.get("name") for x in a.doc.get("animations", [])
+    ]
+    for an_a, an_b in zip(a.doc.get("animations", []), b.doc.get("animations", []), strict=False):
+        assert [c["target"] for c in an_a["channels"]] == [c["target"] for c in an_b["channels"]]
+        for sa, sb in zip(an_a["samplers"], an_b["samplers"], strict=True):
+            assert np.array_equal(a.accessor(sa["output"]), b.accessor(sb["output"]))
+    # morph targets and their names
+    for ma, mb in zip(a.doc["meshes"], b.doc["meshes"], strict=True):
+        assert ma.get("extras") == mb.get("extras") and ma.get("weights") == mb.get("weights")
+        for qa, qb in zip(ma["primitives"], mb["primitives"], strict=True):
+            assert qa.get("targets") == qb.get("targets") and qa.get("material") == qb.get("material")
+    assert a.doc.get("materials") == b.doc.get("materials") and a.doc.get("extensions") == b.doc.get(
+        "extensions"
+    )
+    # weights outside the head region
+    info = r.head
+    region = {(p["node"], p["prim"]): p["verts"] for p in info.pieces}
+    kept = total = 0
+    for i, n in enumerate(a.nodes):
+        if "skin" not in n or "mesh" not in n:
+            continue
+        nj = len(b.doc["skins"][b.nodes[i]["skin"]]["joints"])
+        for k, (qa, qb) in enumerate(
+            zip(
+                a.doc["meshes"][n["mesh"]]["primitives"],
+                b.doc["meshes"][n["mesh"]]["primitives"],
+                strict=True,
+            )
+        ):
+            (Ja, Wa), (Jb, Wb) = a.influences(qa), b.influences(qb)
+            out = np.ones(len(Ja), bool)
+            out[region.get((i, k), [])] = False
+            Da, Db = np.zeros((out.sum(), nj)), np.zeros((out.sum(), nj))
+            rows = np.arange(out.sum())[:, None]
+            np.add.at(Da, (np.broadcast_to(rows, Ja[out].shape), Ja[out]), Wa[out])
+            np.add.at(Db, (np.broadcast_to(rows, Jb[out].shape), Jb[out]), Wb[out])
+            kept += int((np.abs(Da - Db).max(1, initial=0) <= WEIGHT_KEPT).sum())
+            total += int(out.sum())
+    assert kept >= 0.999 * total, (kept, total)
+
+
+def _rest_and_pose(s: Scene, anim: int | None, t: float):
+    W = s.world_matrices() if anim is None else s.world_matrices(s.animation_pose(anim, t))
+    return {i: s.skinned_positions(i, W) for i, n in enumerate(s.nodes) if "mesh" in n}
+
+
+@pytest.mark.parametrize("key", ["rpm", "robot", "fox"])
+def test_face_clips_move_the_face_and_no_body_vertex(rigged, key):
+    a, b, r, _ = rigged(key)
+    region = {(p["node"], p["prim"]): p["verts"] for p in r.head.pieces}
+    rest_a, rest_b = _rest_and_pose(a, None, 0), _rest_and_pose(b, None, 0)
+    allv = np.concatenate([v for vs in rest_a.values() for v in vs])
+    size = float(np.ptp(allv, 0).max())
+    for i in rest_a:  # the rest pose is the input's
+        for x, y in zip(rest_a[i], rest_b[i], strict=True):
+            assert np.abs(x - y).max() <= 1e-3 * size
+    names = [an["name"] for an in b.doc["animations"]]
+    moved = 0
+    for emo in EMOTIONS:
+        pose = _rest_and_pose(b, names.index(emo), 0.4)  # the apex (rest → apex 0.4 s)
+        face = body = 0.0
+        for i, vs in pose.items():
+            for k, (x, y) in enumerate(zip(vs, rest_b[i], strict=True)):
+                d = np.linalg.norm(x - y, axis=1)
+                m = np.zeros(len(d), bool)
+                m[region.get((i, k), [])] = True
+                face = max(face, d[m].max(initial=0))
+                body = max(body, d[~m].max(initial=0))
+        assert body <= BODY_STILL * size, (emo, body / size)
+        moved += face > 1e-3 * size
+    assert moved >= 5, moved  # the emotions move the face
+
+
+@pytest.mark.parametrize("key", ["rpm", "robot", "fox"])
+def test_no_validator_error_the_input_did_not_have(rigged, key):
+    from facebones.validate import tools_dir, validate_glb
+
+    require(
+        (tools_dir() / "node_modules" / "gltf-validator").is_dir(), "gltf-validator: run scripts/setup.sh"
+    )
+    a, b, r, out = rigged(key)
+    before = validate_glb(corpus_file(CHARACTERS[key]))["issues"]["messages"]
+    after = validate_glb(out)["issues"]["messages"]
+    errors = lambda ms: Counter((m["code"], m["pointer"]) for m in ms if m["severity"] == 0)  # noqa: E731
+    assert not (errors(after) - errors(before)), errors(after) - errors(before)
+
+
+def test_rigid_head_becomes_skinned_keeping_its_morph_animations(rigged):
+    a, b, r, _ = rigged("robot")
+    assert r.character["skinned_rigid_meshes"] == ["Head"]
+    head_mesh = next(i for i, n in enumerate(a.nodes) if n.get("name") == "Head" and "mesh" in n)
+    assert "skin" in b.nodes[head_mesh] and b.nodes[head_mesh]["mesh"] == a.nodes[head_mesh]["mesh"]
+    weights_channels = [
+        c for an in b.doc["animations"] for c in an["channels"] if c["target"]["path"] == "weights"
+    ]
+    assert weights_channels and all(c["target"]["node"] == head_mesh for c in weights_channels)
+
+
+def test_a_character_with_facial_bones_is_kept_and_says_so(rigged):
+    a, b, r, _ = rigged("rocketbox")
+    ch = r.report()["character"]
+    assert ch["face_rig"] == "kept" and len(ch["own_facial_bones"]) >= 20
+    assert b.doc == a.doc  # written back unchanged
+
+
+def test_report_is_json_with_a_character_section(rigged):
+    _, _, r, _ = rigged("rpm")
+    rep = json.loads(json.dumps(r.report(), allow_nan=False))
+    ch = rep["character"]
+    assert ch["head_bone"] == "Head" and ch["found_by"] == "name" and ch["face_rig"] == "added"
+    assert "Jaw" in ch["added_bones"]  # Unity Humanoid's optional jaw, where engines look for it
+    assert ch["kept"]["morph_targets"] == 240 and set(EMOTIONS) <= set(ch["clips"])
+
+
+def test_bad_characters_are_one_line(tmp_path):
+    src = corpus_file(CHARACTERS["rpm"])
+    rc, text = run_forked(["rig", str(src), "-o", str(tmp_path / "o.glb"), "--head-bone", "Nope"])
+    assert rc == 2 and text.count("\n") == 1 and "--head-bone 'Nope'" in text, text
+    rc, text = run_forked(["rig", str(src), "-o", str(tmp_path / "o.glb"), "--head-bone", "Hips"])
+    assert rc == 2 and text.count("\n") == 1 and "not a head" in text and "--head-bone" in text, text
+    assert not (tmp_path / "o.glb").exists()
+    with pytest.raises(FacebonesError, match="is for characters"):
+        facebones.rig(corpus_file("suzanne/suzanne.obj"), head_bone="Head")
+
+
+def test_recombined_weights_are_a_partition_of_unity():
+    rng = np.random.default_rng(0)
+    J = rng.integers(0, 6, (500, 8))
+    W = rng.random((500, 8)) * (rng.random((500, 8)) > 0.3)
+    W[:, 0] += 1e-3
+    Jk, Wk = _top(J, W, 4)
+    assert Wk.shape == (500, 4) and (Wk >= 0).all()
+    assert np.abs(Wk.astype(np.float32).sum(1, dtype=np.float32) - 1).max() <= 2e-7
+    for row in range(50):  # the kept joints are the largest merged ones
+        merged = Counter()
+        for j, w in zip(J[row], W[row], strict=True):
+            merged[j] += w
+        top = sorted(merged.values(), reverse=True)[:4]
+        assert np.allclose(
+            sorted(Wk[row][Wk[row] > 0] * sum(top), reverse=True), [t for t in top if t > 1e-6]
+        )
