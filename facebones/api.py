@@ -748,7 +748,8 @@ class CharacterRig:
     head : facebones.character.HeadInfo
         Where the head is: its bone, how it was found, its region, the input's jaw and eyes.
     face : Rig
-        The face rig of the head region (its vertices in the order of ``head.pieces``).
+        The face rig of the head region (its vertices in the order of ``head.rigged``: the pieces
+        but the rigid accessories).
     character : dict
         The report's ``character`` section.
     source : str
@@ -820,9 +821,9 @@ def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
 
     t = time.perf_counter()
     info = find_head(scene, head_bone)
-    V = np.concatenate([p["V"] for p in info.pieces])
+    V = np.concatenate([p["V"] for p in info.rigged])
     parts, off = [], 0
-    for p in info.pieces:
+    for p in info.rigged:
         parts.append((p["name"], p["F"] + off))
         off += len(p["V"])
     find_s = time.perf_counter() - t
@@ -833,7 +834,11 @@ def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
         "found_by": info.found_by,
         "head_bone": nodes[info.head].get("name"),
         "head_region_vertices": info.n_vertices,
-        "parts": [{"name": p["name"], "vertices": len(p["verts"]), "kind": p["kind"]} for p in info.pieces],
+        "parts": [
+            {"name": p["name"], "vertices": len(p["verts"]), "mesh": p["kind"], "role": p["role"]}
+            | ({"skin_distance": p["skin_distance"]} if "skin_distance" in p else {})
+            for p in info.pieces
+        ],
         "own_facial_bones": [nodes[j].get("name") for j in info.facial],
         **section,
         "kept": {

@@ -100,6 +100,28 @@ HEAD_CORE_SHARE = 0.5
 HEAD_MAX_SHARE = 0.45
 #: Joints under the head bone, besides jaw, eyes and their ends, that make a character "already rigged".
 FACIAL_BONES_MIN = 4
+#: Piece names (lower-case substrings) that make it an accessory: on the skin, or standing off it.
+ON_SKIN_HINTS = ("beard", "moustache", "mustache", "stubble", "brow", "lash", "goatee", "sideburn")
+RIGID_HINTS = (
+    "glass",
+    "spectacle",
+    "eyewear",
+    "goggle",
+    "hat",
+    "cap",
+    "helmet",
+    "headwear",
+    "facewear",
+    "earring",
+    "piercing",
+    "hair",
+    "crown",
+    "horn",
+    "headphone",
+    "headset",
+    "hood",
+    "mask",
+)
 #: Influences below this weight are dropped when a head vertex's weights are recombined.
 WEIGHT_MIN = 1e-6
 #: Face-rig joints whose channels a character's face clips leave out (the body's animations own them).
@@ -158,6 +180,11 @@ class HeadInfo:
     @property
     def n_vertices(self) -> int:
         return int(sum(len(p["verts"]) for p in self.pieces))
+
+    @property
+    def rigged(self) -> list:
+        """The pieces the face rig is built on and moves: all but the rigid accessories."""
+        return [p for p in self.pieces if p["role"] != "rigid accessory"]
 
 
 def is_character(scene: Scene) -> bool:
@@ -284,8 +311,45 @@ def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
             f"{where}: the head bone {name!r} ({found_by}) carries {span / fig:.0%} of the figure's height: "
             "that is not a head; give --head-bone NAME of the bone that carries the head"
         )
+    _classify(info)
     _face_joints(scene, info, par)
     return info
+
+
+def _hint(name: str, words: tuple) -> bool:
+    low = name.lower()
+    return any(w in low for w in words)
+
+
+def _classify(info: HeadInfo) -> None:
+    """Each piece's role: ``skin`` (the largest), ``skin accessory`` (lies on the skin and follows it:
+    beards, brow and lash cards), ``rigid accessory`` (stands off the skin and keeps the input's
+    weights or parent, so it moves rigidly with the head: glasses, hats, helmets, earrings, hair) or
+    ``part`` (everything else: the face rig's own classes decide, as on a head alone: eyes, teeth,
+    tongue, floating brows, face plates).
+
+    The name decides (:data:`ON_SKIN_HINTS`, then :data:`RIGID_HINTS`). Geometry alone cannot: a
+    stylised character's floating eyes and brows stand off its skin as far as glasses do (the CC0
+    robot's, 3-6 % of the head's height), so an unnamed piece is a part. Each piece's median distance
+    to the skin's surface (share of the head's height) is reported.
+    """
+    from .proxy import surface_distance
+
+    skin = max(info.pieces, key=lambda p: (len(p["verts"]), len(p["F"])))
+    height = float(np.ptp(skin["V"][:, 1])) or 1.0
+    for p in info.pieces:
+        if p is skin:
+            p["role"] = "skin"
+        elif _hint(p["name"], ON_SKIN_HINTS):
+            p["role"] = "skin accessory"
+        elif _hint(p["name"], RIGID_HINTS):
+            p["role"] = "rigid accessory"
+        else:
+            p["role"] = "part"
+        if p is not skin and len(skin["F"]):
+            p["skin_distance"] = round(
+                float(np.median(surface_distance(p["V"], skin["V"], skin["F"]))) / height, 4
+            )
 
 
 def _piece(scene, i, n, k, prim, kind, V, verts, share) -> dict:
@@ -423,12 +487,12 @@ def add_face_rig(scene: Scene, info: HeadInfo, face_rig) -> dict:
     slots = {}
     if info.skin is not None:
         slots[info.skin] = _extend_skin(scene, info.skin, face_nodes, info.head, W0, W1)
-    offsets = np.cumsum([0] + [len(p["verts"]) for p in info.pieces])
+    offsets = np.cumsum([0] + [len(p["verts"]) for p in info.rigged])
     to_face = np.array([cmap.get(j, -1) for j in range(len(fj))])  # face joint → node (−1: neck, root)
     FJ, FW = np.asarray(face_rig.joints), np.asarray(face_rig.weights, np.float64)
     rigid_nodes = []
     done = set()
-    for p, o in zip(info.pieces, offsets[:-1], strict=True):
+    for p, o in zip(info.rigged, offsets[:-1], strict=True):
         key = (p["mesh"], p["prim"])
         if key in done:  # one mesh drawn by two nodes: weighted once
             continue

@@ -241,3 +241,93 @@ def test_recombined_weights_are_a_partition_of_unity():
         assert np.allclose(
             sorted(Wk[row][Wk[row] > 0] * sum(top), reverse=True), [t for t in top if t > 1e-6]
         )
+
+
+def _torus(center, R=0.022, r=0.002, n=16, m=4):
+    """A thin ring (glasses rim) facing +Z around ``center``: (V, F)."""
+    u, v = np.meshgrid(
+        np.linspace(0, 2 * np.pi, n, endpoint=False), np.linspace(0, 2 * np.pi, m, endpoint=False)
+    )
+    x = (R + r * np.cos(v)) * np.cos(u)
+    y = (R + r * np.cos(v)) * np.sin(u)
+    z = r * np.sin(v)
+    V = np.c_[x.ravel(), y.ravel(), z.ravel()] + center
+    idx = np.arange(n * m).reshape(m, n)
+    F = []
+    for a in range(m):
+        for b in range(n):
+            p, q, s_, t = idx[a, b], idx[a, (b + 1) % n], idx[(a + 1) % m, b], idx[(a + 1) % m, (b + 1) % n]
+            F += [[p, q, t], [p, t, s_]]
+    return V, np.array(F)
+
+
+def _add_glasses(s: Scene, name: str, parented: bool) -> int:
+    """Glasses 2 cm in front of RPM's eyes: skinned wholly to Head, or a node below the Head bone."""
+    W = s.world_matrices()
+    idx = {n.get("name"): i for i, n in enumerate(s.nodes)}
+    parts = [_torus(W[idx[e]][:3, 3] + [0, 0, 0.02]) for e in ("LeftEye", "RightEye")]
+    V = np.concatenate([parts[0][0], parts[1][0]]).astype(np.float32)
+    F = np.concatenate([parts[0][1], parts[1][1] + len(parts[0][0])]).astype(np.uint16)
+    attrs = {}
+    node = {"name": name}
+    head = idx["Head"]
+    if parented:
+        V = (np.c_[V, np.ones(len(V))] @ np.linalg.inv(W[head]).T)[:, :3].astype(np.float32)
+    else:
+        skin = s.doc["skins"][0]
+        slot = skin["joints"].index(head)
+        B = s.accessor(skin["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)[slot]
+        S = W[head] @ B
+        V = (np.c_[V, np.ones(len(V))] @ np.linalg.inv(S).T)[:, :3].astype(np.float32)
+        J = np.zeros((len(V), 4), np.uint8)
+        J[:, 0] = slot
+        Wt = np.zeros((len(V), 4), np.float32)
+        Wt[:, 0] = 1
+        attrs = {"JOINTS_0": s.add_accessor(J), "WEIGHTS_0": s.add_accessor(Wt)}
+        node["skin"] = 0
+    attrs["POSITION"] = s.add_accessor(V, min_max=True)
+    s.doc["meshes"].append(
+        {"name": name, "primitives": [{"attributes": attrs, "indices": s.add_accessor(F.ravel())}]}
+    )
+    node["mesh"] = len(s.doc["meshes"]) - 1
+    return s.add_node(node, parent=head if parented else None)
+
+
+@pytest.mark.parametrize("parented", [False, True])
+def test_glasses_stay_rigid_and_the_beard_follows_the_skin(tmp_path, parented):
+    from facebones.formats.gltf import scene_glb
+
+    s = read_scene(corpus_file(CHARACTERS["rpm"]))
+    g = _add_glasses(s, "Glasses", parented)
+    src = tmp_path / "with_glasses.glb"
+    src.write_bytes(scene_glb(s))
+    r = facebones.rig(src)
+    roles = {p["name"]: p["role"] for p in r.report()["character"]["parts"]}
+    assert roles.get("Wolf3D_Beard") == "skin accessory" and roles.get("Wolf3D_Hair") == "rigid accessory"
+    if not parented:
+        assert roles["Glasses"] == "rigid accessory"
+    b = r.scene
+    rest = b.skinned_positions(g, b.world_matrices())[0]
+    beard = next(i for i, n in enumerate(b.nodes) if n.get("name") == "Wolf3D_Beard")
+    beard_rest = b.skinned_positions(beard, b.world_matrices())[0]
+    head_size = float(np.ptp(np.concatenate([p["V"] for p in r.head.pieces]), 0).max())
+    names = [an["name"] for an in b.doc["animations"]]
+    beard_moved = 0.0
+    for clip in (*EMOTIONS, "jaw_open", "blink", "showcase"):
+        ai = names.index(clip)
+        times = np.unique(
+            np.concatenate([b.accessor(sm["input"]) for sm in b.doc["animations"][ai]["samplers"]])
+        )
+        for t in times[:: max(1, len(times) // 6)]:
+            W = b.world_matrices(b.animation_pose(ai, float(t)))
+            X = b.skinned_positions(g, W)[0]
+            # the best rigid fit of the glasses' pose (Kabsch): no vertex farther than 1 % of the head
+            A, Bc = rest - rest.mean(0), X - X.mean(0)
+            U, _, Vt = np.linalg.svd(A.T @ Bc)
+            D = np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))])
+            fit = A @ (U @ D @ Vt) + X.mean(0)
+            assert np.linalg.norm(fit - X, axis=1).max() <= 0.01 * head_size, (clip, t)
+            beard_moved = max(
+                beard_moved, np.linalg.norm(b.skinned_positions(beard, W)[0] - beard_rest, axis=1).max()
+            )
+    assert beard_moved > 0.01 * head_size  # the beard moves with the jaw and lips
