@@ -828,7 +828,23 @@ def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
         off += len(p["V"])
     find_s = time.perf_counter() - t
     face = rig(Mesh(V=V, parts=parts, source=f"{scene.source} (head region)"), **opts)
+    n_morphs = sum(
+        len(p.get("targets") or []) for m in scene.doc.get("meshes") or [] for p in m["primitives"]
+    )
+    n_anims = len(scene.doc.get("animations") or [])
     section = add_face_rig(scene, info, face)
+    if face.arkit is not None and section["face_rig"] == "added":
+        from .character import add_morphs
+
+        section["arkit"] = add_morphs(scene, info, face.arkit_morphs())
+        if section["arkit"]["kept"]:
+            log.warning(
+                "warning: %s: the character has %d of the ARKit shapes already; the artist's are kept, "
+                "%d added",
+                scene.source,
+                len(section["arkit"]["kept"]),
+                len(section["arkit"]["added"]),
+            )
     nodes = scene.nodes
     section = {
         "found_by": info.found_by,
@@ -842,11 +858,9 @@ def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
         "own_facial_bones": [nodes[j].get("name") for j in info.facial],
         **section,
         "kept": {
-            "nodes": sum(1 for n in nodes) - len(section.get("added_bones", [])),
-            "animations": len(scene.doc.get("animations") or []) - len(section.get("clips", [])),
-            "morph_targets": sum(
-                len(p.get("targets") or []) for m in scene.doc.get("meshes") or [] for p in m["primitives"]
-            ),
+            "nodes": len(nodes) - len(section.get("added_bones", [])),
+            "animations": n_anims,
+            "morph_targets": n_morphs,
         },
         "seconds": {"find_head": round(find_s, 3)},
     }

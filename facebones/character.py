@@ -724,3 +724,76 @@ def _quat(M: np.ndarray) -> np.ndarray:
     L = M[:3, :3]
     s = np.linalg.norm(L, axis=0)
     return Rotation.from_matrix(L / np.where(s > 0, s, 1)).as_quat()
+
+
+def add_morphs(scene: Scene, info: HeadInfo, morphs: list) -> dict:
+    """Bake face-rig shapes (``[(name, D (r, 3))]`` over ``info.rigged``'s vertices, world space) as
+    morph targets of the meshes that hold them, never over a name the character already has.
+
+    A mesh that has a shape of that name (the artist's) keeps it and gets none. New targets are
+    appended to every primitive of the mesh (zero outside the head region), ``extras.targetNames`` and
+    ``weights`` grow with them, and an animation's morph-weight channels on the mesh's nodes are
+    padded with zeros for the new targets (their keys and the artist's weights unchanged). Deltas are
+    brought into the mesh's own space through each vertex's rest skinning (``(Σ w S)⁻¹ D``).
+
+    Returns
+    -------
+    dict
+        ``added`` (names), ``kept`` (names the character already had).
+    """
+    meshes: dict[int, list] = {}
+    offsets = np.cumsum([0] + [len(p["verts"]) for p in info.rigged])
+    for p, o in zip(info.rigged, offsets[:-1], strict=True):
+        meshes.setdefault(p["mesh"], []).append((p, int(o)))
+    W0 = scene.world_matrices()
+    have = set()
+    for m in meshes:
+        have |= set((scene.doc["meshes"][m].get("extras") or {}).get("targetNames") or [])
+    new = [(name, D) for name, D in morphs if name not in have]
+    kept = [name for name, _ in morphs if name in have]
+    if not new:
+        return {"added": [], "kept": kept}
+    for m, plist in meshes.items():
+        mesh = scene.doc["meshes"][m]
+        n_old = len(mesh["primitives"][0].get("targets") or [])
+        lin = {}
+        for p, o in plist:  # per region vertex: the inverse of its rest skinning's linear part
+            prim = mesh["primitives"][p["prim"]]
+            node = scene.nodes[p["node"]]
+            if "skin" in node:
+                skin = scene.doc["skins"][node["skin"]]
+                S = W0[skin["joints"]] @ _inverse_binds(scene, skin)
+                J, Wt = scene.influences(prim)
+                M = np.einsum("nk,nkij->nij", Wt[p["verts"]], S[J[p["verts"]]][..., :3, :3])
+            else:
+                M = np.broadcast_to(W0[p["node"]][:3, :3], (len(p["verts"]), 3, 3))
+            lin[p["prim"]] = (p["verts"], np.linalg.inv(M), o)
+        for k, prim in enumerate(mesh["primitives"]):
+            n = scene.doc["accessors"][prim["attributes"]["POSITION"]]["count"]
+            targets = prim.setdefault("targets", [])
+            for _, D in new:
+                delta = np.zeros((n, 3), np.float32)
+                if k in lin:
+                    verts, Minv, o = lin[k]
+                    delta[verts] = np.einsum("nij,nj->ni", Minv, D[o : o + len(verts)])
+                targets.append({"POSITION": scene.add_accessor(delta, min_max=True)})
+        extras = mesh.setdefault("extras", {})
+        extras["targetNames"] = list(extras.get("targetNames") or [f"target_{i}" for i in range(n_old)]) + [
+            name for name, _ in new
+        ]
+        if "weights" in mesh:
+            mesh["weights"] = list(mesh["weights"]) + [0.0] * len(new)
+        _pad_weight_channels(scene, m, n_old, len(new))
+    return {"added": [name for name, _ in new], "kept": kept}
+
+
+def _pad_weight_channels(scene: Scene, mesh: int, n_old: int, n_new: int) -> None:
+    """Morph-weight animation channels of the nodes drawing ``mesh``: zeros for ``n_new`` new targets."""
+    nodes = {i for i, n in enumerate(scene.nodes) if n.get("mesh") == mesh}
+    for anim in scene.doc.get("animations") or []:
+        for ch in anim["channels"]:
+            if ch["target"].get("node") in nodes and ch["target"]["path"] == "weights":
+                smp = anim["samplers"][ch["sampler"]]
+                vals = scene.accessor(smp["output"]).astype(np.float32).reshape(-1, max(n_old, 1))
+                pad = np.concatenate([vals, np.zeros((len(vals), n_new), np.float32)], 1)
+                smp["output"] = scene.add_accessor(pad.reshape(-1))

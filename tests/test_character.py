@@ -331,3 +331,36 @@ def test_glasses_stay_rigid_and_the_beard_follows_the_skin(tmp_path, parented):
                 beard_moved, np.linalg.norm(b.skinned_positions(beard, W)[0] - beard_rest, axis=1).max()
             )
     assert beard_moved > 0.01 * head_size  # the beard moves with the jaw and lips
+
+
+def test_arkit_on_characters_never_overwrites_the_artists_shapes(tmp_path):
+    from facebones.arkit import ARKIT_NAMES
+
+    rpm = facebones.rig(corpus_file(CHARACTERS["rpm"]), arkit=True)
+    ark = rpm.report()["character"]["arkit"]
+    assert sorted(ark["kept"]) == sorted(ARKIT_NAMES) and ark["added"] == []  # RPM has all 52: kept
+    a = read_scene(corpus_file(CHARACTERS["rpm"]))
+    for ma, mb in zip(a.doc["meshes"], rpm.scene.doc["meshes"], strict=True):  # no target added or changed
+        assert ma.get("extras") == mb.get("extras") and ma.get("weights") == mb.get("weights")
+        assert [p.get("targets") for p in ma["primitives"]] == [p.get("targets") for p in mb["primitives"]]
+    robot = facebones.rig(corpus_file(CHARACTERS["robot"]), arkit=True)
+    out = robot.save(tmp_path / "robot.glb")
+    b = read_scene(out)
+    head = next(m for m in b.doc["meshes"] if m.get("name") == "Head")
+    names = head["extras"]["targetNames"]
+    assert names[:3] == ["Angry", "Surprised", "Sad"] and sorted(names[3:]) == sorted(ARKIT_NAMES)
+    assert all(len(p["targets"]) == len(names) for p in head["primitives"])
+    jaw = b.accessor(head["primitives"][0]["targets"][names.index("jawOpen")]["POSITION"])
+    blink = np.abs(
+        b.accessor(head["primitives"][1]["targets"][names.index("eyeBlinkLeft")]["POSITION"])
+    ).max()
+    assert np.abs(jaw).max() > 0 or blink > 0  # the baked shapes move the head
+    # the artist's morph animations: same keys, the first three weights as they were, zeros after
+    src = read_scene(corpus_file(CHARACTERS["robot"]))
+    for an_a, an_b in zip(src.doc["animations"], b.doc["animations"], strict=False):
+        for ch_a, ch_b in zip(an_a["channels"], an_b["channels"], strict=True):
+            if ch_a["target"]["path"] != "weights":
+                continue
+            va = src.accessor(an_a["samplers"][ch_a["sampler"]]["output"]).reshape(-1, 3)
+            vb = b.accessor(an_b["samplers"][ch_b["sampler"]]["output"]).reshape(-1, len(names))
+            assert np.array_equal(vb[:, :3], va) and not vb[:, 3:].any()
