@@ -812,6 +812,9 @@ def _character_scene(mesh_or_path) -> Any:
         scene = read_scene(p)
     except FacebonesError:
         return None  # the mesh loader says what is wrong with it
+    meta = ((scene.doc.get("scenes") or [{}])[0].get("extras") or {}).get("facebones")
+    if meta is not None:
+        return None  # a head rig of ours: rigged again as a head, with the options given now
     return scene if is_character(scene) else None
 
 

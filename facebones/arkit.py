@@ -82,12 +82,11 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from .face.eyes import EYE_LOOK_DEG  # noqa: E402  (the eye-look range; limits reads it there too)
+
 TEMPLATE = Path(__file__).parent / "data" / "arkit_template.npz"
 TRANSFER_K = 4  # template vertices averaged per head vertex
 TPS_SMOOTHING = 1e-2  # thin-plate smoothing (template units²): landmarks are good to ~0.03 eye spacings
-#: Eye rotation at full weight of an eye-look shape (degrees): the span of everyday gaze shifts
-#: before the head joins in (about ±25-30°; the oculomotor range is ±45-50°).
-EYE_LOOK_DEG = {"Up": 25.0, "Down": 30.0, "In": 30.0, "Out": 30.0}
 #: Lid–globe synergy: the upper lid follows vertical gaze nearly one to one, the lower lid about
 #: 0.4 of it in down-gaze (Becker & Fuchs' lid-saccade measurements).
 LID_FOLLOW = {"upper": 0.9, "lower": 0.4}
@@ -293,7 +292,7 @@ def _dense_weights(rig, rows: np.ndarray) -> np.ndarray:
 def _anatomy(rig, name: str) -> tuple[np.ndarray, np.ndarray] | None:
     """Local rotation vectors and translation offsets (b, 3), input coordinates, of the parts of a
     shape that are not skin motion (eye bones, lid bones); None when the shape has none on this rig."""
-    from .expressions import aperture_offsets, lid_angles
+    from .units import aperture_offsets, lid_angles
 
     sk, R = rig.skeleton, rig.frame.R
     side = next((s for word, s in SIDES.items() if name.endswith(word)), None)
@@ -349,8 +348,8 @@ def arkit_poses(rig) -> ArkitPoses:
         When the rig has no face (no features, or no face vertices).
     """
     from .errors import FacebonesError
-    from .expressions import ACTIVE_SHARE, FIT_RIDGE, pose_displacement
     from .kinematics import rest_offsets
+    from .units import ACTIVE_SHARE, FIT_RIDGE, pose_displacement
     feats = getattr(getattr(rig, "face", None), "features", None)
     if feats is None or not rig.landmarks.get("face_found", True):
         raise FacebonesError("ARKit shapes need a face: none was found on the head; give --landmarks FILE")
@@ -405,8 +404,8 @@ def arkit_morphs(rig, poses: ArkitPoses, limits=None) -> list[tuple[str, np.ndar
     """Each shape's pose baked as a morph target: ``[(name, D (n, 3))]``, the skinned displacement
     of every input vertex (input coordinates) at full weight, in ``poses.names`` order; with
     ``limits`` (:mod:`facebones.limits`) each pose is clamped to them first."""
-    from .expressions import pose_displacement
     from .kinematics import rest_offsets
+    from .units import pose_displacement
 
     rest_local = rest_offsets(rig.joint_positions, rig.skeleton.parents)
     out = []

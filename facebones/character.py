@@ -38,7 +38,10 @@ log = logging.getLogger(__name__)
 
 __all__ = ["HeadInfo", "find_head", "add_face_rig", "HEAD_NAMES", "is_character"]
 
-#: Normalised names of a head joint (lower case, prefixes like ``mixamorig:`` and separators removed).
+#: Normalised names (:func:`_norm`: lower case, a ``mixamorig:``-style prefix and separators removed)
+#: of a head joint, by convention: Mixamo / Unity / Unreal / Daz ``Head``, 3ds Max Biped ``Bip01 Head``,
+#: VRoid ``J_Bip_C_Head``, Rigify ``DEF-head`` / ``ORG-head``, Character Creator ``CC_Base_Head``,
+#: Advanced Skeleton ``Head_M``, Maya-style ``head_jnt``.
 HEAD_NAMES = (
     "head",
     "bip01head",
@@ -48,9 +51,10 @@ HEAD_NAMES = (
     "orghead",
     "headjnt",
     "ccbasehead",
+    "headm",
     "headx",
 )
-#: ... of a jaw joint.
+#: ... of a jaw joint (MetaHuman ``FACIAL_C_Jaw``, Daz ``lowerJaw``, Advanced Skeleton ``Jaw_M``).
 JAW_NAMES = (
     "jaw",
     "bip01mjaw",
@@ -61,6 +65,8 @@ JAW_NAMES = (
     "ccbasejawroot",
     "lowerjaw",
     "jawbone",
+    "jawm",
+    "facialcjaw",
 )
 #: ... of the eye joints, by the character's side.
 EYE_NAMES = {
@@ -74,6 +80,7 @@ EYE_NAMES = {
         "jadjlfaceeye",
         "defeyel",
         "ccbaseleye",
+        "facialleye",
     ),
     "R": (
         "righteye",
@@ -85,6 +92,7 @@ EYE_NAMES = {
         "jadjrfaceeye",
         "defeyer",
         "ccbasereye",
+        "facialreye",
     ),
 }
 #: Names the reused / added bones get where the character has none (Unity Humanoid's optional bones).
@@ -96,8 +104,13 @@ HEAD_SHARE_MIN = 1e-3
 #: A skinned piece is part of the head only where the head bone carries at least this share of some
 #: vertex (a collar or a shirt that only takes the neck blend keeps its weights and is not rigged).
 HEAD_CORE_SHARE = 0.5
-#: The head region is no head when it spans more than this share of the figure's height.
+#: The head region is no head when it spans more than this share of the figure's height and is as
+#: thin as a figure (:data:`FIGURE_THINNESS`); a skinned head alone spans the whole of its "figure".
 HEAD_MAX_SHARE = 0.45
+#: Thinnest over longest extent (:func:`thinness`) below which a region is a figure, not a head: a
+#: head is about 0.8 deep for its height, 0.5 with neck and shoulders (the public heads 0.49-0.63,
+#: the characters' head regions 0.48-0.97), a standing body 0.15 (the public figures 0.18-0.19).
+FIGURE_THINNESS = 0.3
 #: Joints under the head bone, besides jaw, eyes and their ends, that make a character "already rigged".
 FACIAL_BONES_MIN = 4
 #: Piece names (lower-case substrings) that make it an accessory: on the skin, or standing off it.
@@ -306,7 +319,7 @@ def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
     ys = np.concatenate(all_y)
     V_all = np.concatenate([p["V"] for p in info.pieces])
     span, fig = float(np.ptp(V_all[:, 1])), float(np.ptp(ys))
-    if fig > 0 and span > HEAD_MAX_SHARE * fig:
+    if fig > 0 and span > HEAD_MAX_SHARE * fig and thinness(V_all) < FIGURE_THINNESS:
         raise FacebonesError(
             f"{where}: the head bone {name!r} ({found_by}) carries {span / fig:.0%} of the figure's height: "
             "that is not a head; give --head-bone NAME of the bone that carries the head"
@@ -314,6 +327,22 @@ def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
     _classify(info)
     _face_joints(scene, info, par)
     return info
+
+
+def thinness(V: np.ndarray) -> float:
+    """Thinnest over longest principal extent of points V (n, 3), each the 1-99 % quantile span.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> round(thinness(rng.normal(size=(2000, 3)) * [1.0, 6.0, 0.9]), 2)
+    0.16
+    """
+    X = V - V.mean(0)
+    _, _, Vt = np.linalg.svd(X[:: max(1, len(X) // 20000)], full_matrices=False)
+    P = X @ Vt.T
+    e = np.sort(np.percentile(P, 99, 0) - np.percentile(P, 1, 0))
+    return float(e[0] / e[-1]) if e[-1] > 0 else 0.0
 
 
 def _hint(name: str, words: tuple) -> bool:

@@ -45,7 +45,7 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   eyeball's lids (kind ``bare eyeball``: the eye itself narrows) do not turn: they slide along the
   head's y axis from the most open control to the closed line (``APERTURE_CLOSED`` of the eye's
   height left), never past it.
-- **eyes**: the eye-look range of :data:`facebones.arkit.EYE_LOOK_DEG` (25° up, 30° down, in and
+- **eyes**: the eye-look range of :data:`facebones.face.eyes.EYE_LOOK_DEG` (25° up, 30° down, in and
   out) as a box, and a cone of hypot(30°, 30°) ≈ 42° (a diagonal look at full weight; the
   oculomotor range is ±45-50°).
 - **neck / head**: half each of the adult cervical range of motion (flexion 50°, extension 60°,
@@ -141,7 +141,7 @@ def _box_of_head_offsets(R: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray]
 
 def _control_poses(rig):
     """Local rotations (k, b, 4) and translations (k, b, 3) of every single control at 1 (unclamped)."""
-    from .expressions import AUS, EMOTIONS, load_recipes, pose_arrays
+    from .units import AUS, EMOTIONS, load_recipes, pose_arrays
 
     recipes = load_recipes()["emotions"]
     specs = [{au: 1.0} for au in AUS]
@@ -164,9 +164,9 @@ def derive(rig) -> dict[str, dict]:
     Uses ``rig.skeleton``, ``rig.frame.R``, ``rig.joint_positions``, ``rig.landmarks`` and, when set,
     ``rig.arkit`` (its poses widen the boxes); computes the pose of every single control once.
     """
-    from .arkit import EYE_LOOK_DEG
-    from .expressions import aperture_travel, face_anchors
+    from .face.eyes import EYE_LOOK_DEG
     from .kinematics import rest_offsets
+    from .units import aperture_travel, face_anchors
 
     sk = rig.skeleton
     names = list(sk.names)
@@ -257,7 +257,7 @@ def derive(rig) -> dict[str, dict]:
             tr = _tr(T_lo[j] - m, T_hi[j] + m)
         out[name] = {"rotation": rot, "translation": tr}
     if FOLD_CAP:
-        from .expressions import AUS, EMOTIONS
+        from .units import AUS, EMOTIONS
 
         k = len(AUS) + len(EMOTIONS)  # the single controls the shipped clips are made of
         _shrink_for_folds(rig, out, names, rest, raw_rots[:k], raw_trs[:k])
@@ -290,7 +290,7 @@ def _shrink_for_folds(rig, out: dict, names: list, rest: np.ndarray, rots, trs) 
     (up to ``FOLD_ITERS`` rounds), the translation boxes of the facial and brow bones that move a
     folded triangle (weight > 0.1) shrink toward rest by ``SHRINK``, as long as each round removes
     folded triangles (a round that does not is undone, and the search stops). In place."""
-    from .expressions import pose_displacement
+    from .units import pose_displacement
 
     rows, Fi, V0, n0 = _fold_check(rig)
     if not len(Fi):
@@ -366,7 +366,7 @@ def fold_zone(rig, corner: float = CORNER_ZONE) -> tuple[np.ndarray, np.ndarray]
 def _fold_scales(rig, rots, trs, rest) -> np.ndarray:
     """Per control, the largest share s in [0, 1] of its motion (bisection, ``FOLD_STEPS``) that
     turns no face-mask triangle outside the fold zones (:func:`fold_zone`) by more than 90°."""
-    from .expressions import pose_displacement
+    from .units import pose_displacement
 
     scale = np.ones(len(rots))
     if not len(rots) or not hasattr(rig, "parts"):

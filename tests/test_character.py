@@ -364,3 +364,64 @@ def test_arkit_on_characters_never_overwrites_the_artists_shapes(tmp_path):
             va = src.accessor(an_a["samplers"][ch_a["sampler"]]["output"]).reshape(-1, 3)
             vb = b.accessor(an_b["samplers"][ch_b["sampler"]]["output"]).reshape(-1, len(names))
             assert np.array_equal(vb[:, :3], va) and not vb[:, 3:].any()
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "Head",
+        "mixamorig:Head",
+        "mixamorig1:Head",
+        "Bip01 Head",
+        "Bip001 Head",
+        "J_Bip_C_Head",
+        "DEF-head",
+        "CC_Base_Head",
+        "Head_M",
+        "head_jnt",
+    ],
+)
+def test_head_bone_names_of_the_usual_conventions(name):
+    from facebones.character import HEAD_NAMES, _norm
+
+    assert _norm(name) in HEAD_NAMES
+
+
+def test_mixamo_and_vrm_heads(tmp_path):
+    """RPM renamed the Mixamo way (every joint ``mixamorig:…``) and with its head named nothing useful
+    but given by a VRM humanoid extension: found either way, rigged, names kept."""
+    from facebones.formats.gltf import scene_glb
+
+    s = read_scene(corpus_file(CHARACTERS["rpm"]))
+    joints = set(s.doc["skins"][0]["joints"])
+    for j in joints:
+        s.nodes[j]["name"] = "mixamorig:" + s.nodes[j]["name"]
+    mix = tmp_path / "mixamo.glb"
+    mix.write_bytes(scene_glb(s))
+    r = facebones.rig(mix, clips=False)
+    assert r.report()["character"]["head_bone"] == "mixamorig:Head"
+    assert set(r.report()["character"]["reused_bones"]) <= {"mixamorig:LeftEye", "mixamorig:RightEye"}
+    head = next(i for i, n in enumerate(s.nodes) if n.get("name") == "mixamorig:Head")
+    s.nodes[head]["name"] = "bone_17"
+    s.doc["extensions"] = {"VRM": {"humanoid": {"humanBones": [{"bone": "head", "node": head}]}}}
+    s.doc["extensionsUsed"] = ["VRM"]
+    vrm = tmp_path / "avatar.vrm"
+    vrm.write_bytes(scene_glb(s))
+    r = facebones.rig(vrm, clips=False)
+    ch = r.report()["character"]
+    assert ch["found_by"] == "vrm" and ch["head_bone"] == "bone_17"
+    out = r.save(tmp_path / "avatar_rig.glb")
+    assert read_scene(out).doc["extensions"] == s.doc["extensions"]  # VRM's extension kept verbatim
+
+
+def test_a_skeleton_without_a_head_is_one_line(tmp_path):
+    """A prop skinned to one joint: the 'head' found by shape carries the whole figure: refused."""
+    from facebones.formats.gltf import scene_glb
+
+    s = read_scene(corpus_file(CHARACTERS["rpm"]))
+    for n in s.nodes:
+        n["name"] = "bone"
+    src = tmp_path / "anon.glb"
+    src.write_bytes(scene_glb(s))
+    rc, text = run_forked(["rig", str(src), "-o", str(tmp_path / "o.glb"), "--head-bone", "bone"])
+    assert rc == 2 and text.count("\n") == 1 and "--head-bone" in text, text
