@@ -239,8 +239,9 @@ def _character_line(ch: dict) -> str:
 
 def _summary(rep: dict, out: str, write_s: float) -> str:
     b = rep["bones"]
+    region = "head region: " if "character" in rep else ""
     lines = [
-        f"facebones {__version__}: {rep['vertices']} vertices, {rep['faces']} faces, "
+        f"facebones {__version__}: {region}{rep['vertices']} vertices, {rep['faces']} faces, "
         f"{count(len(rep['parts']), 'part')} "
         f"({rep['kind']}, units ≈ {rep['frame'].get('units_guess')})",
         f"  bones: {b['total']} ({b['facial']} facial; "
