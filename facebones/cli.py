@@ -389,7 +389,7 @@ def _cmd_render(args) -> int:
     import numpy as np
 
     from . import render as rd
-    from .gltf_read import read_glb
+    from .gltf_read import read_for_render
     from .io import check_writable, os_fault, refuse_overwrite
 
     outputs = {"--sheet": args.sheet, "--aus": args.aus, "--arkit": args.arkit, "--gif": args.gif}
@@ -412,7 +412,7 @@ def _cmd_render(args) -> int:
         if path:
             check_writable(path)
     try:
-        glb = read_glb(src.read_bytes())
+        glb = read_for_render(src)
     except FacebonesError as exc:
         msg = str(exc)
         raise (exc if msg.startswith(str(src)) else FacebonesError(f"{src}: {msg}")) from None
@@ -422,6 +422,11 @@ def _cmd_render(args) -> int:
         raise FacebonesError(
             f"{src}: not a readable GLB ({type(exc).__name__}); give a file from facebones rig"
         ) from None
+    if args.bones and glb.get("kind") == "character":
+        raise FacebonesError(
+            f"{src}: --bones draws a head rig's depth groups and bones (facebones rig head.obj); "
+            "for a whole character use --sheet, --aus or --gif"
+        )
     meta = (glb.get("extras") or {}).get("facebones", {})
     fr = meta.get("frame")
     R = np.array([fr["x_width"], fr["y_up"], fr["z_forward"]]) if fr else None
@@ -455,6 +460,8 @@ def _cmd_render(args) -> int:
         why = (
             "the file has no clips: rigged with --no-clips? rig it again without it for expressions"
             if none
+            else "a character without a face rig? rig it with facebones rig for them"
+            if glb.get("kind") == "character"
             else "rigged by an older facebones? rig it again for them"
         )
         print(

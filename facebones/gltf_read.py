@@ -5,11 +5,19 @@
 integers, sparse storage), so it also copes with files re-saved by other tools as long as they keep one
 skin. :func:`pose_globals` and :func:`skin_vertices` are the forward kinematics and linear
 blend skinning used by tests and later stages. Quaternions are ``(x, y, z, w)`` as in glTF.
+
+:func:`read_character` reads any rigged glTF scene (the output of ``facebones rig CHARACTER.glb``:
+several skinned and rigid meshes, a body skeleton, body and face animations) into what
+:mod:`facebones.render` draws, with its head region and a head frame; :func:`character_pose` poses
+it by any of its animations. :func:`read_for_render` picks :func:`read_glb` for facebones' head rigs
+and :func:`read_character` for everything else.
 """
 
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import pygltflib as gl
@@ -23,6 +31,9 @@ __all__ = [
     "skin_vertices",
     "quat_to_matrix",
     "trs_matrix",
+    "read_for_render",
+    "read_character",
+    "character_pose",
 ]
 
 _DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
@@ -493,3 +504,348 @@ def _materials(gltf: gl.GLTF2, blob: bytes) -> tuple[list[dict], list[dict]]:
             }
         )
     return materials, images
+
+
+# ----------------------------------------------------------------------------- characters
+
+#: Colour of a primitive without a material (sRGB, a light grey).
+DEFAULT_COLOUR = (0.8, 0.8, 0.8)
+#: Faces of a MASK / BLEND material whose sampled alpha is below this are not drawn (glTF's default
+#: ``alphaCutoff``; a BLEND glass lens is then see-through).
+ALPHA_CUTOFF = 0.5
+#: Display gamma of the sRGB conversion of linear colour factors (as :mod:`facebones.render` uses).
+DISPLAY_GAMMA = 2.2
+#: Prefix of the face bones :func:`facebones.character.add_face_rig` adds (their names without it are
+#: a head rig's: ``face_03_L``, ``lid_upper_L``, ``brow_L`` ...).
+_FACE_PREFIX = "facebones_"
+#: Shortest axis (share of the head region's size) a head frame is built from.
+FRAME_EPS = 1e-6
+
+
+def read_for_render(path: str | os.PathLike) -> dict:
+    """Read a rig for :mod:`facebones.render`: a facebones head rig, or any rigged glTF character.
+
+    A GLB with one skinned mesh and one skin whose joints rest unrotated and unscaled (what
+    :func:`facebones.export.build_glb` writes, and the model :func:`facebones.render.pose_at` poses)
+    is read by :func:`read_glb`, as before. Anything else with a skin (several skinned or rigid
+    meshes, a body skeleton with rest rotations: the output of ``facebones rig CHARACTER.glb``, a
+    ``.gltf`` / ``.vrm``) is read by :func:`read_character`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.glb``, ``.gltf`` or ``.vrm`` file.
+
+    Returns
+    -------
+    dict
+        :func:`read_glb`'s dict, or :func:`read_character`'s (``kind == "character"``).
+
+    Raises
+    ------
+    FacebonesError
+        An unreadable or broken file, a file without a skin (not a rig), errors of :func:`read_glb`
+        on a head rig. Messages start with the path.
+    """
+    from facebones.formats.gltf import parse_glb, read_scene
+
+    p = Path(path)
+    data = p.read_bytes()
+    if data[:4] == b"glTF":
+        doc, _ = parse_glb(data, str(p))
+        if _is_head_rig(doc):
+            return read_glb(data)
+    scene = read_scene(p)
+    if not scene.doc.get("skins"):
+        raise FacebonesError(
+            f"{p}: the file has no skin, so it is no rig; rig it first: facebones rig {p.name} -o rig.glb"
+        )
+    return read_character(scene)
+
+
+def _is_head_rig(doc: dict) -> bool:
+    """One skinned mesh node, one skin, joints at rest without rotation, scale or matrix."""
+    nodes = doc.get("nodes") or []
+    skinned = [n for n in nodes if "mesh" in n and "skin" in n]
+    skins = doc.get("skins") or []
+    if len(skinned) != 1 or len(skins) != 1:
+        return False
+    for j in skins[0].get("joints") or []:
+        n = nodes[j] if 0 <= j < len(nodes) else {}
+        if "matrix" in n:
+            return False
+        if np.abs(np.asarray(n.get("rotation", _IDENTITY_Q), np.float64) - _IDENTITY_Q).max() > 1e-9:
+            return False
+        if np.abs(np.asarray(n.get("scale", [1.0, 1.0, 1.0]), np.float64) - 1.0).max() > 1e-9:
+            return False
+    return True
+
+
+def read_character(scene) -> dict:
+    """A rigged glTF character (any scene with a skin) as :mod:`facebones.render` draws and poses it.
+
+    Every triangle primitive of the scene's mesh nodes is drawn: skinned ones by linear blend
+    skinning, rigid ones by their node's world transform (:meth:`facebones.scene.Scene.skinned_positions`).
+    Colours are the materials' base colour factors times their base colour texture sampled at each
+    triangle's centre; MASK / BLEND triangles whose alpha is below the cutoff are left out. The head
+    is :func:`facebones.character.find_head`'s region (the vertices the head bone and its children
+    carry, and rigid meshes below it); the head frame faces from the head region's centre toward its
+    face bones (world +Y up, glTF's convention).
+
+    Parameters
+    ----------
+    scene : facebones.scene.Scene or str or os.PathLike
+        The character (read with :func:`facebones.formats.gltf.read_scene` when a path).
+
+    Returns
+    -------
+    dict
+        ``kind`` ``"character"``; ``scene`` the Scene; ``source`` str; ``V`` (n, 3) float64 rest
+        positions of every drawn vertex (world coordinates, as an engine shows the rest pose);
+        ``parts`` list of ``(F (m, 3) int64, colours (m, 3))`` per drawn primitive, indices into ``V``,
+        sRGB colours in 0..1 (the ``parts`` :func:`facebones.render.render_view` takes); ``draw``
+        list of ``(node, primitive, first row, rows)`` saying which rows of ``V`` each primitive
+        fills; ``clips`` ``{name: {"animation": index, "times": (t,) float64 (every key time of its
+        node channels, sorted), "nodes": list of animated node indices, "face": bool (every animated
+        node is below the head bone: a face clip)}}``; ``head`` the head bone's node or None (no head
+        found); ``head_subtree`` its nodes; ``head_vertices`` (k,) int64 rows of ``V`` in the head
+        region (empty without a head); ``joint_names`` / ``joint_positions`` (b, 3) the nodes below
+        the head bone that face framing uses, named as in a head rig (``face_03_L``, ``eye_L``,
+        ``jaw`` ...); ``extras`` ``{"facebones": {"frame": {"x_width", "y_up", "z_forward"}}}`` the
+        head frame; ``morphs`` ``[]``.
+
+    Raises
+    ------
+    FacebonesError
+        A path that cannot be read as glTF.
+    """
+    from facebones.character import find_head
+    from facebones.formats.gltf import read_scene
+    from facebones.scene import Scene
+
+    if not isinstance(scene, Scene):
+        scene = read_scene(scene)
+    doc = scene.doc
+    nodes = scene.nodes
+    W = scene.world_matrices()
+    V_list, parts, draw, rows = [], [], [], {}
+    textures: dict = {}
+    off = 0
+    for node in _drawn_mesh_nodes(doc):
+        mesh = doc["meshes"][nodes[node]["mesh"]]
+        rests = scene.skinned_positions(node, W)
+        for k, (prim, V) in enumerate(zip(mesh["primitives"], rests, strict=True)):
+            if prim.get("mode", gl.TRIANGLES) != gl.TRIANGLES:
+                continue
+            if "indices" in prim:
+                F = scene.accessor(prim["indices"], normalize=False).astype(np.int64).reshape(-1, 3)
+            else:
+                F = np.arange(len(V) - len(V) % 3, dtype=np.int64).reshape(-1, 3)
+            F, C = _face_colours(scene, prim, F, textures)
+            draw.append((node, k, off, len(V)))
+            rows[(node, k)] = off
+            V_list.append(np.asarray(V, np.float64))
+            parts.append((F + off, C))
+            off += len(V)
+    V = np.concatenate(V_list) if V_list else np.zeros((0, 3))
+    try:
+        info = find_head(scene)
+    except FacebonesError:  # no head to frame: sheets frame the top of the figure
+        info = None
+    head_rows = []
+    names, positions = [], []
+    if info is not None:
+        for p in info.pieces:
+            if (p["node"], p["prim"]) in rows:
+                head_rows.append(rows[(p["node"], p["prim"])] + np.asarray(p["verts"], np.int64))
+        own = {info.jaw: "jaw", info.eye_L: "eye_L", info.eye_R: "eye_R"}
+        for j in info.subtree[1:]:
+            nm = str(nodes[j].get("name", ""))
+            nm = own.get(j) or (nm[len(_FACE_PREFIX) :] if nm.startswith(_FACE_PREFIX) else None)
+            if nm:
+                names.append(nm)
+                positions.append(W[j][:3, 3])
+    head_vertices = np.unique(np.concatenate(head_rows)) if head_rows else np.zeros(0, np.int64)
+    return {
+        "kind": "character",
+        "scene": scene,
+        "source": scene.source,
+        "V": V,
+        "parts": parts,
+        "draw": draw,
+        "clips": _character_clips(scene, set(info.subtree[1:]) if info else set()),
+        "head": None if info is None else info.head,
+        "head_subtree": [] if info is None else list(info.subtree),
+        "head_vertices": head_vertices,
+        "joint_names": names,
+        "joint_positions": np.asarray(positions, np.float64).reshape(-1, 3),
+        "extras": {"facebones": {"frame": _character_frame(V[head_vertices], names, positions)}},
+        "morphs": [],
+    }
+
+
+def character_pose(character: dict, clip: str | None, t: float) -> np.ndarray:
+    """Positions of a character's drawn vertices posed by animation ``clip`` at time ``t``.
+
+    Parameters
+    ----------
+    character : dict
+        From :func:`read_character`.
+    clip : str or None
+        Animation name (a key of ``character["clips"]``); ``None`` is the rest pose.
+    t : float
+        Seconds, clamped to the clip's key range (:meth:`facebones.scene.Scene.animation_pose`:
+        linear, slerp, step).
+
+    Returns
+    -------
+    (n, 3) float64
+        Rows as ``character["V"]``.
+    """
+    scene = character["scene"]
+    local = {}
+    if clip is not None:
+        c = character["clips"][clip]
+        t = float(np.clip(t, c["times"][0], c["times"][-1]))
+        local = scene.animation_pose(c["animation"], t)
+    W = scene.world_matrices(local)
+    out = np.empty_like(np.asarray(character["V"], np.float64))
+    posed: dict[int, list] = {}
+    for node, k, first, count in character["draw"]:
+        if node not in posed:
+            posed[node] = scene.skinned_positions(node, W)
+        out[first : first + count] = posed[node][k]
+    return out
+
+
+def _drawn_mesh_nodes(doc: dict) -> list[int]:
+    """Mesh nodes of the document's scene (every node when it names no scene), depth first."""
+    nodes = doc.get("nodes") or []
+    scenes = doc.get("scenes") or []
+    if scenes:
+        roots = list(scenes[doc.get("scene", 0)].get("nodes") or [])
+    else:
+        child = {c for n in nodes for c in n.get("children") or []}
+        roots = [i for i in range(len(nodes)) if i not in child]
+    out, stack, seen = [], roots[::-1], set()
+    while stack:
+        i = stack.pop()
+        if i in seen:
+            continue
+        seen.add(i)
+        if "mesh" in nodes[i]:
+            out.append(i)
+        stack.extend(reversed(nodes[i].get("children") or []))
+    return out
+
+
+def _texture_image(scene, index: int, cache: dict) -> np.ndarray | None:
+    """Texture ``index``'s image as (h, w, 4) uint8 RGBA, None when it cannot be decoded."""
+    if index in cache:
+        return cache[index]
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    doc = scene.doc
+    img = None
+    try:
+        src = doc["textures"][index].get("source")
+        im = doc["images"][src]
+        data = None
+        if "bufferView" in im:
+            bv = doc["bufferViews"][im["bufferView"]]
+            start = bv.get("byteOffset", 0)
+            data = bytes(scene.buffers[bv.get("buffer", 0)][start : start + bv["byteLength"]])
+        elif src in scene.images:
+            data = scene.images[src][0]
+        elif str(im.get("uri", "")).startswith("data:"):
+            import base64
+
+            data = base64.b64decode(im["uri"].partition(",")[2])
+        if data is not None:
+            with Image.open(io.BytesIO(data)) as pil:
+                img = np.asarray(pil.convert("RGBA"))
+    except (KeyError, IndexError, TypeError, ValueError, OSError, UnidentifiedImageError):
+        img = None
+    cache[index] = img
+    return img
+
+
+def _face_colours(scene, prim: dict, F: np.ndarray, textures: dict) -> tuple[np.ndarray, np.ndarray]:
+    """A primitive's drawn triangles and their sRGB colours (m, 3): base colour factor times the base
+    colour texture at each triangle's centre; MASK / BLEND triangles below the alpha cutoff dropped."""
+    doc = scene.doc
+    mats = doc.get("materials") or []
+    if prim.get("material") is None or prim["material"] >= len(mats):
+        return F, np.broadcast_to(np.asarray(DEFAULT_COLOUR), (len(F), 3))
+    mat = mats[prim["material"]]
+    pbr = mat.get("pbrMetallicRoughness") or {}
+    factor = np.asarray(pbr.get("baseColorFactor", [1.0, 1.0, 1.0, 1.0]), np.float64)
+    C = np.tile(np.clip(factor[:3], 0, 1) ** (1 / DISPLAY_GAMMA), (len(F), 1))
+    A = np.full(len(F), float(factor[3]))
+    tex = pbr.get("baseColorTexture")
+    key = f"TEXCOORD_{(tex or {}).get('texCoord', 0)}"
+    if tex is not None and key in prim["attributes"] and len(F):
+        img = _texture_image(scene, tex.get("index", -1), textures)
+        if img is not None:
+            uv = scene.accessor(prim["attributes"][key]).astype(np.float64)[F].mean(axis=1)
+            h, w = img.shape[:2]
+            x = np.clip((np.mod(uv[:, 0], 1.0) * w).astype(np.int64), 0, w - 1)
+            y = np.clip((np.mod(uv[:, 1], 1.0) * h).astype(np.int64), 0, h - 1)  # glTF: v = 0 at the top
+            texel = img[y, x].astype(np.float64) / 255.0
+            C = C * texel[:, :3]
+            A = A * texel[:, 3]
+    mode = mat.get("alphaMode", "OPAQUE")
+    if mode in ("MASK", "BLEND"):
+        keep = A >= (float(mat.get("alphaCutoff", ALPHA_CUTOFF)) if mode == "MASK" else ALPHA_CUTOFF)
+        F, C = F[keep], C[keep]
+    return F, C
+
+
+def _character_clips(scene, face_nodes: set) -> dict:
+    """``{name: {"animation", "times", "nodes", "face"}}`` of the scene's animations with node channels."""
+    out: dict[str, dict] = {}
+    for a, anim in enumerate(scene.doc.get("animations") or []):
+        times, animated = [], set()
+        for ch in anim.get("channels") or []:
+            node = ch.get("target", {}).get("node")
+            if node is None or ch["target"].get("path") == "weights":
+                continue
+            animated.add(int(node))
+            times.append(scene.accessor(anim["samplers"][ch["sampler"]]["input"]).astype(np.float64).ravel())
+        if not animated:
+            continue
+        name = anim.get("name") or f"animation{a}"
+        while name in out:
+            name = f"{name}_{a}"
+        out[name] = {
+            "animation": a,
+            "times": np.unique(np.concatenate(times)),
+            "nodes": sorted(animated),
+            "face": bool(face_nodes) and animated <= face_nodes,
+        }
+    return out
+
+
+def _character_frame(head_V: np.ndarray, names: list, positions: list) -> dict:
+    """The head frame: world +Y up (glTF's), the width axis from the face rig's right bones to their
+    left twins (``eye_R`` → ``eye_L``, ``face_04_R`` → ``face_04_L`` ...: the face is symmetric even
+    where the head turns at rest), forward across it toward the face; without twins, forward from the
+    head region's centre toward its face bones; glTF's +Z without either."""
+    up = np.array([0.0, 1.0, 0.0])
+    fwd = np.array([0.0, 0.0, 1.0])
+    scale = max(float(np.ptp(head_V, axis=0).max()), 1e-30) if len(head_V) else 1.0
+    at = dict(zip(names, np.asarray(positions, np.float64).reshape(-1, 3), strict=True))
+    twins = [at[nm[:-2] + "_L"] - at[nm] for nm in at if nm.endswith("_R") and nm[:-2] + "_L" in at]
+    face = [p for nm, p in at.items() if nm.startswith(("face_", "eye_"))]
+    width = np.sum(twins, axis=0) if twins else np.zeros(3)
+    width[1] = 0.0
+    if np.linalg.norm(width) > FRAME_EPS * scale:
+        fwd = np.cross(width / np.linalg.norm(width), up)
+    elif face and len(head_V):
+        d = np.mean(face, axis=0) - (head_V.min(axis=0) + head_V.max(axis=0)) / 2
+        d[1] = 0.0
+        if np.linalg.norm(d) > FRAME_EPS * scale:
+            fwd = d / np.linalg.norm(d)
+    return {"x_width": np.cross(up, fwd).tolist(), "y_up": up.tolist(), "z_forward": fwd.tolist()}

@@ -33,7 +33,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from facebones.errors import FacebonesError
 from facebones.export import part_colour, vertex_normals
-from facebones.gltf_read import pose_globals, skin_vertices
+from facebones.gltf_read import character_pose, pose_globals, skin_vertices
 from facebones.io import atomic_path, write_bytes
 from facebones.kinematics import rest_offsets, rotations, slerp
 from facebones.raster import rasterize as _rasterize
@@ -250,7 +250,19 @@ def pose_at(glb: dict, clip: str | None, t: float) -> np.ndarray:
     ------
     FacebonesError
         If the clip is missing (the message lists the available clips) or ``t`` is not finite.
+
+    Notes
+    -----
+    A character (:func:`facebones.gltf_read.read_character`) is posed by its glTF animation
+    (:func:`facebones.gltf_read.character_pose`: every node the animation moves, linear blend
+    skinning, rigid meshes by their node).
     """
+    if _is_character(glb):
+        if clip is not None:
+            _get_clip(glb, clip)
+            if not np.isfinite(t):
+                raise FacebonesError(f"clip {clip!r}: time must be a finite number of seconds, got {t!r}")
+        return character_pose(glb, clip, t)
     parents = np.asarray(glb["joint_parents"], dtype=np.int64)
     b = len(parents)
     rot = np.tile([0.0, 0.0, 0.0, 1.0], (b, 1))
@@ -278,12 +290,19 @@ def clip_apex(glb: dict, clip: str) -> float:
     plus the translation offset from rest in units of a tenth of the head size (rest bounding
     box diagonal) plus ``|scale - 1|``.
 
+    A character's clip (:func:`facebones.gltf_read.read_character`) is scored the same way on the
+    nodes it animates below the head bone (its face bones; every node it animates when none is
+    there: a body clip), in their local rest frames: the angle from the rest rotation, the
+    translation offset in world units over a tenth of the head region's diagonal, ``|scale - rest|``.
+
     Raises
     ------
     FacebonesError
         If the clip is missing.
     """
     c = _get_clip(glb, clip)
+    if _is_character(glb):
+        return _character_apex(glb, c)
     times = np.asarray(c["times"], dtype=np.float64)
     joints = np.asarray(c["joints"], dtype=np.int64)
     score = np.zeros(len(times))
@@ -298,6 +317,56 @@ def clip_apex(glb: dict, clip: str) -> float:
         score += np.linalg.norm(off, axis=-1).sum(axis=1) / unit
     if c.get("scales") is not None:
         score += np.abs(np.asarray(c["scales"]) - 1.0).sum(axis=(1, 2))
+    return float(times[int(np.argmax(score))])
+
+
+def _is_character(glb: dict) -> bool:
+    return glb.get("kind") == "character"
+
+
+def _sampler_at(scene, sampler: dict, times: np.ndarray) -> np.ndarray:
+    """A glTF animation sampler's values at ``times`` (t, k): STEP held, else linear per component
+    (CUBICSPLINE at its keys); rotations come back unnormalised."""
+    t = scene.accessor(sampler["input"]).astype(np.float64).ravel()
+    cubic = sampler.get("interpolation") == "CUBICSPLINE"
+    v = scene.accessor(sampler["output"]).astype(np.float64).reshape(len(t) * (3 if cubic else 1), -1)
+    if cubic:
+        v = v[1::3]
+    if sampler.get("interpolation") == "STEP" or len(t) == 1:
+        return v[np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 1)]
+    return np.stack([np.interp(times, t, v[:, i]) for i in range(v.shape[1])], axis=1)
+
+
+def _character_apex(glb: dict, c: dict) -> float:
+    """:func:`clip_apex` of a character's clip ``c`` (an entry of ``glb["clips"]``)."""
+    scene = glb["scene"]
+    times = np.asarray(c["times"], dtype=np.float64)
+    below = set(glb.get("head_subtree") or []) - {glb.get("head")}
+    scored = [n for n in c["nodes"] if n in below] or list(c["nodes"])
+    rows = np.asarray(glb.get("head_vertices", []), dtype=np.int64)
+    V = np.asarray(glb["V"], dtype=np.float64)
+    V = V[rows] if len(rows) else V
+    unit = 0.1 * max(float(np.linalg.norm(np.ptp(V, axis=0))), 1e-12) if len(V) else 1.0
+    W = scene.world_matrices()
+    par = scene.parents()
+    anim = scene.doc["animations"][c["animation"]]
+    score = np.zeros(len(times))
+    for ch in anim["channels"]:
+        node, path = ch["target"].get("node"), ch["target"].get("path")
+        if node not in scored or path not in ("rotation", "translation", "scale"):
+            continue
+        vals = _sampler_at(scene, anim["samplers"][ch["sampler"]], times)
+        rest = scene.nodes[node]
+        if path == "rotation":
+            q = vals / np.maximum(np.linalg.norm(vals, axis=1, keepdims=True), 1e-30)
+            q0 = rotations(np.asarray(rest.get("rotation", [0.0, 0.0, 0.0, 1.0]), np.float64)[None])
+            score += (q0.inv() * rotations(q)).magnitude()
+        elif path == "translation":
+            lin = W[par[node]][:3, :3] if par[node] >= 0 else np.eye(3)
+            off = (vals - np.asarray(rest.get("translation", [0.0, 0.0, 0.0]), np.float64)) @ lin.T
+            score += np.linalg.norm(off, axis=1) / unit
+        else:
+            score += np.abs(vals - np.asarray(rest.get("scale", [1.0, 1.0, 1.0]), np.float64)).sum(axis=1)
     return float(times[int(np.argmax(score))])
 
 
@@ -501,6 +570,9 @@ def face_fit(glb: dict, R: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     rest = np.asarray(glb["V"], dtype=np.float64)
     F_all, _ = _faces_and_colours(glb["parts"], len(rest))
     P = rest[np.unique(F_all)] if len(F_all) else rest
+    head = np.asarray(glb.get("head_vertices", []), dtype=np.int64)
+    if _is_character(glb) and len(head):  # a character: the face among its head region's vertices
+        P = rest[np.intersect1d(head, np.unique(F_all))] if len(F_all) else rest[head]
     Q = P @ R.T
     meta = (glb.get("extras") or {}).get("facebones") or {}
     points = ((meta.get("landmarks") or {}).get("points")) or {}
@@ -872,8 +944,24 @@ def animation_frames(
     R = _head_frame(glb, R)
     rest = np.asarray(glb["V"], dtype=np.float64)
     F_all, _ = _faces_and_colours(glb["parts"], len(rest))
+    if _is_character(glb):
+        return _character_frames(glb, clip, c, ts, F_all, view, size, R, ssaa)
     cam = make_camera(rest[np.unique(F_all)] if len(F_all) else rest, view, size, R, margin=0.1)
     return [render_view(pose_at(glb, clip, t), glb["parts"], camera=cam, ssaa=ssaa) for t in ts]
+
+
+def _character_frames(glb, clip, c, ts, F_all, view, size, R, ssaa) -> list[np.ndarray]:
+    """:func:`animation_frames` of a character: a face clip framed on the head region at rest, any
+    other clip on the whole figure over every frame of the clip (so a dance stays in the picture)."""
+    poses = [pose_at(glb, clip, t) for t in ts]
+    used = np.unique(F_all) if len(F_all) else np.arange(len(glb["V"]))
+    head = np.asarray(glb.get("head_vertices", []), dtype=np.int64)
+    if c.get("face") and len(head):
+        fit = np.asarray(glb["V"], dtype=np.float64)[np.intersect1d(head, used)]
+    else:
+        fit = np.vstack([P[used] for P in poses])
+    cam = make_camera(fit, view, size, R, margin=0.1)
+    return [render_view(P, glb["parts"], camera=cam, ssaa=ssaa) for P in poses]
 
 
 def turntable_frames(
