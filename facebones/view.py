@@ -5,6 +5,14 @@ rest → apex with sliders, and, when the rig's mesh has morph targets (``mesh.e
 e.g. the 52 ARKit shapes), shows one slider per target name that sets that target's
 ``morphTargetInfluences`` (0 → 1) on every primitive; "reset pose" returns clips and shapes to rest.
 
+A character rigged by ``facebones rig`` (several skinned meshes, the input's animations, face bones
+named ``facebones_…``) gets two clip lists: **body clips**, the animations that animate no
+``facebones_`` node (the input's own: the robot's ``Dance``, the fox's ``AnimalArmature|Walk``), and
+**face clips**, those that do (the ones facebones added, which animate face bones only). One clip of
+each list plays at a time, each on its own action of one ``AnimationMixer``, so a body clip and an
+emotion play together; the pose sliders are the face clips'. A "face" button frames the head. A head
+rig (no ``facebones_`` node) keeps one list, one clip at a time.
+
 :func:`serve` starts a :class:`http.server.ThreadingHTTPServer` on the loopback interface in a
 daemon thread and returns it with the page's URL. It serves
 

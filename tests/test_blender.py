@@ -906,3 +906,203 @@ def test_blender_import_has_limit_constraints_and_controls(arkit_glb):
                 tol = 1e-5 * size
                 lo, hi = np.asarray(e["translation"]["min"]), np.asarray(e["translation"]["max"])
                 assert np.all(t >= lo - tol) and np.all(t <= hi + tol), (name, t, lo, hi)
+
+
+# ------------------------------------------------------------------ a character: body + face clips (issue 20)
+CHECK_CHARACTER_NLA = textwrap.dedent(
+    """
+    from bpy_extras import anim_utils
+
+    glb, body_clip, face_clip, body_bone, face_bone, t = sys.argv[1:7]
+    t = float(t)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=glb, disable_bone_shape=True)
+    (arm,) = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    scene = bpy.context.scene
+    fps = scene.render.fps / scene.render.fps_base
+
+    def clip_action(clip):
+        # one action per animation; older importers name one per object ("Dance_RobotArmature")
+        hits = [a for a in bpy.data.actions if a.name == clip] or [
+            a for a in bpy.data.actions if a.name.startswith(clip + "_") and arm.name in a.name
+        ]
+        return hits[0] if len(hits) == 1 else None
+
+    def slot_of(act):
+        return next(s for s in act.slots if s.target_id_type == "OBJECT" and s.identifier == "OB" + arm.name)
+
+    def curves(act):
+        bag = anim_utils.action_get_channelbag_for_slot(act, slot_of(act))
+        return {(fc.data_path, fc.array_index): fc for fc in bag.fcurves}
+
+    def bones_of(act):
+        return sorted({p.split('"')[1] for p, _ in curves(act) if p.startswith("pose.bones")})
+
+    def keyed(act, bone, frame):
+        # the action's own values of a bone at a frame (its F-curves), None where it has no channel
+        fc = curves(act)
+        def get(prop, n):
+            path = f'pose.bones["{bone}"].{prop}'
+            if (path, 0) not in fc:
+                return None
+            return [fc[(path, i)].evaluate(frame) for i in range(n)]
+        return {"rotation": get("rotation_quaternion", 4), "location": get("location", 3)}
+
+    def pose(bone):
+        pb = arm.pose.bones[bone]
+        return {"rotation": list(pb.rotation_quaternion), "location": list(pb.location)}
+
+    body, face = clip_action(body_clip), clip_action(face_clip)
+    out = {"bones": [b.name for b in arm.data.bones], "actions": [a.name for a in bpy.data.actions],
+           "body_action": body and body.name, "face_action": face and face.name}
+    if body is None or face is None:
+        emit(out)
+        raise SystemExit(0)
+    out["body_bones"], out["face_bones"] = bones_of(body), bones_of(face)
+    ad = arm.animation_data or arm.animation_data_create()
+    ad.action = None
+    for tr in list(ad.nla_tracks):  # the importer's one muted track per clip
+        ad.nla_tracks.remove(tr)
+    tracks = {}
+    for act in (body, face):
+        tr = ad.nla_tracks.new()
+        tr.name = act.name
+        strip = tr.strips.new(act.name, 0, act)
+        strip.action_slot = slot_of(act)
+        strip.blend_type = "REPLACE"
+        strip.influence = 1.0
+        tracks[act.name] = tr
+    out["strips"] = [
+        [s.action.name, s.blend_type, s.influence, tr.mute] for tr in ad.nla_tracks for s in tr.strips
+    ]
+    frame = t * fps
+    out["frame"] = frame
+    watch = [body_bone, *out["face_bones"]]
+
+    def evaluate(name):
+        # a bone no unmuted strip animates keeps whatever pose it had: start each from rest
+        reset_pose(arm)
+        scene.frame_set(int(frame), subframe=frame - int(frame))
+        bpy.context.view_layer.update()
+        out[name] = {b: pose(b) for b in watch}
+
+    evaluate("both")
+    out["body_keyed"] = keyed(body, body_bone, frame)
+    out["face_keyed"] = {b: keyed(face, b, frame) for b in out["face_bones"]}
+    tracks[face.name].mute = True
+    evaluate("body_only")
+    tracks[face.name].mute = False
+    tracks[body.name].mute = True
+    evaluate("face_only")
+    emit(out)
+    """
+)
+# A bone "moved" when turned more than this from rest (radians); the NLA result equals the action's
+# own F-curve values to NLA_TOL; "at rest" within REST_TOL (identity pose, zero offset).
+MOVED_RAD = 0.02
+NLA_TOL = 1e-5
+REST_TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def robot_rig(tmp_path_factory):
+    """The corpus robot rigged by facebones.rig (body animations kept, face clips added)."""
+    import test_char_play_support as cp
+
+    return cp.rig_robot(tmp_path_factory.mktemp("blender_character"))
+
+
+@needs_blender
+def test_blender_plays_a_body_take_and_a_face_clip_together(robot_rig):
+    """Blender imports the rigged robot as one armature with the input's bones and the face bones,
+    Dance and surprise among its actions; on two NLA tracks (REPLACE, influence 1) at one frame the
+    arm is where Dance puts it and the face bones where surprise puts them, both away from rest;
+    with one track muted (from the rest pose) its bones stay at rest and the other's move as before."""
+    import test_char_play_support as cp
+
+    doc, binary = cp.read_glb(robot_rig)
+    source, _ = cp.read_glb(corpus_file(cp.ROBOT))
+    t, face_bone = cp.together_time(doc, binary)
+    (d,) = run_blender(
+        CHECK_CHARACTER_NLA, str(robot_rig), cp.BODY_CLIP, cp.FACE_CLIP, cp.BODY_BONE, face_bone, str(t)
+    )
+    input_joints = {source["nodes"][j]["name"] for s in source["skins"] for j in s["joints"]}
+    face_bones = {n["name"] for n in doc["nodes"] if n.get("name", "").startswith(cp.FACE_PREFIX)}
+    assert len(face_bones) > 10
+    assert input_joints <= set(d["bones"]) and face_bones <= set(d["bones"])
+    assert d["body_action"] is not None and d["face_action"] is not None, d["actions"]
+    assert cp.BODY_BONE in d["body_bones"] and face_bone in d["face_bones"]
+    assert not set(d["body_bones"]) & set(d["face_bones"])  # the two clips drive different bones
+    assert not set(d["face_bones"]) & input_joints - {"Jaw", "LeftEye", "RightEye"}
+    assert [s[:2] for s in d["strips"]] == [[d["body_action"], "REPLACE"], [d["face_action"], "REPLACE"]]
+    assert all(s[2] == 1.0 and s[3] is False for s in d["strips"])
+
+    rest = [1.0, 0.0, 0.0, 0.0]  # Blender's (w, x, y, z): glTF bones import with identity rest poses
+
+    def turn(q, r=rest):
+        return cp.rotation_angle(q[1:] + q[:1], r[1:] + r[:1])
+
+    def as_keyed(state, keyed, what):
+        assert turn(state["rotation"], keyed["rotation"]) < NLA_TOL, what
+        if keyed["location"] is not None:
+            np.testing.assert_allclose(state["location"], keyed["location"], atol=NLA_TOL, err_msg=what)
+
+    both = d["both"]
+    assert turn(both[cp.BODY_BONE]["rotation"]) > MOVED_RAD  # Dance moves the arm ...
+    assert turn(both[face_bone]["rotation"]) > MOVED_RAD  # ... and surprise the brow, together
+    as_keyed(both[cp.BODY_BONE], d["body_keyed"], "Dance on the arm")
+    for b in d["face_bones"]:
+        as_keyed(both[b], d["face_keyed"][b], f"surprise on {b}")
+    body_only, face_only = d["body_only"], d["face_only"]
+    as_keyed(body_only[cp.BODY_BONE], d["body_keyed"], "Dance alone")
+    assert turn(face_only[cp.BODY_BONE]["rotation"]) < REST_TOL
+    for b in d["face_bones"]:
+        assert turn(body_only[b]["rotation"]) < REST_TOL, b
+        assert np.abs(body_only[b]["location"]).max() < REST_TOL, b
+        as_keyed(face_only[b], d["face_keyed"][b], f"surprise alone on {b}")
+
+
+CHECK_ADDON_CHARACTER = textwrap.dedent(
+    """
+    zip_path, glb = sys.argv[1:3]
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.preferences.addon_install(filepath=zip_path)
+    bpy.ops.preferences.addon_enable(module="facebones_rig")
+    bpy.ops.import_scene.gltf(filepath=glb, disable_bone_shape=True)
+    (arm,) = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    skinned = next(o for o in bpy.data.objects if any(m.type == "ARMATURE" for m in o.modifiers))
+    hung = next(o for o in bpy.data.objects if o.type == "MESH" and o.parent_type == "BONE")
+    n_objects, n_groups = len(bpy.data.objects), len(skinned.vertex_groups)
+    out = {}
+    for key, obj in (("armature", arm), ("skinned", skinned), ("under_bone", hung)):
+        for o in bpy.context.selected_objects:
+            o.select_set(False)
+        obj.select_set(True)
+        bpy.context.view_layer.objects.active = obj
+        try:
+            out[key] = {"result": sorted(bpy.ops.facebones.rig_face())}
+        except RuntimeError as exc:
+            out[key] = {"error": str(exc).strip()}
+    out["objects_added"] = len(bpy.data.objects) - n_objects
+    out["groups_added"] = len(skinned.vertex_groups) - n_groups
+    emit(out)
+    """
+)
+
+
+@needs_blender
+def test_addon_refuses_a_character_and_says_to_use_the_cli(tmp_path):
+    """The Rig face button on a character (the CC0 robot: its armature, a mesh skinned to it, a mesh
+    under one of its bones) changes nothing and says, in one line, to rig the .glb from the CLI."""
+    import test_char_play_support as cp
+
+    zip_path = tmp_path / "facebones_blender_addon.zip"
+    subprocess.run(["bash", str(REPO / "scripts" / "build_addon.sh"), str(zip_path)], check=True, cwd=REPO)
+    env = {"BLENDER_USER_RESOURCES": str(tmp_path / "blender_user"), "FACEBONES_PYTHON": sys.executable}
+    (d,) = run_blender(CHECK_ADDON_CHARACTER, str(zip_path), str(corpus_file(cp.ROBOT)), env=env)
+    for key in ("armature", "skinned", "under_bone"):
+        msg = d[key].get("error", "")
+        assert msg.startswith("Error: facebones: error:") and "facebones rig character.glb" in msg, (key, d)
+        assert "\n" not in msg
+    assert "RobotArmature" in d["skinned"]["error"] and "RobotArmature" in d["under_bone"]["error"]
+    assert d["objects_added"] == 0 and d["groups_added"] == 0

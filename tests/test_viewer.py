@@ -1027,3 +1027,191 @@ def test_viewer_sliders_move_the_mesh_and_the_limits_hold(limits_check):
     apex = Rotation.from_quat(clip["rotations"][1, list(clip["joints"]).index(jaw)]).as_euler("xyz")
     np.testing.assert_allclose(res["states"]["jaw_on"]["jaw"]["euler"], apex, atol=1e-5)
     assert res["allMoves"] > 0.01 and res["afterReset"] == 0
+
+
+# ------------------------------------------------------------------ a character: body + face clips (issue 20)
+
+# Opens the page of the rigged robot and reports: the clip groups and sections; then, with the body
+# clip and the face clip started by their loop buttons and both put at time T (setTime), the local
+# transforms of the body bone and of every node the face clip animates; the same with the face clip
+# stopped, with the body clip alone and with the face clip alone; pixels at rest and with both.
+CHAR_PLAY_CHECK = """
+import { createRequire } from 'node:module';
+const require = createRequire(process.env.FB_TOOLS + '/');
+const { chromium } = require('playwright-core');
+const FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
+               '--use-angle=swiftshader', '--no-first-run', '--disable-background-networking'];
+const P = __PARAMS__;
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: FLAGS });
+let out = {};
+try {
+  const page = await browser.newPage({ viewport: { width: 640, height: 640 }, deviceScaleFactor: 1 });
+  const errors = [];
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  await page.goto(process.argv[2], { waitUntil: 'load', timeout: 120000 });
+  const done = () => { const v = window.facebonesViewer; return v && (v.ready || v.failed); };
+  await page.waitForFunction(done, null, { timeout: 120000, polling: 100 });
+  out = await page.evaluate((P) => {
+    const v = window.facebonesViewer;
+    const diff = (a, b) => {
+      let n = 0;
+      for (let i = 0; i < a.data.length; i += 4) {
+        const d = Math.max(Math.abs(a.data[i] - b.data[i]), Math.abs(a.data[i + 1] - b.data[i + 1]),
+                           Math.abs(a.data[i + 2] - b.data[i + 2]));
+        if (d > 16) n++;
+      }
+      return n / (a.width * a.height);
+    };
+    const faceNodes = v.clipNodes(P.face);
+    const states = () => Object.fromEntries([P.bodyBone, ...faceNodes].map((n) => [n, v.nodeState(n)]));
+    const loopButton = (list, clip) =>
+      [...document.querySelectorAll(`#${list} li`)].find((li) => li.dataset.clip === clip)
+        .querySelectorAll('button')[1];
+    v.resetPose();
+    v.frameFace();
+    const rest = v.capture();
+    const r = { ready: v.ready, errors: v.errors, groups: v.groups, clips: v.clips, sliders: v.sliders,
+                status: document.getElementById('status').textContent,
+                bodyHidden: document.getElementById('body-section').hidden,
+                bodyRows: [...document.querySelectorAll('#body-clips li')].map((li) => li.dataset.clip),
+                faceRows: [...document.querySelectorAll('#clips li')].map((li) => li.dataset.clip),
+                rest: Object.fromEntries([P.bodyBone, ...faceNodes].map((n) => [n, v.restState(n)])) };
+    loopButton('body-clips', P.body).click();
+    loopButton('clips', P.face).click();
+    r.playingGroups = { ...v.playingGroups };
+    v.setTime(P.time);
+    r.times = { body: v.playTime(P.body), face: v.playTime(P.face) };
+    r.both = states();
+    r.bothPixels = diff(rest, v.capture());
+    v.stop('face');
+    v.setTime(P.time);
+    r.faceStopped = states();
+    r.playingAfterFaceStop = { ...v.playingGroups };
+    v.resetPose();
+    v.play(P.body, true);
+    v.setTime(P.time);
+    r.bodyOnly = states();
+    v.resetPose();
+    v.play(P.face, true);
+    v.setTime(P.time);
+    r.faceOnly = states();
+    v.resetPose();
+    r.afterReset = diff(rest, v.capture());
+    return r;
+  }, P);
+  out.consoleErrors = errors;
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + '\\n');
+"""
+
+# Local transforms read from the page match the GLB's own interpolation to this (float32 keys and
+# three.js's slerp vs ours); a bone "moved" when it is turned more than MOVED_RAD from rest or
+# shifted more than MOVED_SHARE of its rest offset; "at rest" within REST_TOL.
+PAGE_TOL = 1e-4
+MOVED_RAD = 0.02
+REST_TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def char_play(tmp_path_factory):
+    """The corpus robot rigged by facebones.rig, its page driven with Dance and surprise together."""
+    _require_browser()
+    import test_char_play_support as cp
+
+    tmp = tmp_path_factory.mktemp("viewer_character")
+    glb = cp.rig_robot(tmp)
+    doc, binary = cp.read_glb(glb)
+    t, face_bone = cp.together_time(doc, binary)
+    params = {"body": cp.BODY_CLIP, "face": cp.FACE_CLIP, "bodyBone": cp.BODY_BONE, "time": t}
+    source = CHAR_PLAY_CHECK.replace("__PARAMS__", json.dumps(params))
+    res = _run_page_script(tmp / "char_play.mjs", source, [glb], timeout=900)
+    return res, doc, binary, t, face_bone
+
+
+def _turn(state, rest) -> float:
+    import test_char_play_support as cp
+
+    return cp.rotation_angle(state["quaternion"], rest["quaternion"])
+
+
+def _shift(state, rest) -> float:
+    import numpy as np
+
+    return float(np.linalg.norm(np.subtract(state["position"], rest["position"])))
+
+
+def test_character_clips_fall_in_body_and_face_groups(char_play):
+    """The robot's own 14 animations are the body group, facebones' clips the face group, each listed
+    in its own section; no body clip gets a pose slider."""
+    import test_char_play_support as cp
+
+    res, doc, _, _, _ = char_play
+    assert res["ready"] and res["errors"] == [] and res["consoleErrors"] == [], res.get("errors")
+    source_doc, _ = cp.read_glb(corpus_file(cp.ROBOT))
+    body = [a["name"] for a in source_doc["animations"]]
+    face = [a["name"] for a in doc["animations"] if a["name"] not in body]
+    assert len(body) == 14 and {"Dance", "Walking", "Idle"} <= set(body)
+    assert {"happiness", "surprise", "blink", "jaw_open", "showcase", "AU01"} <= set(face)
+    assert res["groups"] == {"body": body, "face": face}
+    assert res["clips"] == body + face
+    assert res["bodyHidden"] is False and res["bodyRows"] == body and res["faceRows"] == face
+    assert "surprise" in res["sliders"]
+    assert not set(res["sliders"]) & set(body)  # body clips are played, not posed
+    assert "14 body" in res["status"]
+
+
+def test_body_clip_and_face_clip_play_together(char_play):
+    """Dance and surprise started by their buttons both play; at one time T the arm is where Dance
+    puts it and the face bones where surprise puts them (both far from rest), read from the page
+    and compared with the GLB's own keys. Stopping the face clip, or playing Dance alone, leaves every
+    face node at rest; surprise alone leaves the arm at rest."""
+    import numpy as np
+    import test_char_play_support as cp
+
+    res, doc, binary, t, face_bone = char_play
+    assert res["playingGroups"] == {"body": cp.BODY_CLIP, "face": cp.FACE_CLIP}
+    assert res["times"]["body"] == pytest.approx(t, abs=1e-6)
+    assert res["times"]["face"] == pytest.approx(t, abs=1e-6)
+    rest = res["rest"]
+    for name, r in rest.items():  # the page's rest pose is the file's
+        want = cp.rest(doc, name)
+        assert cp.rotation_angle(r["quaternion"], want["rotation"]) < REST_TOL, name
+        np.testing.assert_allclose(r["position"], want["translation"], atol=REST_TOL, err_msg=name)
+
+    def as_clip_says(states, clip, name):
+        q = cp.sample(doc, binary, clip, name, "rotation", t)
+        p = cp.sample(doc, binary, clip, name, "translation", t)
+        if q is not None:
+            assert cp.rotation_angle(states[name]["quaternion"], q) < PAGE_TOL, (clip, name)
+        if p is not None:
+            np.testing.assert_allclose(states[name]["position"], p, atol=PAGE_TOL, err_msg=f"{clip} {name}")
+
+    both = res["both"]
+    body, face = cp.BODY_BONE, face_bone
+    assert _turn(both[body], rest[body]) > MOVED_RAD  # Dance moves the arm ...
+    assert _turn(both[face], rest[face]) > MOVED_RAD  # ... and surprise the brow, at the same time
+    as_clip_says(both, cp.BODY_CLIP, body)
+    for name in both:
+        if name != body:
+            as_clip_says(both, cp.FACE_CLIP, name)
+    assert res["bothPixels"] > 0.001  # the page shows it
+    # face clip stopped: the arm still dances, the face is at rest
+    assert res["playingAfterFaceStop"] == {"body": cp.BODY_CLIP, "face": None}
+    as_clip_says(res["faceStopped"], cp.BODY_CLIP, body)
+    for key in ("faceStopped", "bodyOnly"):
+        states = res[key]
+        assert _turn(states[body], rest[body]) > MOVED_RAD, key
+        for name in states:
+            if name != body:
+                assert _turn(states[name], rest[name]) < REST_TOL, (key, name)
+                assert _shift(states[name], rest[name]) < REST_TOL, (key, name)
+    # surprise alone: the face moves as before, the arm stays at rest
+    only = res["faceOnly"]
+    assert _turn(only[body], rest[body]) < REST_TOL and _shift(only[body], rest[body]) < REST_TOL
+    for name in only:
+        if name != body:
+            as_clip_says(only, cp.FACE_CLIP, name)
+    assert res["afterReset"] == 0

@@ -1,8 +1,21 @@
 // facebones viewer: loads /rig.glb, plays its clips, blends poses rest → apex with sliders, and sets
 // the mesh's morph targets (one slider per target name, e.g. the 52 ARKit shapes).
 //
-// Test hook: window.facebonesViewer = {ready, failed, clips, errors, play(name, loop), stop(), playing,
-// playTime(), setPose(name, w), resetPose(), poses, sliders, apex, morphs (target names),
+// Characters (a whole figure rigged by `facebones rig`: several skinned meshes, the input's own
+// animations, the face bones named facebones_…): the clips fall in two groups (groupClips): "body"
+// clips, the input's animations (they animate no facebones_ bone), and "face" clips, those facebones
+// wrote (they animate facebones_ bones and the jaw and eyes, never a body bone). Each group plays one
+// clip at a time on its own AnimationAction of the one AnimationMixer, so a body clip (Dance) and a
+// face clip (surprise) play together and both apply fully (they animate different nodes). A head rig
+// has one group, "clips", played one at a time as before. The emotion / AU / other sliders are the
+// face clips'. The "face" button frames a character's head.
+//
+// Test hook: window.facebonesViewer = {ready, failed, clips, errors, play(name, loop), stop(group?),
+// playing (the clip started last that still plays), playingLoop, groups ({clips: [...]} or {body:
+// [...], face: [...]}), playingGroups ({group: name or null}), playTime(name?), setTime(t) (every
+// playing clip at time t, applied now), advance(dt), nodeState(name) / restState(name) -> {position,
+// quaternion [x, y, z, w], scale} now / as loaded, clipNodes(name), frameFace(), setPose(name, w),
+// resetPose(), poses, sliders, apex, morphs (target names),
 // setMorph(name, w), morphWeights, morphDictionaries() -> the names in each mesh's
 // morphTargetDictionary (in target order), showBones(on), renderNow(),
 // capture() -> {width, height, data}, regions() -> {mouth, top} rectangles in canvas pixels,
@@ -19,6 +32,10 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
 const EMOTIONS = ['happiness', 'anger', 'sadness', 'fear', 'disgust', 'surprise'];
+// Every bone facebones adds to a character's skeleton has this prefix (facebones/character.py
+// BONE_PREFIX; the reused or added Jaw / LeftEye / RightEye keep their names).
+const FACE_PREFIX = 'facebones_';
+const FACE_MARGIN = 1.8; // the "face" framing: radius = this × the face bones' spread
 const isAU = (name) => /^AU/.test(name); // action-unit clips: AU12, AU26, ...
 const $ = (id) => document.getElementById(id);
 
@@ -36,6 +53,9 @@ const api = {
   limited: [],
   limitsOn: true,
   poseSliders: [],
+  groups: {},
+  playingGroups: {},
+  playingLoop: false,
 };
 window.facebonesViewer = api;
 
@@ -79,7 +99,12 @@ let root = null;
 let helper = null;
 let jawPoints = [];
 let mouthPoints = []; // the rig's named mouth landmarks (scene extras), world = mesh coordinates
-const entries = new Map(); // clip name -> {clip, action, pose, apex, peaks, slider, out, buttons}
+const entries = new Map(); // clip name -> {clip, action, pose, apex, peaks, group, slider, out, buttons}
+const playingIn = {}; // clip group -> {name, loop} of its playing clip, or null
+const startOrder = []; // clip groups, the one started last at the end
+const restStates = new Map(); // node name -> {position, quaternion, scale} as loaded (the rest pose)
+const objectByName = new Map(); // glTF node name and three.js name -> object (the first of a name)
+const gltfNames = new Map(); // three.js object name -> glTF node name
 let limited = []; // [{bone, rot: {min, max, cone} | null, tr: {min, max} | null}]
 const morphs = new Map(); // morph target name -> {targets: [[mesh, index], ...], slider, out}
 let morphMeshes = []; // the meshes that have morph targets (one per glTF primitive)
@@ -108,8 +133,8 @@ function tick(now) {
   const dt = Math.min(Math.max((now - last) / 1000, 0), 0.1);
   last = now;
   const moving = controls ? controls.update() : false;
-  if (mixer && (api.playing || settle)) {
-    mixer.update(api.playing ? dt : 0);
+  if (mixer && (isPlaying() || settle)) {
+    mixer.update(isPlaying() ? dt : 0);
     applyLimits();
     settle = false;
     dirty = true;
@@ -268,30 +293,66 @@ function entry(name) {
 
 function markPlaying() {
   for (const [name, e] of entries) {
+    const g = playingIn[e.group];
     for (const [mode, b] of Object.entries(e.buttons)) {
-      b.classList.toggle('playing', api.playing === name && api.playingLoop === (mode === 'loop'));
+      b.classList.toggle('playing', !!g && g.name === name && g.loop === (mode === 'loop'));
     }
   }
+  // api.playing: the clip started last that still plays (the only one with one group)
+  api.playingGroups = {};
+  for (const group of Object.keys(api.groups)) api.playingGroups[group] = playingIn[group] ? playingIn[group].name : null;
+  const last = startOrder.filter((group) => playingIn[group]).pop();
+  api.playing = last ? playingIn[last].name : null;
+  api.playingLoop = last ? playingIn[last].loop : false;
 }
 
-function stop() {
-  for (const e of entries.values()) e.action.stop();
-  api.playing = null;
-  api.playingLoop = false;
+function isPlaying() {
+  return Object.values(playingIn).some(Boolean);
+}
+
+function stop(group) {
+  // Stops every clip, or with a group name ('clips', 'body', 'face') that group's clip only.
+  if (group !== undefined && !(group in api.groups)) {
+    throw new Error(`no clip group ${JSON.stringify(group)}; groups: ${Object.keys(api.groups).join(', ')}`);
+  }
+  for (const e of entries.values()) if (group === undefined || e.group === group) e.action.stop();
+  for (const g of Object.keys(playingIn)) if (group === undefined || g === group) playingIn[g] = null;
   settle = true;
   markPlaying();
 }
 
 function play(name, loop = false) {
+  // Plays a clip from its start, replacing the clip of its own group only: a body clip and a face
+  // clip play together (each on its own action of the one mixer; they animate different nodes).
   const e = entry(name);
-  stop();
+  stop(e.group);
   e.action.reset();
   e.action.setLoop(loop ? THREE.LoopRepeat : THREE.LoopOnce, Infinity);
   e.action.clampWhenFinished = false;
   e.action.play();
-  api.playing = name;
-  api.playingLoop = !!loop;
+  playingIn[e.group] = { name, loop: !!loop };
+  const k = startOrder.indexOf(e.group);
+  if (k >= 0) startOrder.splice(k, 1);
+  startOrder.push(e.group);
   markPlaying();
+}
+
+function setTime(t) {
+  // Puts every playing clip at time t (seconds, clamped to each clip's length) and applies the
+  // pose now: the clips of all groups at one moment, as the test hook reads them.
+  const time = Math.max(0, Number(t) || 0);
+  for (const g of Object.values(playingIn)) {
+    if (!g) continue;
+    const e = entries.get(g.name);
+    e.action.time = g.loop ? time % Math.max(e.clip.duration, 1e-9) : Math.min(time, e.clip.duration);
+  }
+  renderNow();
+}
+
+function advance(dt) {
+  // Runs the mixer forward by dt seconds (every playing clip), applies the limits and renders.
+  if (mixer) mixer.update(Math.max(0, Number(dt) || 0));
+  renderNow();
 }
 
 function setPose(name, w, render = true) {
@@ -334,9 +395,12 @@ function resetPose() {
   renderNow();
 }
 
-function playTime() {
-  const e = api.playing && entries.get(api.playing);
-  return e ? e.action.time : null;
+function playTime(name) {
+  // The time of a playing clip (default: api.playing), else null.
+  const which = name === undefined ? api.playing : name;
+  const e = which && entries.get(which);
+  const g = e && playingIn[e.group];
+  return g && g.name === which ? e.action.time : null;
 }
 
 function sliderRow(parent, name) {
@@ -378,21 +442,77 @@ function clipRow(name) {
   loop.type = 'button';
   loop.textContent = '⟳ loop';
   loop.title = `loop ${name}`;
-  loop.addEventListener('click', () => (api.playing === name && api.playingLoop ? stop() : play(name, true)));
+  loop.addEventListener('click', () => {
+    const g = playingIn[e.group];
+    if (g && g.name === name && g.loop) stop(e.group);
+    else play(name, true);
+  });
   e.buttons = { once, loop };
   li.append(span, dur, once, loop);
-  $('clips').appendChild(li);
+  $(e.group === 'body' ? 'body-clips' : 'clips').appendChild(li);
+}
+
+function trackNodes(clip) {
+  // Names of the nodes a clip animates.
+  return new Set(clip.tracks.map((tr) => THREE.PropertyBinding.parseTrackName(tr.name).nodeName));
+}
+
+function groupClips(animations) {
+  // Clip groups: a character rigged by facebones (some clip animates a bone named facebones_…) has
+  // "face" clips (those facebones wrote: every face clip animates its facebones_ bones, and only
+  // face bones) and "body" clips (the input's own animations, which animate no facebones_ bone);
+  // one clip of each group plays at a time, so a body clip and an emotion play together. Any other
+  // GLB (a head rig from facebones, whose clips are all face clips) has one group, "clips", played
+  // one at a time as before. Returns clip -> group and sets api.groups (group -> clip names).
+  const face = new Set(animations.filter((c) => [...trackNodes(c)].some((n) => n.startsWith(FACE_PREFIX))));
+  const character = face.size > 0 && face.size < animations.length;
+  const groupOf = new Map(animations.map((c) => [c, character ? (face.has(c) ? 'face' : 'body') : 'clips']));
+  api.groups = character ? { body: [], face: [] } : { clips: [] };
+  for (const g of Object.keys(api.groups)) playingIn[g] = null;
+  return groupOf;
+}
+
+function recordRest(gltf) {
+  // The loaded (rest) local transform of every named node, before any clip is applied, by its glTF
+  // name (GLTFLoader drops '.', ':', '/', '[', ']' from names: "UpperArm.L" is object "UpperArmL")
+  // and by its three.js name.
+  const defs = (gltf.parser && gltf.parser.json && gltf.parser.json.nodes) || [];
+  root.traverse((o) => {
+    const a = gltf.parser && gltf.parser.associations && gltf.parser.associations.get(o);
+    const def = a && a.nodes !== undefined ? defs[a.nodes] : null;
+    const names = [o.name, def && def.name].filter(Boolean);
+    for (const name of names) {
+      if (!objectByName.has(name)) objectByName.set(name, o);
+      if (!restStates.has(name)) {
+        restStates.set(name, { position: o.position.toArray(), quaternion: o.quaternion.toArray(), scale: o.scale.toArray() });
+      }
+    }
+    if (def && def.name) gltfNames.set(o.name, def.name);
+  });
+}
+
+function nodeState(name) {
+  // A node's current local transform {position, quaternion [x, y, z, w], scale}, or null; name: the
+  // glTF node's name or the three.js object's.
+  const o = objectByName.get(name) || (root && root.getObjectByName(name));
+  return o ? { position: o.position.toArray(), quaternion: o.quaternion.toArray(), scale: o.scale.toArray() } : null;
+}
+
+function clipNodes(name) {
+  // The glTF names of the nodes a clip animates.
+  return [...trackNodes(entry(name).clip)].map((n) => gltfNames.get(n) || n);
 }
 
 function buildClips(animations) {
   mixer = new THREE.AnimationMixer(root);
   mixer.addEventListener('finished', (ev) => {
     ev.action.stop();
-    api.playing = null;
-    api.playingLoop = false;
+    const e = [...entries.values()].find((x) => x.action === ev.action);
+    if (e && playingIn[e.group] && entries.get(playingIn[e.group].name) === e) playingIn[e.group] = null;
     settle = true;
     markPlaying();
   });
+  const groupOf = groupClips(animations);
   for (const clip of animations) {
     if (entries.has(clip.name)) {
       report(`duplicate clip name ${clip.name}; only the first is shown`);
@@ -408,20 +528,28 @@ function buildClips(animations) {
     pose.paused = true;
     pose.time = time;
     const action = mixer.clipAction(clip, root);
-    entries.set(clip.name, { clip, action, pose, apex: time, peaks, slider: null, out: null, buttons: {} });
+    const group = groupOf.get(clip);
+    entries.set(clip.name, { clip, action, pose, apex: time, peaks, group, slider: null, out: null, buttons: {} });
     api.clips.push(clip.name);
+    api.groups[group].push(clip.name);
     api.apex[clip.name] = time;
     api.poses[clip.name] = 0;
   }
   for (const name of api.clips) clipRow(name);
-  const emotions = EMOTIONS.filter((n) => entries.has(n));
-  const aus = api.clips
+  // with body clips, the pose sliders are the face clips' (a body clip is played, not posed)
+  const posable = api.clips.filter((n) => entries.get(n).group !== 'body');
+  const emotions = EMOTIONS.filter((n) => posable.includes(n));
+  const aus = posable
     .filter(isAU)
     .sort((a, b) => (parseFloat(a.slice(2)) || 0) - (parseFloat(b.slice(2)) || 0) || a.localeCompare(b));
-  const others = api.clips.filter((n) => !EMOTIONS.includes(n) && !isAU(n) && entries.get(n).peaks === 1);
+  const others = posable.filter((n) => !EMOTIONS.includes(n) && !isAU(n) && entries.get(n).peaks === 1);
   for (const n of emotions) sliderRow($('emotions'), n);
   for (const n of aus) sliderRow($('aus'), n);
   for (const n of others) sliderRow($('others'), n);
+  const character = 'body' in api.groups;
+  $('body-section').hidden = !character;
+  $('clips-title').textContent = character ? 'Face clips' : 'Clips';
+  $('clips-hint').textContent = character ? 'facebones; play with a body clip' : '';
   $('clips-section').hidden = api.clips.length === 0;
   $('emotions-section').hidden = emotions.length === 0;
   $('aus-section').hidden = aus.length === 0;
@@ -656,10 +784,48 @@ function storedFrame(userData) {
   return { up, forward: forward.normalize() };
 }
 
+function headBone(faceBones) {
+  // The bone most face bones hang from (the character's head bone; lids hang from the eyes).
+  const count = new Map();
+  for (const b of faceBones) if (b.parent) count.set(b.parent, (count.get(b.parent) || 0) + 1);
+  let best = null;
+  for (const [bone, n] of count) if (!best || n > count.get(best)) best = bone;
+  return best;
+}
+
+function characterFrame(faceBones) {
+  // A character (its face bones are facebones_…): glTF's +Y up; forward = from the head bone to the
+  // mean of the face bones (they sit in front of it), made level; else +Z.
+  const up = new THREE.Vector3(0, 1, 0);
+  const head = headBone(faceBones);
+  const f = meanOf(faceBones).sub(head ? head.getWorldPosition(new THREE.Vector3()) : new THREE.Vector3());
+  f.addScaledVector(up, -f.dot(up));
+  const forward = f.length() > 1e-9 ? f.normalize() : new THREE.Vector3(0, 0, 1);
+  return { up, forward };
+}
+
+function faceSphere(faceBones, frame) {
+  // The head of a character as a sphere around its face bones and the bone they hang from.
+  const pts = faceBones.map((b) => b.getWorldPosition(new THREE.Vector3()));
+  const head = headBone(faceBones);
+  if (head) pts.push(head.getWorldPosition(new THREE.Vector3()));
+  const center = pts.reduce((a, p) => a.add(p), new THREE.Vector3()).divideScalar(pts.length);
+  const r = Math.max(...pts.map((p) => p.distanceTo(center)), 1e-6);
+  return { up: frame.up, forward: frame.forward, center, radius: FACE_MARGIN * r };
+}
+
 let home = null;
-function frameView() {
-  if (!home) return;
-  const { center, radius, up, forward } = home;
+let faceBones = []; // a character's facebones_ bones, for the "face" button
+function frameFace() {
+  // Frames a character's head where it is now (a body clip may have moved it); a head rig: the
+  // whole view (frameView).
+  if (root) root.updateMatrixWorld(true);
+  frameView(faceBones.length ? faceSphere(faceBones, home) : home);
+}
+
+function frameView(view = home) {
+  if (!view) return;
+  const { center, radius, up, forward } = view;
   const dist = (radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2))) * 1.02;
   camera.up.copy(up);
   camera.position.copy(center).addScaledVector(forward, dist);
@@ -674,6 +840,7 @@ function frameView() {
   }
   controls.target.copy(center);
   controls.update();
+  dirty = true;
 }
 
 // ------------------------------------------------------------------ test helpers
@@ -730,6 +897,12 @@ Object.assign(api, {
   morphDictionaries,
   resetPose,
   playTime,
+  setTime,
+  advance,
+  nodeState,
+  restState: (name) => restStates.get(name) || null,
+  clipNodes,
+  frameFace,
   renderNow,
   capture,
   regions,
@@ -745,7 +918,8 @@ Object.assign(api, {
 
 $('show-bones').addEventListener('change', (ev) => api.showBones(ev.target.checked));
 $('reset').addEventListener('click', resetPose);
-$('frame').addEventListener('click', frameView);
+$('frame').addEventListener('click', () => frameView());
+$('frame-face').addEventListener('click', frameFace);
 
 // ------------------------------------------------------------------ load
 new GLTFLoader().load(
@@ -754,20 +928,21 @@ new GLTFLoader().load(
     try {
       root = gltf.scene;
       scene.add(root);
-      let bones = [];
+      recordRest(gltf);
+      // A character has several skinned meshes (and skins): the bones of all of them, once each.
+      const boneSet = new Set();
       let vertices = 0;
       const meshes = [];
       root.traverse((o) => {
         if (o.isMesh) {
           meshes.push(o);
+          vertices += o.geometry.attributes.position.count;
           o.frustumCulled = false; // skinned: the bind-pose bounds are not the posed ones
           for (const m of [].concat(o.material)) m.side = THREE.DoubleSide; // open shells (eye holes, necks)
-          if (o.isSkinnedMesh && !bones.length) {
-            bones = o.skeleton.bones;
-            vertices = o.geometry.attributes.position.count;
-          }
+          if (o.isSkinnedMesh) for (const b of o.skeleton.bones) boneSet.add(b);
         }
       });
+      const bones = [...boneSet];
       helper = new THREE.SkeletonHelper(root);
       helper.visible = $('show-bones').checked;
       scene.add(helper);
@@ -775,7 +950,9 @@ new GLTFLoader().load(
       const box = new THREE.Box3().setFromObject(root);
       const center = box.getCenter(new THREE.Vector3());
       const radius = Math.max(box.getBoundingSphere(new THREE.Sphere()).radius, 1e-6);
-      home = { center, radius, ...(storedFrame(gltf.scene.userData) || headFrame(bones, center)) };
+      faceBones = bones.filter((b) => b.name.startsWith(FACE_PREFIX));
+      const frame = storedFrame(gltf.scene.userData) || (faceBones.length ? characterFrame(faceBones) : headFrame(bones, center));
+      home = { center, radius, ...frame };
       const jaw = bones.find((b) => b.name === 'jaw');
       jawPoints = jaw ? jaw.children.filter((c) => c.isBone).map((c) => c.getWorldPosition(new THREE.Vector3())) : [];
       const lm = ((gltf.scene.userData.facebones || {}).landmarks || {}).points || {};
@@ -788,9 +965,11 @@ new GLTFLoader().load(
       buildClips(gltf.animations || []);
       buildPoseSliders(gltf.scene.userData);
       buildMorphs(meshes);
+      $('frame-face').hidden = faceBones.length === 0;
       const info = (gltf.scene.userData && gltf.scene.userData.facebones) || {};
+      const groups = api.groups.body ? ` (${api.groups.body.length} body, ${api.groups.face.length} face)` : '';
       $('status').textContent =
-        `${vertices} vertices, ${bones.length} bones, ${api.clips.length} clips` +
+        `${vertices} vertices, ${bones.length} bones, ${api.clips.length} clips${groups}` +
         (morphs.size ? `, ${morphs.size} shapes` : '') +
         (limited.length ? `, ${limited.length} limited bones` : '') +
         (info.version ? ` (facebones ${info.version})` : '');

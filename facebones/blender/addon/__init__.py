@@ -129,6 +129,31 @@ def _unrig(obj):
     return old
 
 
+def _character_armature(obj):
+    """The armature (not a facebones one) that already deforms or carries ``obj``, else None.
+
+    A mesh skinned to a character's skeleton (an Armature modifier) or hung under one of its bones
+    (parent type Bone, like the CC0 robot's head) is part of a character: rigging it alone as a head
+    would give it a second skeleton, so the operator refuses it (characters are rigged whole by the
+    command line, which adds the face bones to the character's own skeleton).
+    """
+    for mod in obj.modifiers:
+        if mod.type == "ARMATURE" and mod.object is not None and not mod.object.get(RIG_TAG):
+            return mod.object
+    par = obj.parent
+    if par is not None and par.type == "ARMATURE" and obj.parent_type == "BONE" and not par.get(RIG_TAG):
+        return par
+    return None
+
+
+#: What the operator says about a character (an armature or a mesh of one).
+CHARACTER_HINT = (
+    "the add-on rigs a head mesh on its own; rig a whole character from the command line: "
+    "File > Export > glTF 2.0 (.glb), `facebones rig character.glb -o rig.glb`, then import rig.glb "
+    "(its body actions and the face clips play together on NLA tracks)"
+)
+
+
 def _drop_armature(old):
     """Delete an old facebones armature with its data and clips, unless something else still uses it."""
     if old.children:
@@ -311,8 +336,17 @@ class FACEBONES_OT_rig_face(bpy.types.Operator):
             if not self.properties.is_property_set("bones"):
                 self.bones = settings.bones
         obj = context.active_object
+        if obj is not None and obj.type == "ARMATURE" and not obj.get(RIG_TAG):
+            msg = f"facebones: error: {obj.name} is an armature (a character?); {CHARACTER_HINT}"
+            self.report({"ERROR"}, msg)
+            return {"CANCELLED"}
         if obj is None or obj.type != "MESH":
             self.report({"ERROR"}, "facebones: error: select a mesh object (the head) first")
+            return {"CANCELLED"}
+        owner = _character_armature(obj)
+        if owner is not None:
+            msg = f"facebones: error: {obj.name} is part of the character {owner.name}; {CHARACTER_HINT}"
+            self.report({"ERROR"}, msg)
             return {"CANCELLED"}
         prefs = _prefs(context)
         try:
@@ -360,6 +394,8 @@ class FACEBONES_PT_panel(bpy.types.Panel):
         op.bones = settings.bones
         if obj is not None and obj.type != "MESH":
             layout.label(text="Select the head mesh", icon="INFO")
+        if obj is not None and (obj.type == "ARMATURE" or _character_armature(obj) is not None):
+            layout.label(text="Characters: rig the .glb with the CLI", icon="INFO")
 
 
 def _controls_armature(obj):
