@@ -29,7 +29,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 CORPUS = Path(os.environ.get("FACEBONES_CORPUS", HERE.parents[1] / "shared" / "corpus"))
-CHARACTERS = {
+CHARACTERS = {  # folder → file
     "rpm-template-xr": "rpm_core_Template_Mesh_XR.glb",
     "robot-expressive": "RobotExpressive.glb",
     "quaternius-fox": "Fox.glb",
@@ -174,6 +174,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for key, file in CHARACTERS.items():
             rows.append(bench(key, file, Path(tmp)))
+        big = timing_30k(Path(tmp))
     load = os.getloadavg()[0]
     head = (
         "| character | vertices | head found by | head vertices | face rig | joints same parent "
@@ -217,9 +218,46 @@ def main() -> None:
                 + " | ".join(f"{c[e]:.3f}" for e in EMOTIONS)
                 + f" | {np.mean(list(c.values())):.3f} |"
             )
+    lines += [
+        "",
+        f"A {big['vertices']:,}-vertex character (RPM with copies of its skinned body and outfit meshes): "
+        f"{big['wall_s']:.2f} s rig + write (target ≤ 3 s on 2 cores; load average "
+        f"{os.getloadavg()[0]:.2f}).",
+    ]
     (HERE / "RESULTS_characters.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines), file=sys.stderr)
 
 
 if __name__ == "__main__":
     main()
+
+
+def timing_30k(out_dir: Path) -> dict:
+    """Wall of a ~30k-vertex character: RPM with copies of its skinned body and outfit meshes drawn
+    again (the work outside the head region is per vertex, the face rig's is on the head region)."""
+    import facebones
+    from facebones.formats.gltf import read_scene, scene_glb
+
+    s = read_scene(CORPUS / "rpm-template-xr" / CHARACTERS["rpm-template-xr"])
+    body = [
+        i
+        for i, n in enumerate(s.nodes)
+        if "mesh" in n and n.get("name", "").startswith(("Wolf3D_Body", "Wolf3D_Outfit"))
+    ]
+    total = lambda: sum(  # noqa: E731
+        s.doc["accessors"][p["attributes"]["POSITION"]]["count"]
+        for n in s.nodes
+        if "mesh" in n
+        for p in s.doc["meshes"][n["mesh"]]["primitives"]
+    )
+    k = 0
+    while total() < 30_000:
+        i = body[k % len(body)]
+        s.add_node({**{kk: v for kk, v in s.nodes[i].items() if kk != "children"}, "name": f"copy{k}"})
+        k += 1
+    src = out_dir / "rpm30k.glb"
+    src.write_bytes(scene_glb(s))
+    facebones.rig(src)  # warm
+    t = time.perf_counter()
+    facebones.rig(src).save(out_dir / "rpm30k_rig.glb")
+    return {"vertices": total(), "wall_s": round(time.perf_counter() - t, 2)}
