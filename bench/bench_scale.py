@@ -2,8 +2,9 @@
 
 Run: nice -n 5 .venv/bin/python bench/bench_scale.py [--sizes 0,1,2,3] [--fragments] [--skin-only]
 (writes bench/RESULTS_scale.md). --read [--sections 9] (issue 19) instead writes ICT split 9 x 9
-(2.12M vertices) as OBJs, times load_mesh against NumPy's parse of the same numbers and `facebones rig`
-end to end (wall, peak RSS), and puts that section at the end of RESULTS_scale.md (the rows above kept).
+(2.12M vertices) as OBJs (and the v + f one as binary PLY and STL), times load_mesh against NumPy's
+parse of the same numbers (np.frombuffer of the binary payloads) and `facebones rig` end to end (wall,
+peak RSS, per stage), and puts that section at the end of RESULTS_scale.md (the rows above kept).
 ICT is midpoint-subdivided (trimesh.remesh.subdivide, each face's 4
 children kept together, so the 17 parts carry over); each case runs in its own process (peak RSS from
 getrusage belongs to it alone): rig with clips (facebones.rig, what `facebones rig` does), then the GLB
@@ -223,10 +224,59 @@ def read_case(path: str) -> dict:
     }
 
 
+def binary_case(path: str) -> dict:
+    """load_mesh on a binary PLY / STL (own process; trimesh imported first, its import timed apart),
+    against the NumPy floor: np.frombuffer of the payload, converted to the Mesh's float64 / int64."""
+    import numpy as np
+
+    t = time.perf_counter()
+    import trimesh  # noqa: F401
+
+    from facebones import io
+
+    t0 = time.perf_counter()
+    m = io.load_mesh(path)
+    t1 = time.perf_counter()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    n_v, n_f = len(m.V), len(m.F)
+    del m
+    raw = Path(path).read_bytes()
+    t2 = time.perf_counter()
+    if path.endswith(".ply"):  # trimesh's writer: float x y z, then "list uchar int" faces
+        end = raw.index(b"end_header\n") + len(b"end_header\n")
+        head = raw[:end].decode("ascii").split()
+        nv, nf = (int(head[i + 2]) for i, w in enumerate(head) if w == "element")
+        V = np.frombuffer(raw, "<f4", 3 * nv, end).reshape(-1, 3).astype(np.float64)
+        F = np.frombuffer(raw, np.dtype([("k", "u1"), ("i", "<i4", 3)]), nf, end + 12 * nv)["i"].astype(
+            np.int64
+        )
+    else:  # binary STL: 50-byte records, three corners each (trimesh with process=False merges none)
+        nf = int(np.frombuffer(raw, "<u4", 1, 80)[0])
+        rec = np.frombuffer(raw, np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]), nf, 84)
+        V = rec["v"].reshape(-1, 3).astype(np.float64)
+        F = np.arange(len(V), dtype=np.int64).reshape(-1, 3)
+    t3 = time.perf_counter()
+    assert (len(V), len(F)) == (n_v, n_f)
+    return {
+        "read_s": t1 - t0,
+        "import_s": t0 - t,
+        "floor_s": t3 - t2,
+        "read_peak_mb": peak,
+        "vertices_read": n_v,
+    }
+
+
+def _sub(args: list) -> dict:
+    out = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True)
+    if out.returncode:
+        sys.exit(out.stderr)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def read_mode():
     """Issue 19: read time of big OBJs against NumPy's parse of their numbers, and the CLI end to end."""
     n = int(sys.argv[sys.argv.index("--sections") + 1]) if "--sections" in sys.argv else 9
-    rows = []
+    rows, binary = [], []
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="fb_read_") as tmp:
         for full in (False, True):
@@ -265,6 +315,23 @@ def read_mode():
             row["stages"] = json.loads(rep.read_text())["timings_s"]
             rows.append(row)
             print(row, flush=True)
+            if not full:  # the same head as binary PLY and STL, written by trimesh
+                import trimesh
+
+                from facebones.io import load_mesh
+
+                m = load_mesh(path)
+                tm = trimesh.Trimesh(m.V, m.F, process=False)
+                del m
+                for ext in (".ply", ".stl"):
+                    bpath = Path(tmp) / f"ict_x{n}{ext}"
+                    tm.export(bpath)
+                    brow = _sub(["--binary-case", str(bpath)])
+                    brow |= {"vertices": verts, "mb": bpath.stat().st_size / 1e6, "ext": ext}
+                    binary.append(brow)
+                    print(brow, flush=True)
+                    bpath.unlink()
+                del tm
             path.unlink()
     load_after = os.getloadavg()
     sec = [
@@ -291,15 +358,58 @@ def read_mode():
             f"{r['line_reader_s']:.2f} s | {r['read_peak_mb'] / 1024:.2f} GB | {r['e2e_s']:.2f} s | "
             f"{r['e2e_peak_mb'] / 1024:.2f} GB |"
         )
-    sec += ["", BEFORE_19, "", "Stages of the end-to-end runs (s, the rig report's `timings_s`):", ""]
+    sec += [
+        "",
+        "Binary PLY and STL of the v + f head (written by trimesh; load_mesh reads them through trimesh,"
+        " `_load_trimesh`). read = load_mesh with trimesh already imported (its import, paid once per"
+        " process, apart); floor = np.frombuffer of the payload converted to the Mesh's float64 / int64."
+        " STL stores three corners per triangle and trimesh merges none (process=False), so its Mesh has"
+        " 3 x triangles vertices.",
+        "",
+        "| file | head vertices | MB | vertices read | read | floor | read / floor | trimesh import"
+        " | read peak |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for b in binary:
+        sec.append(
+            f"| {b['ext'][1:].upper()} binary | {b['vertices']:,} | {b['mb']:.0f} | {b['vertices_read']:,} | "
+            f"{b['read_s']:.2f} s | {b['floor_s']:.2f} s | {b['read_s'] / b['floor_s']:.2f} | "
+            f"{b['import_s']:.2f} s | {b['read_peak_mb'] / 1024:.2f} GB |"
+        )
+    sec += [
+        "",
+        BEFORE_19,
+        "",
+        "Stages of the end-to-end runs (s, the rig report's `timings_s`; other = wall"
+        " minus the stages: imports, the GLB bytes and their write, the report):",
+        "",
+    ]
     names = list(rows[0]["stages"])
-    sec += ["| file | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    sec += ["| file | " + " | ".join(names) + " | other |", "|---|" + "---|" * (len(names) + 1)]
     for r in rows:
+        other = r["e2e_s"] - sum(r["stages"].values())
         sec.append(
             f"| {'v/vt/vn' if r['full'] else 'v + f'} | "
             + " | ".join(f"{r['stages'][k]:.2f}" for k in names)
-            + " |"
+            + f" | {other:.2f} |"
         )
+    scan = rows[0]
+    ratio = scan["read_s"] / scan["floor_s"]
+    verdict = [
+        f"read within 2x of the floor: {'met' if ratio <= 2 else 'NOT met'} ({ratio:.2f}x"
+        + ("" if ratio <= 2 else f", {scan['read_s'] - 2 * scan['floor_s']:.2f} s over 2x")
+        + ")",
+        f"`facebones rig` <= 15 s: {'met' if scan['e2e_s'] <= 15 else 'NOT met'} ({scan['e2e_s']:.1f} s"
+        + ("" if scan["e2e_s"] <= 15 else f", {scan['e2e_s'] - 15:.1f} s over")
+        + ")",
+        f"peak <= 2.5 GB: {'met' if scan['e2e_peak_mb'] <= 2.5 * 1024 else 'NOT met'}"
+        f" ({scan['e2e_peak_mb'] / 1024:.2f} GB)",
+    ]
+    sec += [
+        "",
+        f"Targets of issue 19 on the v + f head ({scan['vertices']:,} vertices, {scan['mb']:.0f} MB;"
+        f" load average before {load_before[0]:.2f}, after {load_after[0]:.2f}): " + "; ".join(verdict) + ".",
+    ]
     res = HERE / "RESULTS_scale.md"
     old = res.read_text() if res.exists() else ""
     keep = old.split("## Reading at disk speed")[0].rstrip()
@@ -361,6 +471,9 @@ def fragments(n: int) -> float:
 def main():
     if len(sys.argv) > 2 and sys.argv[1] == "--case":
         print(json.dumps(case(sys.argv[2], clips="--skin-only" not in sys.argv)))
+        return
+    if len(sys.argv) > 2 and sys.argv[1] == "--binary-case":
+        print(json.dumps(binary_case(sys.argv[2])))
         return
     if len(sys.argv) > 2 and sys.argv[1] == "--read-case":
         print(json.dumps(read_case(sys.argv[2])))

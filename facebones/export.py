@@ -67,6 +67,17 @@ Every attribute, index, matrix and animation array has its own buffer view, alig
 4 bytes, without ``byteStride`` (so nothing is interleaved and the validator's stride
 rules never apply). Vertex and index views carry their ``target``; sparse index and value
 views carry none (the spec forbids it).
+
+Speed (issue 19; the 2.12M-vertex head of ``bench/bench_scale.py --read``, build_glb alone on a
+shared 2-core machine, load 1-5, so one run each): 4.7 s before, 2.4-2.6 s now, the same bytes.
+What was tried and kept: vertex normals from 1-D gathers per coordinate (a gather of (3,) float64
+rows is ~3x slower) with np.cross's own products in its order, so the same bits (3.1 -> 0.9 s);
+:func:`normalize_influences` on contiguous columns with a sorting network instead of a per-row
+argsort and two ``take_along_axis`` (same order: the key (-weight, slot) is total); no gathers
+through an identity vertex map; the vertex map's JSON list written by :func:`_int_list_json` from a
+digit table (0.1 s, against 0.7 s through Python ints and json); the BIN chunk kept as views of
+the arrays and joined once into the file's bytes (two 160 MB copies fewer). Not done: the sums
+stay NumPy's own reductions on the same (n, k) arrays (a column-wise sum rounds differently).
 """
 
 from __future__ import annotations
@@ -125,6 +136,14 @@ _SKIN_ROUGHNESS = 0.6
 MORPH_MOVE_TOLERANCE = 1e-6
 # A morph target is stored sparse when at most this share of the vertices move ("most do not").
 MORPH_SPARSE_SHARE = 0.5
+
+# The normal of a vertex without a non-degenerate incident face.
+_NO_NORMAL = np.array([0.0, 1.0, 0.0])
+
+# mesh.extras key of the vertex map (split vertices → input rows), and the marker string the JSON
+# text holds in its place until the list is written (_to_glb).
+_VERTEX_MAP = "facebones_vertex_map"
+_VERTEX_MAP_MARK = "\x00facebones_vertex_map\x00"
 
 # Texture sampler when the input gives none: linear filtering with mipmaps, repeat.
 _DEFAULT_SAMPLER = {"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}
@@ -243,17 +262,29 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     N = np.zeros_like(V)
     if F.shape[0]:
-        # The cross product's length is twice the triangle area: area weighting for free.
-        fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        # The cross product's length is twice the triangle area: area weighting for free. Per
+        # coordinate on 1-D arrays (a gather of single floats is ~3x faster than of (3,) rows), the
+        # products and differences of np.cross in its order, so the same bits.
+        X = [np.ascontiguousarray(V[:, c]) for c in range(3)]
+        f0, f1, f2 = (np.ascontiguousarray(F[:, c]) for c in range(3))
+        a, b = [], []
+        for x in X:
+            x0 = x.take(f0)
+            a.append(x.take(f1) - x0)
+            b.append(x.take(f2) - x0)
+        del f0, f1, f2, x0
         idx = F.reshape(-1)
         for c in range(3):
-            N[:, c] = np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=V.shape[0])
+            i, j = (c + 1) % 3, (c + 2) % 3
+            fn = a[i] * b[j]
+            fn -= a[j] * b[i]
+            N[:, c] = np.bincount(idx, weights=np.repeat(fn, 3), minlength=V.shape[0])
+        del a, b, X
     length = np.linalg.norm(N, axis=1)
     scale = np.max(np.abs(V)) if V.size else 1.0
     ok = length > 1e-12 * max(scale, 1e-30) ** 2
-    out = np.zeros_like(V)
-    out[:, 1] = 1.0
-    out[ok] = N[ok] / length[ok, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(ok[:, None], N / length[:, None], _NO_NORMAL)  # N[ok] / length[ok]: same bits
     out32 = out.astype(np.float32)
     # Renormalise in float32 so the validator's unit-length check sees |n| == 1 to float32 precision.
     out32 /= np.linalg.norm(out32, axis=1, keepdims=True).astype(np.float32)
@@ -303,44 +334,69 @@ def normalize_influences(
         raise FacebonesError(f"weights of vertex {bad} contain NaN or infinity")
     n, k = J.shape
     J = J.astype(np.int64)
-    W = np.where(W < WEIGHT_CLIP, 0.0, W)
-    used = W > 0
-    oob = used & ((J < 0) | (J >= n_joints))
-    if np.any(oob):
+    # per slot, on contiguous columns (a column of an (n, 4) array is a strided walk); the sums are
+    # taken on (n, k) arrays as before, so every number is the same
+    Jc = [np.ascontiguousarray(J[:, s]) for s in range(k)]
+    Wc = [np.ascontiguousarray(W[:, s]) for s in range(k)]
+    Wc = [np.where(w < WEIGHT_CLIP, 0.0, w) for w in Wc]
+    used = [w > 0 for w in Wc]
+    if any(np.any(u & ((j < 0) | (j >= n_joints))) for u, j in zip(used, Jc, strict=True)):
+        oob = np.stack(used, axis=1) & ((J < 0) | (J >= n_joints))
         v, s = np.argwhere(oob)[0]
         raise FacebonesError(
             f"vertex {v} slot {s} uses joint {J[v, s]}, outside the skeleton's {n_joints} joints"
         )
-    J = np.where(used, J, 0)
+    Jc = [np.where(u, j, 0) for u, j in zip(used, Jc, strict=True)]
     # Merge slots naming the same joint: add weight into the first such slot.
     for a in range(k):
         for c in range(a + 1, k):
-            dup = used[:, a] & used[:, c] & (J[:, a] == J[:, c])
+            dup = used[a] & used[c] & (Jc[a] == Jc[c])
             if np.any(dup):
-                W[dup, a] += W[dup, c]
-                W[dup, c] = 0.0
-                used[dup, c] = False
-                J[dup, c] = 0
-    total = W.sum(axis=1)
+                Wc[a][dup] += Wc[c][dup]
+                Wc[c][dup] = 0.0
+                used[c][dup] = False
+                Jc[c][dup] = 0
+    total = np.stack(Wc, axis=1).sum(axis=1)
     if np.any(total <= 0):
         bad = np.flatnonzero(total <= 0)
         raise FacebonesError(
             f"{bad.size} vertices have no positive weight (first: vertex {bad[0]}); "
             "every vertex needs at least one influence"
         )
-    W /= total[:, None]
-    order = np.argsort(-W, axis=1, kind="stable")
-    W = np.take_along_axis(W, order, axis=1)
-    J = np.take_along_axis(J, order, axis=1)
-    if k < MAX_INFLUENCES:
-        W = np.hstack([W, np.zeros((n, MAX_INFLUENCES - k))])
-        J = np.hstack([J, np.zeros((n, MAX_INFLUENCES - k), dtype=np.int64)])
-    W32 = W.astype(np.float32)
+    Wc = [w / total for w in Wc]
+    _sort_slots(Wc, Jc)
+    Wc += [np.zeros(n)] * (MAX_INFLUENCES - k)
+    Jc += [np.zeros(n, np.int64)] * (MAX_INFLUENCES - k)
+    W32 = np.stack(Wc, axis=1).astype(np.float32)
+    del Wc
     # Slot 0 holds the largest weight; let it absorb the float32 rounding of the sum.
     rest = W32[:, 1:].astype(np.float64).sum(axis=1)
     W32[:, 0] = (1.0 - rest).astype(np.float32)
-    J = np.where(W32 > 0, J, 0)
+    J = np.where(W32 > 0, np.stack(Jc, axis=1), 0)
     return J, W32
+
+
+#: Compare-exchange steps that sort 1 to 4 slots (optimal sorting networks).
+_SORT_NETWORKS = {
+    1: (),
+    2: ((0, 1),),
+    3: ((0, 1), (1, 2), (0, 1)),
+    4: ((0, 1), (2, 3), (0, 2), (1, 3), (1, 2)),
+}
+
+
+def _sort_slots(Wc: list, Jc: list) -> None:
+    """Sort every row's slots by decreasing weight, in place on the column lists: what
+    ``np.argsort(-W, axis=1, kind="stable")`` gives (ties keep their slot order).
+
+    A sorting network on the key (-weight, slot): a total order, so the sorted rows are the stable
+    sort's. A few passes over columns instead of a per-row argsort and two gathers.
+    """
+    slot = [np.full(len(Wc[0]), s, np.int8) for s in range(len(Wc))]
+    for i, j in _SORT_NETWORKS[len(Wc)]:
+        swap = (Wc[j] > Wc[i]) | ((Wc[j] == Wc[i]) & (slot[j] < slot[i]))
+        for col in (Wc, Jc, slot):
+            col[i], col[j] = np.where(swap, col[j], col[i]), np.where(swap, col[i], col[j])
 
 
 def check_morphs(morphs, V: np.ndarray) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -401,21 +457,35 @@ def check_morphs(morphs, V: np.ndarray) -> list[tuple[str, np.ndarray, np.ndarra
 # ----------------------------------------------------------------------------- internals
 
 
+def _is_identity(vmap: np.ndarray, n: int) -> bool:
+    """True if the vertex map ``vmap`` is ``arange(n)`` (each input vertex written once, in order)."""
+    return len(vmap) == n and bool(np.array_equal(vmap, np.arange(n)))
+
+
 class _Blob:
-    """Accumulates the binary chunk and the buffer views / accessors that describe it."""
+    """Accumulates the binary chunk and the buffer views / accessors that describe it.
+
+    The chunk is kept as pieces (bytes, or byte views of the arrays given to :meth:`accessor`)
+    joined once, by :meth:`data` or :func:`glb_container`: a vertex array is copied once, into
+    the file's bytes. The arrays must not change before that join.
+    """
 
     def __init__(self, gltf: gl.GLTF2) -> None:
         self.gltf = gltf
-        self.parts: list[bytes] = []
+        self.parts: list = []
         self.offset = 0
 
-    def view(self, data: bytes, target: int | None = None) -> int:
+    def view(self, data, target: int | None = None) -> int:
+        """A buffer view of ``data`` (bytes-like), padded to 4 bytes; its index."""
+        size = memoryview(data).nbytes
         self.gltf.bufferViews.append(
-            gl.BufferView(buffer=0, byteOffset=self.offset, byteLength=len(data), target=target)
+            gl.BufferView(buffer=0, byteOffset=self.offset, byteLength=size, target=target)
         )
-        pad = -len(data) % 4
-        self.parts.append(data + b"\0" * pad)
-        self.offset += len(data) + pad
+        pad = -size % 4
+        self.parts.append(data)
+        if pad:
+            self.parts.append(b"\0" * pad)
+        self.offset += size + pad
         return len(self.gltf.bufferViews) - 1
 
     def accessor(
@@ -431,7 +501,7 @@ class _Blob:
         a = np.ascontiguousarray(arr, dtype=dtype)
         count = a.shape[0]
         acc = gl.Accessor(
-            bufferView=self.view(a.tobytes(), target),
+            bufferView=self.view(_byte_view(a), target),
             byteOffset=0,
             componentType=component,
             count=int(count),
@@ -453,7 +523,7 @@ class _Blob:
         idx = np.flatnonzero(moves)
         acc = gl.Accessor(byteOffset=None, componentType=_FLOAT, count=count, type="VEC3")
         if idx.size > MORPH_SPARSE_SHARE * count:
-            acc.bufferView = self.view(np.ascontiguousarray(D32, dtype="<f4").tobytes(), _ARRAY_BUFFER)
+            acc.bufferView = self.view(_byte_view(np.ascontiguousarray(D32, dtype="<f4")), _ARRAY_BUFFER)
             acc.byteOffset = 0
         elif idx.size:
             itype, idt = (_USHORT, "<u2") if count <= 65536 else (_UINT, "<u4")
@@ -473,7 +543,36 @@ class _Blob:
         return len(self.gltf.accessors) - 1
 
     def data(self) -> bytes:
+        """The binary chunk as one bytes object."""
         return b"".join(self.parts)
+
+
+def _byte_view(a: np.ndarray) -> memoryview:
+    """The bytes of a C-contiguous array, without a copy."""
+    return memoryview(a.reshape(-1).view(np.uint8))
+
+
+def _int_list_json(a: np.ndarray) -> bytes:
+    """``json.dumps(a.tolist(), separators=(",", ":"))`` of a 1-D int array, in a few array passes.
+
+    Each number is written right-aligned in a fixed-width digit table, then the leading zeros are
+    dropped by one boolean mask (0.1 s for 2M numbers, against 0.7 s through Python ints).
+    """
+    a = np.asarray(a, np.int64).reshape(-1)
+    if len(a) == 0 or int(a.min()) < 0:
+        return json.dumps(a.tolist(), separators=(",", ":")).encode()
+    width = len(str(int(a.max())))
+    table = np.empty((len(a), width + 1), np.uint8)
+    table[:, width] = ord(",")
+    rest = a
+    for col in range(width - 1, -1, -1):
+        rest, digit = np.divmod(rest, 10)
+        table[:, col] = digit + ord("0")
+    ndigits = np.ones(len(a), np.int64)
+    for p in range(1, width):
+        ndigits += a >= 10**p
+    keep = np.arange(width + 1) >= (width - ndigits)[:, None]
+    return b"[" + table[keep][:-1].tobytes() + b"]"
 
 
 def _json_extras(extras: Mapping | None) -> dict:
@@ -572,6 +671,7 @@ def _check_assets(assets, parts, n: int) -> list[tuple] | None:
         )
     out = []
     k = vmap.shape[0]
+    identity = _is_identity(vmap, n)
     materials = list(assets.materials) or [None] * len(parts)
     nodes = list(assets.node_names) or [None] * len(parts)
     if len(materials) != len(parts) or len(nodes) != len(parts):
@@ -581,7 +681,11 @@ def _check_assets(assets, parts, n: int) -> list[tuple] | None:
         if F.size == 0:
             continue
         G = np.asarray(G, dtype=np.int64).reshape(-1, 3)
-        if G.shape != F.shape or (G.size and (G.min() < 0 or G.max() >= k)) or not np.array_equal(vmap[G], F):
+        if (
+            G.shape != F.shape
+            or (G.size and (G.min() < 0 or G.max() >= k))
+            or not np.array_equal(G if identity else vmap[G], F)
+        ):
             raise FacebonesError(
                 f"part {pname!r}: the assets' faces do not match the part's triangles; "
                 "pass the parts of the mesh the assets were loaded with"
@@ -606,9 +710,11 @@ def _surface_mesh(gltf, blob, name, V32, kept, J, W, b, assets, surface):
     """Mesh on the split vertices of ``assets`` (see *Surface data* in the module docstring)."""
     vmap = np.asarray(assets.vertex, dtype=np.int64)
     k = vmap.shape[0]
-    pos_acc = blob.accessor(V32[vmap], _FLOAT, "VEC3", target=_ARRAY_BUFFER, bounds=True)
+    split = slice(None) if _is_identity(vmap, len(V32)) else vmap  # every vertex once, in order: no gather
+    pos_acc = blob.accessor(V32[split], _FLOAT, "VEC3", target=_ARRAY_BUFFER, bounds=True)
     all_faces = np.concatenate([F for _, F in kept], axis=0)
-    N = vertex_normals(V32, all_faces)[vmap]
+    N = vertex_normals(V32, all_faces)[split]
+    del all_faces
     if assets.normals is not None:
         given = np.asarray(assets.normals, dtype=np.float64)
         ok = np.linalg.norm(given, axis=1) > 1e-6
@@ -624,8 +730,8 @@ def _surface_mesh(gltf, blob, name, V32, kept, J, W, b, assets, surface):
         C = np.clip(np.asarray(assets.colors, np.float32), 0.0, 1.0)
         attrs["COLOR_0"] = blob.accessor(C, _FLOAT, "VEC4", target=_ARRAY_BUFFER)
     jnt_type = _UBYTE if b <= 256 else _USHORT
-    attrs["JOINTS_0"] = blob.accessor(J[vmap], jnt_type, "VEC4", target=_ARRAY_BUFFER)
-    attrs["WEIGHTS_0"] = blob.accessor(W[vmap], _FLOAT, "VEC4", target=_ARRAY_BUFFER)
+    attrs["JOINTS_0"] = blob.accessor(J[split], jnt_type, "VEC4", target=_ARRAY_BUFFER)
+    attrs["WEIGHTS_0"] = blob.accessor(W[split], _FLOAT, "VEC4", target=_ARRAY_BUFFER)
 
     image_of: dict[int, int] = {}
     texture_of: dict[tuple, int] = {}
@@ -706,7 +812,7 @@ def _surface_mesh(gltf, blob, name, V32, kept, J, W, b, assets, surface):
                 extras=pextras,
             )
         )
-    mesh_extras = {"facebones_vertex_map": [int(i) for i in vmap]}
+    mesh_extras = {_VERTEX_MAP: vmap}  # written by _to_glb as the JSON list of its numbers
     if assets.node_matrices:
         mats = [np.asarray(M, dtype=np.float64) for M in assets.node_matrices]
         if any(not np.allclose(M, np.eye(4)) for M in mats):
@@ -930,10 +1036,8 @@ def build_glb(
     gltf.scenes.append(gl.Scene(name=name, nodes=scene_nodes))
     gltf.scene = 0
 
-    data = blob.data()
-    gltf.buffers.append(gl.Buffer(byteLength=len(data)))
-    gltf.set_binary_blob(data)
-    return _to_glb(gltf, data, extras_json, mesh_extras, node_extras)
+    gltf.buffers.append(gl.Buffer(byteLength=blob.offset))
+    return _to_glb(gltf, blob.parts, extras_json, mesh_extras, node_extras)
 
 
 def _limits_extras(limits, names: list) -> dict:
@@ -985,7 +1089,7 @@ def _plain(obj):
 
 def _to_glb(
     gltf: gl.GLTF2,
-    data: bytes,
+    data,
     extras: dict,
     mesh_extras: dict | None = None,
     node_extras: dict | None = None,
@@ -993,31 +1097,59 @@ def _to_glb(
     """Assemble the GLB container (header, JSON chunk padded with spaces, BIN chunk).
 
     pygltflib drops empty and ``None`` values recursively, also inside ``extras``; the
-    user's extras are therefore inserted after its serialisation, verbatim.
+    user's extras are therefore inserted after its serialisation, verbatim. ``data`` is the
+    BIN chunk, as bytes or as its pieces (:class:`_Blob`). The vertex map (an int array in
+    ``mesh_extras``) is written by :func:`_int_list_json` into the place of a marker string.
     """
     doc = gltf_document(gltf)
     if extras:
         doc["asset"]["extras"] = extras
         doc["scenes"][0]["extras"] = extras
+    vmap = None
     if mesh_extras:
+        mesh_extras = dict(mesh_extras)
+        if isinstance(mesh_extras.get(_VERTEX_MAP), np.ndarray):
+            vmap = mesh_extras[_VERTEX_MAP]
+            mesh_extras[_VERTEX_MAP] = _VERTEX_MAP_MARK
         doc["meshes"][0]["extras"] = mesh_extras
     for i, ex in (node_extras or {}).items():  # joint limits (issue 13), JSON nulls kept
         doc["nodes"][i]["extras"] = ex
-    return glb_container(doc, data)
+    js = _json_bytes(doc)
+    if vmap is not None:
+        mark = _json_bytes(_VERTEX_MAP_MARK)
+        if js.count(mark) == 1:
+            js = js.replace(mark, _int_list_json(vmap))
+        else:  # the marker also in the user's extras: the slow way
+            mesh_extras[_VERTEX_MAP] = vmap.tolist()
+            js = _json_bytes(doc)
+    return _container(js, data)
 
 
-def glb_container(doc: dict, data: bytes) -> bytes:
-    """A GLB 2.0 file: header, the JSON chunk (compact, padded with spaces), the BIN chunk."""
-    js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
+def _json_bytes(doc) -> bytes:
+    return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
+
+
+def glb_container(doc: dict, data) -> bytes:
+    """A GLB 2.0 file: header, the JSON chunk (compact, padded with spaces), the BIN chunk.
+
+    ``data`` is the BIN chunk: bytes, or a sequence of bytes-like pieces joined in order.
+    """
+    return _container(_json_bytes(doc), data)
+
+
+def _container(js: bytes, data) -> bytes:
+    """:func:`glb_container` on the document's JSON bytes (one copy of every piece of ``data``)."""
+    pieces = [data] if isinstance(data, (bytes, bytearray, memoryview)) else list(data)
+    size = sum(memoryview(p).nbytes for p in pieces)
     js += b" " * (-len(js) % 4)
-    total = 12 + 8 + len(js) + 8 + len(data)
+    total = 12 + 8 + len(js) + 8 + size
     return b"".join(
         [
             struct.pack("<4sII", b"glTF", 2, total),
             struct.pack("<I4s", len(js), b"JSON"),
             js,
-            struct.pack("<I4s", len(data), b"BIN\0"),
-            data,
+            struct.pack("<I4s", size, b"BIN\0"),
+            *pieces,
         ]
     )
 

@@ -1,4 +1,4 @@
-"""Loaders and writers: the only module (with ``cli``) that touches files.
+"""Loaders of meshes (and, re-exported from :mod:`facebones.files`, the atomic writers).
 
 ``load_mesh`` returns the input's vertex positions in file order (never reordered or
 merged) and its faces grouped into named parts. OBJ files are parsed here directly,
@@ -12,7 +12,6 @@ failed run never leaves a partial output.
 from __future__ import annotations
 
 import dataclasses
-import errno
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -21,6 +20,16 @@ from pathlib import Path
 import numpy as np
 
 from .errors import FacebonesError
+from .files import (  # noqa: F401  (the writers, also from facebones.io)
+    OS_FAULTS,
+    atomic_path,
+    check_writable,
+    os_fault,
+    refuse_overwrite,
+    same_file,
+    write_bytes,
+    write_text,
+)
 
 SUPPORTED = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".fbx", ".npz")
 
@@ -226,12 +235,17 @@ def _resolve(name: str, folder: Path) -> Path | None:
     return None
 
 
-def _parse_mtl(path: Path, images: list, image_index: dict, notes: list) -> dict[str, Material]:
+def _parse_mtl(
+    path: Path, images: list, image_index: dict, notes: list, files: list | None = None
+) -> dict[str, Material]:
+    """Materials of an MTL file; ``files`` (if given) gains the MTL and every texture file read."""
     try:
         text = path.read_bytes().decode("utf-8", errors="replace")
     except OSError as exc:
         notes.append(f"{path}: could not be read ({exc.strerror}); materials get default colours")
         return {}
+    if files is not None:
+        files.append(str(path))
     out: dict[str, dict] = {}
     cur: dict | None = None
     for raw in text.splitlines():
@@ -265,6 +279,8 @@ def _parse_mtl(path: Path, images: list, image_index: dict, notes: list) -> dict
                 notes.append(f"{path}: texture {fname!r} of material {cur['name']!r} not found; dropped")
                 continue
             key = str(found.resolve())
+            if files is not None and str(found) not in files:
+                files.append(str(found))
             if key not in image_index:
                 img = _as_web_image(found.read_bytes(), found.name, notes)
                 if img is None:
@@ -396,7 +412,11 @@ def _unique_corner_rows(keys: np.ndarray, n_uv: int, n_nrm: int) -> tuple[np.nda
     return out, inv.reshape(-1)
 
 
-def _obj_assets(scan: _ObjScan, base: Path | None, where: str) -> MeshAssets | None:
+def _obj_assets(
+    scan: _ObjScan, base: Path | None, where: str, files: list | None = None
+) -> MeshAssets | None:
+    """The :class:`MeshAssets` of a scanned OBJ (None if it carries nothing beyond positions);
+    ``files`` (if given) gains the MTL and texture files read."""
     notes: list[str] = []
     images: list[Image] = []
     mats: dict[str, Material] = {}
@@ -408,7 +428,7 @@ def _obj_assets(scan: _ObjScan, base: Path | None, where: str) -> MeshAssets | N
                 for one in lib.split():
                     hit = _resolve(one, base)
                     if hit is not None:
-                        mats.update(_parse_mtl(hit, images, index, notes))
+                        mats.update(_parse_mtl(hit, images, index, notes, files))
                 continue
             if found is None:
                 notes.append(
@@ -416,7 +436,7 @@ def _obj_assets(scan: _ObjScan, base: Path | None, where: str) -> MeshAssets | N
                     "default colours"
                 )
                 continue
-            mats.update(_parse_mtl(found, images, index, notes))
+            mats.update(_parse_mtl(found, images, index, notes, files))
     n = len(scan.V)
     order = scan.order
     has_uv = len(scan.uv) > 0
@@ -431,6 +451,8 @@ def _obj_assets(scan: _ObjScan, base: Path | None, where: str) -> MeshAssets | N
             materials.append(mats.get(mname) or Material(name=mname))
     if not (has_uv or has_nrm or has_col or any(m is not None for m in materials)):
         return None
+    if not (has_uv or has_nrm):  # every corner is (v, -1, -1): the split vertices are the vertices
+        return _obj_assets_unsplit(scan, materials, images, notes)
     # corners: per part the (v, vt, vn) triples, three per triangle
     tables = [scan.corners[nm] for nm in order]
     allc = np.concatenate(tables + [np.zeros((0, 3), np.int64)], axis=0)
@@ -482,6 +504,28 @@ def _obj_assets(scan: _ObjScan, base: Path | None, where: str) -> MeshAssets | N
     )
 
 
+def _obj_assets_unsplit(scan: _ObjScan, materials: list, images: list, notes: list) -> MeshAssets:
+    """:func:`_obj_assets` of an OBJ without ``vt`` and ``vn``: its unique corners are (v, -1, -1)
+    for every vertex, in order, so ``vertex`` is ``arange(n)`` and the faces are the parts' own
+    triangles (copied) -- the same arrays as the general path's, without its sort of the corners
+    (1.1 s of the 2.1M-vertex head's read)."""
+    n = len(scan.V)
+    vertex = np.arange(n, dtype=np.int64)
+    faces = tuple(np.array(scan.tris[nm], dtype=np.int64).reshape(-1, 3) for nm in scan.order)
+    col = None
+    if scan.colours is not None and n > 0:
+        col = np.column_stack([_srgb_to_linear(scan.colours), np.ones(n)])
+    return MeshAssets(
+        vertex=vertex,
+        faces=faces,
+        colors=col,
+        materials=tuple(materials),
+        images=tuple(images),
+        node_names=tuple(scan.part_node.get(nm, nm) for nm in scan.order),
+        notes=tuple(notes),
+    )
+
+
 @dataclass(frozen=True)
 class Mesh:
     """A head mesh as plain arrays.
@@ -497,12 +541,19 @@ class Mesh:
     assets : MeshAssets or None
         What the input carries beyond positions (UVs, normals, colours, materials, textures),
         or None if it carries none of it (PLY, STL, OFF, NPZ and bare OBJ/glTF files).
+    files : tuple of str
+        Every file the mesh was read from, as :func:`load_mesh` found them (the path as given, the
+        others joined to its folder): the mesh file itself; for OBJ also its ``.mtl`` files and
+        the texture images they name; for glTF (``.gltf`` / ``.glb``) also its external ``.bin``
+        buffers and image files. Empty for a mesh not read from a file. The CLI refuses to write
+        onto any of them.
     """
 
     V: np.ndarray
     parts: list = field(default_factory=list)
     source: str = ""
     assets: MeshAssets | None = None
+    files: tuple = ()
 
     @property
     def F(self) -> np.ndarray:
@@ -818,6 +869,8 @@ def _resolve_refs(ref: np.ndarray, count: np.ndarray) -> np.ndarray:
 #   a NumPy floor of 2.9 s (np.fromstring of its numbers, already split out) and 14.0 s for the line
 #   reader at the same load; 1.5 GB peak. Left: the copies of each run (bytes.join, translate), the
 #   (c, 3) corner table and _obj_assets' unique corners (~1.4 s) are most of the gap to the floor.
+# - kept since: a file without vt and vn (a scan) skips the unique corners (_obj_assets_unsplit:
+#   its split vertices are the vertices, in order), ~1.1 s of the 161 MB file's read; same arrays.
 
 _LINE_CHUNK = 1 << 24  # bytes per step of the newline scan (bounds its boolean temporaries)
 _MAX_RUNS = 20_000  # more alternations of line kinds than this: the line readers are as fast
@@ -1354,7 +1407,9 @@ def _scan_obj_fast(lines: list[str]) -> _ObjScan | None:
     )
 
 
-def _parse_obj(text: str | bytes, where: str, base: Path | None = None, *, fast: bool = True) -> Mesh:
+def _parse_obj(
+    text: str | bytes, where: str, base: Path | None = None, *, fast: bool = True, files: list | None = None
+) -> Mesh:
     """Parse OBJ text. Positions are the ``v`` lines in order; ``vt``/``vn``/``usemtl``/``mtllib``
     (MTL files looked up in ``base``) and ``v x y z r g b`` colours go into :class:`MeshAssets`.
 
@@ -1370,6 +1425,8 @@ def _parse_obj(text: str | bytes, where: str, base: Path | None = None, *, fast:
     fast : bool, default True
         Try the vectorised readers first (:func:`_scan_obj_bytes`, then :func:`_scan_obj_fast`;
         same result); False reads line by line.
+    files : list, optional
+        Gains the MTL and texture files read.
 
     Returns
     -------
@@ -1392,7 +1449,7 @@ def _parse_obj(text: str | bytes, where: str, base: Path | None = None, *, fast:
             scan = _scan_obj_general(lines, where)
         del lines
     plist = [(nm, scan.tris[nm]) for nm in scan.order]
-    return Mesh(V=scan.V, parts=plist, source=where, assets=_obj_assets(scan, base, where))
+    return Mesh(V=scan.V, parts=plist, source=where, assets=_obj_assets(scan, base, where, files))
 
 
 def _gltf_buffers(gltf, path: Path) -> list[bytes]:
@@ -1731,7 +1788,8 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     Returns
     -------
     Mesh
-        Positions in file order and faces grouped by part. The file is only read.
+        Positions in file order and faces grouped by part; ``files`` lists every file read (the
+        mesh, and its MTL / texture / buffer / image files). The file is only read.
 
     Raises
     ------
@@ -1758,7 +1816,7 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
                 parts = [(nm, np.asarray(z[f"F{i}"], np.int64)) for i, nm in enumerate(names)]
         except Exception:
             raise FacebonesError(f"{p}: not a facebones mesh archive (needs V, part_names, F0...)") from None
-        return Mesh(V=V, parts=parts, source=str(p))
+        return Mesh(V=V, parts=parts, source=str(p), files=(str(p),))
     if ext in (".obj", ".obj.gz"):
         raw = p.read_bytes()
         if ext == ".obj.gz":
@@ -1767,15 +1825,46 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
             raw = gzip.decompress(raw)
         if b"\x00" in raw[:4096]:
             raise FacebonesError(f"{p}: binary data in an OBJ file (OBJ is text); check the file")
-        return _parse_obj(raw, str(p), p.parent)  # decoded there, only if the bytes reader declines
+        found: list[str] = []
+        mesh = _parse_obj(raw, str(p), p.parent, files=found)  # decoded there, if the bytes reader declines
+        return dataclasses.replace(mesh, files=(str(p), *dict.fromkeys(found)))
     if ext == ".fbx":
-        return _load_fbx(p)
-    return _load_trimesh(p)
+        return dataclasses.replace(_load_fbx(p), files=(str(p),))
+    mesh = _load_trimesh(p)
+    extra = _gltf_files(p) if ext in (".gltf", ".glb") else []
+    return dataclasses.replace(mesh, files=(str(p), *dict.fromkeys(extra)))
+
+
+def _gltf_files(path: Path) -> list[str]:
+    """The external files a glTF names that exist next to it: buffers (``.bin``) and images."""
+    import json
+    import struct
+    from urllib.parse import unquote
+
+    try:
+        with open(path, "rb") as fh:  # a GLB's JSON chunk only, not its binary one
+            head = fh.read(20)
+            if head[:4] == b"glTF":
+                (n_js,) = struct.unpack_from("<I", head, 12)
+                doc = json.loads(fh.read(n_js))
+            else:
+                doc = json.loads(head + fh.read())
+    except (OSError, ValueError, struct.error, UnicodeDecodeError):
+        return []
+    out = []
+    for key in ("buffers", "images"):
+        entries = doc.get(key) if isinstance(doc, dict) else None
+        for entry in entries if isinstance(entries, list) else []:
+            uri = entry.get("uri") if isinstance(entry, dict) else None
+            if isinstance(uri, str) and uri and not uri.startswith("data:"):
+                f = path.parent / unquote(uri)
+                if f.is_file():
+                    out.append(str(f))
+    return out
 
 
 def _load_fbx(path: Path) -> Mesh:
     """FBX through Blender (``scripts/setup_blender.sh``): converted to a static GLB, then read as one."""
-    import tempfile
 
     from .blender.fbx import fbx_to_glb
 
@@ -1796,202 +1885,3 @@ def save_mesh_npz(mesh: Mesh, path: str | os.PathLike, *, dtype=np.float32) -> N
             np.savez_compressed(fh, **arrays)
 
 
-#: errno → what it means for the user (a system fault, not a bug: one line, exit 2).
-OS_FAULTS = {
-    errno.ENOSPC: "no space left on the device; free some space or write elsewhere",
-    errno.EDQUOT: "disk quota exceeded; free some space or write elsewhere",
-    errno.EROFS: "the file system is read-only; write elsewhere",
-    errno.EACCES: "permission denied; check the permissions of the file and its folder",
-    errno.EPERM: "operation not permitted; check the permissions of the file and its folder",
-    errno.EFBIG: "the file is too large for this file system or the file-size limit; write elsewhere",
-    errno.ENOENT: "the file or its folder is gone (removed while facebones ran?); check the path and rerun",
-    errno.ENOTDIR: "a part of the path is not a folder; check the path",
-    errno.EISDIR: "is a folder; give a file name",
-    errno.ENAMETOOLONG: "the file name is too long; choose a shorter one",
-    errno.EIO: "input/output error on the device; check the disk",
-    errno.EMFILE: "too many open files; raise the limit (ulimit -n) or rig fewer at once",
-}
-
-
-#: What a failed probe file in an existing folder can mean in words of its own; others: "cannot create".
-PROBE_FAULTS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM)
-
-
-def os_fault(
-    exc: OSError, path: str | os.PathLike | None = None, verb: str = "cannot write"
-) -> FacebonesError | None:
-    """The one-line error for a system fault (:data:`OS_FAULTS`), or None when ``exc`` is not one.
-
-    Parameters
-    ----------
-    exc : OSError
-    path : path-like, optional
-        The file concerned (default: the exception's own ``filename``).
-    verb : str
-        What failed, ``"cannot write"`` or ``"cannot read"``.
-
-    Examples
-    --------
-    >>> import errno
-    >>> e = os_fault(OSError(errno.EROFS, "Read-only file system"), "out/rig.glb")
-    >>> print(e)
-    out/rig.glb: cannot write (Read-only file system): the file system is read-only; write elsewhere
-    """
-    advice = OS_FAULTS.get(getattr(exc, "errno", None))
-    if advice is None:
-        return None
-    where = path if path is not None else (exc.filename or "output")
-    return FacebonesError(f"{where}: {verb} ({exc.strerror or os.strerror(exc.errno)}): {advice}")
-
-
-def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
-    """True if ``a`` and ``b`` name one file: the same inode (hard links, symlinks) or the same real path."""
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.realpath(a) == os.path.realpath(b)
-
-
-def refuse_overwrite(outputs: dict, inputs: dict, *, allow: tuple = ()) -> None:
-    """Refuse, before any work, an output that is an input or another output.
-
-    Parameters
-    ----------
-    outputs, inputs : dict of str → path or None
-        Option name (``"-o"``, ``"--report"``, ``"input"``, ``"--landmarks"``) → path; None entries
-        are ignored. Paths are compared by :func:`same_file`, so ``head.glb``, ``./x/../head.glb``,
-        a symlink and a hard link to it are one file.
-    allow : tuple of (str, str)
-        ``(output option, input option)`` pairs allowed to be one file (an explicit in-place edit).
-
-    Raises
-    ------
-    FacebonesError
-        Naming both options and the path.
-
-    Examples
-    --------
-    >>> try:
-    ...     refuse_overwrite({"-o": "head.obj"}, {"input": "./head.obj"})
-    ... except FacebonesError as e:
-    ...     print(str(e)[:43])
-    -o head.obj is the same file as input ./hea
-    """
-    outs = [(k, v) for k, v in outputs.items() if v is not None]
-    for i, (opt, out) in enumerate(outs):
-        for what, src in inputs.items():
-            if src is not None and (opt, what) not in allow and same_file(out, src):
-                raise FacebonesError(
-                    f"{opt} {out} is the same file as {what} {src}; inputs are never overwritten: "
-                    "choose another output path"
-                )
-        for opt2, out2 in outs[i + 1 :]:
-            if same_file(out, out2):
-                raise FacebonesError(f"{opt} and {opt2} are one file ({out}); give each its own path")
-
-
-def _check_target(out: Path) -> None:
-    """An existing output must be a regular file: never a folder, a device, a pipe or a socket."""
-    if out.is_dir():
-        raise FacebonesError(f"{out}: is a folder; give an output file name")
-    if out.exists() and not out.is_file():
-        raise FacebonesError(
-            f"{out}: is not a regular file (a device, pipe or socket); give an output file name"
-        )
-
-
-def check_writable(path: str | os.PathLike) -> None:
-    """Fail now, before any work, if ``path`` cannot be written: folder missing, not writable, full.
-
-    Creates and removes an empty temporary file in the folder (``os.access`` says yes to root on
-    read-only and pseudo file systems such as ``/proc``).
-
-    Raises
-    ------
-    FacebonesError
-        Naming the path and the cause.
-    """
-    out = Path(path)
-    folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise FacebonesError(f"{out}: the output folder {folder} does not exist; create it first")
-    _check_target(out)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".probe", dir=folder)
-    except OSError as exc:
-        fault = os_fault(exc, out) if exc.errno in PROBE_FAULTS else None
-        raise fault or FacebonesError(
-            f"{out}: cannot create a file in {folder} ({exc.strerror}); choose another output path"
-        ) from None
-    os.close(fd)
-    os.unlink(tmp)
-
-
-class atomic_path:
-    """Context manager yielding a temporary path next to ``path``; renamed into place on success.
-
-    The one atomic writer of the package (meshes, GLB, PNG and figures, video, USD, FBX).
-    On an exception the temporary file is removed and ``path`` is left untouched; an
-    :class:`OSError` that is the user's (a full disk, a quota, a read-only or vanished folder:
-    :data:`OS_FAULTS`) becomes a one-line :class:`~facebones.errors.FacebonesError`.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Destination; its folder must exist and be writable.
-    suffix : str, default ".tmp"
-        Ending of the temporary file's name, for writers that pick a format by extension
-        (USD: ``atomic_path(p, suffix=".usdc")``).
-    """
-
-    def __init__(self, path: str | os.PathLike, suffix: str = ".tmp"):
-        self.path = Path(path)
-        self.suffix = suffix
-
-    def __enter__(self) -> str:
-        folder = self.path.parent if str(self.path.parent) else Path(".")
-        if not folder.is_dir():
-            raise FacebonesError(f"{self.path}: the output folder {folder} does not exist; create it first")
-        _check_target(self.path)
-        try:
-            fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=self.suffix, dir=folder)
-        except OSError as exc:
-            raise os_fault(exc, self.path) or FacebonesError(
-                f"{self.path}: cannot write here ({exc.strerror}); choose another output path"
-            ) from None
-        os.close(fd)
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            try:
-                mask = os.umask(0)
-                os.umask(mask)
-                os.chmod(self.tmp, 0o666 & ~mask)  # mkstemp makes 0600 files; outputs get the usual mode
-                os.replace(self.tmp, self.path)
-                return False
-            except OSError as err:
-                exc = err
-        try:
-            os.unlink(self.tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            fault = os_fault(exc, self.path)
-            if fault is not None:
-                raise fault from None
-            if exc_type is None:
-                raise exc
-        return False
-
-
-def write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file + rename)."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-
-
-def write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
-    write_bytes(path, text.encode("utf-8"))

@@ -19,6 +19,13 @@ The octree lives in the principal axes of the input, centred on its box there: a
 gives the same cells, a mirror image the mirrored cells (vertices on a mid-plane get cells of their
 own); clusters are numbered by their first input vertex. Everything is a fixed number of passes
 over the arrays: cost linear in the input's size.
+
+Speed (issue 19, the 2.12M-vertex head of ``bench/bench_scale.py --read``): the carry's two sorts
+of 12 entries per vertex (by joint, then the 5 largest) are a sorting network on the block's rows
+(:func:`_sort_columns`, keys unique per row so the same result as np.sort: 1.4 -> 1.0 s CPU), and
+the closest-point blocks are 8192 vertices (2048: ~1.5x the time, NumPy's per-call overhead; the
+results do not depend on the block). Left: build_proxy's connected pieces (scipy transposes the
+graph, ~1 s) and the 15M point-triangle pairs of :func:`locate` (~2 s).
 """
 
 from __future__ import annotations
@@ -42,7 +49,7 @@ PROXY_ABOVE = 60_000
 #: 33.2k all within 2.2 %.
 PROXY_VERTICES = 28_000
 CHUNK = 1 << 14  # input vertices per block of the influence merge (its columns stay in cache)
-LOCATE_CHUNK = 2048  # input vertices per block of closest-point tests (~15k pairs: stays in cache)
+LOCATE_CHUNK = 8192  # input vertices per block of closest-point tests (~60k pairs; 2048: 1.5x the time)
 
 
 @dataclass(frozen=True, eq=False)
@@ -485,7 +492,7 @@ def carry_influences(
         cols = np.arange(r)
         J = np.take(JT, tT, axis=1).reshape(m, r)  # (m, r): entry i·3 + corner
         W = (np.take(WT, tT, axis=1) * bary[a : a + CHUNK].T).reshape(m, r)
-        key = np.sort(((J.astype(kdt) << sb) | slots).T, axis=1).T  # by joint, then slot
+        key = _sort_columns((J.astype(kdt) << sb) | slots)  # by joint, then slot
         Ws = W.ravel()[(key & low).astype(np.intp) * r + cols]
         Js = key >> sb
         # merge equal joints: each run's total on its last slot, 0 on the others
@@ -497,8 +504,8 @@ def carry_influences(
             acc = np.where(same, acc + Ws[s], Ws[s])
         Wm[m - 1] = acc
         # the k + 1 largest (Wm ≥ 0: its bit pattern orders like the number)
-        top = np.sort(((Wm.view(np.int64) & ~low) | rank).T, axis=1)[:, : -k - 2 : -1]
-        pos = (low - (top & low)).T * r + cols  # (k + 1, r) flat positions in Wm / Js
+        top = _sort_columns((Wm.view(np.int64) & ~low) | rank)[: -k - 2 : -1]
+        pos = (low - (top & low)) * r + cols  # (k + 1, r) flat positions in Wm / Js
         w = Wm.ravel()[pos[:k]]
         j = Js.ravel()[pos[:k]].astype(np.int64)
         # faded to the k largest continuously, as weights.taper_to_top does on the proxy
@@ -510,6 +517,46 @@ def carry_influences(
         out_w[a : a + CHUNK] = w.T
         out_j[a : a + CHUNK] = np.where(w > 0, j, 0).T
     return out_j, out_w
+
+
+def _merge_network(n: int) -> list[tuple[int, int]]:
+    """Batcher's odd-even merge sort on n slots: compare-exchange pairs (i < j), in order.
+
+    Built for the next power of two; pairs touching a slot ``>= n`` are dropped (those slots would
+    hold +inf, which a compare-exchange never moves), so it sorts any n values.
+    """
+    size = 1 << max(0, (n - 1).bit_length())
+    pairs = []
+    p = 1
+    while p < size:
+        k = p
+        while k >= 1:
+            for j in range(k % p, size - k, 2 * k):
+                for i in range(min(k, size - j - k)):
+                    a, b = i + j, i + j + k
+                    if a // (2 * p) == b // (2 * p) and b < n:
+                        pairs.append((a, b))
+            k //= 2
+        p *= 2
+    return pairs
+
+
+_NETWORKS: dict[int, list] = {}
+
+
+def _sort_columns(a: np.ndarray) -> np.ndarray:
+    """``np.sort(a, axis=0)`` of a short (m, r) array by a sorting network on its rows: a minimum
+    and a maximum per compare-exchange over r values, instead of r sorts of m values (4x faster
+    for m = 12). Returns a new array."""
+    net = _NETWORKS.get(len(a))
+    if net is None:
+        net = _NETWORKS[len(a)] = _merge_network(len(a))
+    out = a.copy()
+    for i, j in net:
+        lo = np.minimum(out[i], out[j])
+        np.maximum(out[i], out[j], out=out[j])
+        out[i] = lo
+    return out
 
 
 def nearest_corner(tri: np.ndarray, bary: np.ndarray) -> np.ndarray:

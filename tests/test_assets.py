@@ -506,3 +506,75 @@ def test_rig_of_a_moved_lee_glb_keeps_part_name_and_source_transform(tmp_path):
     (T,) = back["mesh_extras"]["facebones_source_transforms"]
     np.testing.assert_allclose(np.asarray(T).reshape(4, 4).T, M, rtol=0, atol=TRANSFORM_ATOL)
     _assert_clean(out.read_bytes())
+
+
+def _png_bytes() -> bytes:
+    import io as _io
+
+    from PIL import Image
+
+    buf = _io.BytesIO()
+    Image.new("RGB", (2, 2), (200, 30, 30)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def test_mesh_files_lists_the_obj_its_mtl_and_texture(tmp_path):
+    """Mesh.files: every file an OBJ was read from (itself, its mtllib, the map_Kd image)."""
+    (tmp_path / "skin.png").write_bytes(_png_bytes())
+    (tmp_path / "head.mtl").write_text("newmtl skin\nKd 1 1 1\nmap_Kd skin.png\n")
+    obj = tmp_path / "head.obj"
+    obj.write_text(
+        "mtllib head.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl skin\nf 1/1 2/2 3/3\n"
+    )
+    m = load_mesh(obj)
+    assert m.files[0] == str(obj)
+    assert set(m.files) == {str(obj), str(tmp_path / "head.mtl"), str(tmp_path / "skin.png")}
+    assert len(m.files) == len(set(m.files))
+    assert m.assets is not None and len(m.assets.images) == 1
+
+
+def test_mesh_files_of_other_inputs(tmp_path):
+    """A missing mtllib is not listed; a .gltf lists its .bin buffer and image files; PLY itself only."""
+    obj = tmp_path / "bare.obj"
+    obj.write_text("mtllib gone.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert load_mesh(obj).files == (str(obj),)
+    import trimesh
+
+    tri = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], process=False)
+    ply = tmp_path / "t.ply"
+    tri.export(ply)
+    assert load_mesh(ply).files == (str(ply),)
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    F = np.array([0, 1, 2], np.uint16)
+    blob = V.tobytes() + F.tobytes() + b"\0\0"
+    (tmp_path / "t.bin").write_bytes(blob)
+    (tmp_path / "tex.png").write_bytes(_png_bytes())
+    doc = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"uri": "t.bin", "byteLength": len(blob)}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 36, "byteLength": 6},
+        ],
+        "accessors": [
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": 3,
+                "type": "VEC3",
+                "min": [0, 0, 0],
+                "max": [1, 1, 0],
+            },
+            {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"},
+        ],
+        "images": [{"uri": "tex.png"}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+        "scene": 0,
+    }
+    gltf = tmp_path / "t.gltf"
+    gltf.write_text(json.dumps(doc))
+    m = load_mesh(gltf)
+    assert m.files == (str(gltf), str(tmp_path / "t.bin"), str(tmp_path / "tex.png"))
+    assert len(m.V) == 3

@@ -55,8 +55,10 @@ def test_corpus_obj_fast_equals_general(rel):
     text = path.read_text()
     assert _scan_obj_fast(list(map(str.strip, text.splitlines()))) is not None  # the fast path is taken
     fast = load_mesh(path)
-    slow = _parse_obj(text, str(path), path.parent, fast=False)
-    assert_identical(fast, slow)
+    found = []
+    slow = _parse_obj(text, str(path), path.parent, fast=False, files=found)
+    assert fast.files == (str(path), *found)  # the mesh file, then its MTL and texture files
+    assert_identical(fast, dataclasses.replace(slow, files=fast.files))
 
 
 # Mixed polygons (3, 4, 5 corners), o / g / usemtl, comments, blank lines, CRLF, vertices defined

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from test_obj_fast import assert_identical
 
+from facebones import io
 from facebones.errors import FacebonesError
 from facebones.io import _parse_decimals, _parse_obj, _scan_obj_bytes
 
@@ -198,3 +199,29 @@ def test_unique_corner_rows_two_step_and_counting_paths():
         want, want_inv = np.unique(keys, axis=0, return_inverse=True)
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(inv, want_inv.reshape(-1))
+
+
+def test_assets_without_uvs_or_normals_are_the_unique_corners():
+    """The no-vt/vn shortcut of _obj_assets gives what the unique-corner path gives: split vertices
+    = the vertices in order (unused ones too), faces = the parts' triangles, colours per vertex."""
+    text = (
+        "v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nv 5 5 5 1 1 1\nv 1 1 0 .5 .5 .5\n"
+        "g a\nusemtl m1\nf 1 2 3\nf 2 5 3\ng b\nf 3 2 1\nusemtl m2\nf -5 -3 -4\n"
+    )
+    m = io._parse_obj(text, "t.obj")
+    a = m.assets
+    scan = io._scan_obj_bytes(text.encode())
+    allc = np.concatenate([scan.corners[nm] for nm in scan.order])
+    allc[:, 1:] = -1
+    unused = np.setdiff1d(np.arange(len(scan.V)), allc[:, 0])
+    extra = np.column_stack([unused, -np.ones_like(unused), -np.ones_like(unused)])
+    keys, inv = io._unique_corner_rows(np.concatenate([allc, extra]), 0, 0)
+    np.testing.assert_array_equal(a.vertex, keys[:, 0])
+    off = 0
+    for (_, tris), faces in zip(m.parts, a.faces, strict=True):
+        np.testing.assert_array_equal(faces, inv[off : off + 3 * len(tris)].reshape(-1, 3))
+        np.testing.assert_array_equal(a.vertex[faces], tris)
+        assert not np.shares_memory(faces, tris)
+        off += 3 * len(tris)
+    assert a.uv0 is None and a.normals is None and a.colors.shape == (5, 4)
+    assert [None if mat is None else mat.name for mat in a.materials] == ["m1", None, "m2"]

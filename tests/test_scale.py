@@ -10,12 +10,6 @@ import numpy as np
 import pytest
 from conftest import corpus_file, synthetic_head
 
-#: sha256 of (joints int64, weights float64, joint positions float64) of ICT's rig with the default
-#: settings: below the proxy threshold the rig is the plain rig, bit for bit (recorded on the
-#: development machine; a different BLAS may round differently). First from the commit before the
-#: proxy (fc5d4ab); re-recorded when the weights changed on purpose (issue 13: the top-4 cut made
-#: continuous, weights.taper_to_top; the lip seal does not fade with the height off the slit).
-ICT_RIG_SHA256 = "a6c39a7fc9d7cdcf97acecf17da54e28dc4f467d4c0bf337e98fdc8f0270b29c"
 #: classify_parts on the raw input (size = bbox diagonal, tol 1e-6 of it) before the linear rewrite:
 #: role counts per (SKIN, EYE_L, EYE_R, MOUTH, OTHER, BROW_L, BROW_R) and the roles' sha256 prefix.
 ROLES_BEFORE = {
@@ -128,13 +122,18 @@ def test_classify_parts_small_case_with_eyes_mouth_and_debris():
 
 
 def test_below_the_threshold_the_rig_is_bit_identical(ict_rig):
+    """Below the proxy threshold the rig is the plain rig, bit for bit: the same arrays as the pipeline
+    with the proxy switched off. (A stored digest of them held only on the machine that recorded it:
+    another CPU's BLAS kernels round differently.)"""
+    from facebones.io import load_mesh
+    from facebones.pipeline import rig
     from facebones.proxy import PROXY_ABOVE
 
     assert len(ict_rig.V) <= PROXY_ABOVE and ict_rig.proxy is None
-    h = hashlib.sha256()
-    for a in (ict_rig.joints.astype(np.int64), ict_rig.weights.astype(np.float64), ict_rig.joint_positions):
-        h.update(np.ascontiguousarray(a, dtype=a.dtype).tobytes())
-    assert h.hexdigest() == ICT_RIG_SHA256
+    m = load_mesh(corpus_file("ict-facekit/generic_neutral_mesh.obj"))
+    plain = rig(m.V, m.parts, proxy_above=None)
+    for name in ("joints", "weights", "joint_positions", "depth_group", "facial_group"):
+        assert np.array_equal(getattr(plain, name), getattr(ict_rig, name)), name
 
 
 # ----------------------------------------------------------------------------- the proxy path
