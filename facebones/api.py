@@ -734,7 +734,7 @@ def rig(
 
 
 #: Inputs that may be whole characters (a skeleton, animations): read as scenes, written back whole.
-CHARACTER_EXTENSIONS = (".glb", ".gltf", ".vrm")
+CHARACTER_EXTENSIONS = (".glb", ".gltf", ".vrm", ".fbx")
 
 
 @dataclass(eq=False)
@@ -782,18 +782,28 @@ class CharacterRig:
         Raises
         ------
         FacebonesError
-            Another extension than ``.glb`` (FBX and USD characters: not yet), a missing or
-            unwritable folder, a full disk, ``path`` the input itself.
+            Another extension than ``.glb`` or ``.fbx`` (FBX through Blender; USD characters: not
+            yet), a missing or unwritable folder, a full disk, ``path`` the input itself.
         """
         from .io import refuse_overwrite, write_bytes
 
         out = Path(path)
-        if out.suffix.lower() != ".glb":
+        if out.suffix.lower() not in (".glb", ".fbx"):
             raise FacebonesError(
-                f"{out}: a character is written as .glb (whole: skeleton, animations, morphs); FBX and USD "
-                "of characters are not supported yet"
+                f"{out}: a character is written as .glb or .fbx (whole: skeleton, animations, morphs); USD "
+                "of characters is not supported yet"
             )
         refuse_overwrite({"path": out}, {"input": self.source if os.path.exists(self.source) else None})
+        if out.suffix.lower() == ".fbx":  # through Blender: armature, shape keys, every clip as a take
+            import tempfile
+
+            from .blender.fbx import glb_scene_to_fbx
+
+            with tempfile.TemporaryDirectory(prefix="facebones_") as tmp:
+                glb = Path(tmp) / "character.glb"
+                write_bytes(glb, self.to_glb())
+                glb_scene_to_fbx(glb, out)
+            return out
         write_bytes(out, self.to_glb())
         return out
 
@@ -808,6 +818,17 @@ def _character_scene(mesh_or_path) -> Any:
     from .character import is_character
     from .formats.gltf import read_scene
 
+    if p.suffix.lower() == ".fbx":  # through Blender: armature, shape keys and every take kept
+        import tempfile
+
+        from .blender.fbx import fbx_scene_to_glb
+
+        with tempfile.TemporaryDirectory(prefix="facebones_") as tmp:
+            glb = Path(tmp) / (p.stem + ".glb")
+            fbx_scene_to_glb(p, glb)
+            scene = read_scene(glb)
+        scene.source = str(p)
+        return scene if is_character(scene) else None
     try:
         scene = read_scene(p)
     except FacebonesError:
@@ -831,9 +852,7 @@ def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
         off += len(p["V"])
     find_s = time.perf_counter() - t
     face = rig(Mesh(V=V, parts=parts, source=f"{scene.source} (head region)"), **opts)
-    n_morphs = sum(
-        len(p.get("targets") or []) for m in scene.doc.get("meshes") or [] for p in m["primitives"]
-    )
+    n_morphs = sum(len(m["primitives"][0].get("targets") or []) for m in scene.doc.get("meshes") or [])
     n_anims = len(scene.doc.get("animations") or [])
     section = add_face_rig(scene, info, face)
     if face.arkit is not None and section["face_rig"] == "added":

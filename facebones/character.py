@@ -543,7 +543,14 @@ def add_face_rig(scene: Scene, info: HeadInfo, face_rig) -> dict:
             J0, Wt0, in_head, p["verts"], FJ[rows], FW[rows], slot_of, slots[skin][info.head]
         )
         _set_influences(scene, prim, J, Wt)
-    for node in rigid_nodes:
+    for node in rigid_nodes:  # a skinned node's every primitive needs influences: the rest ride the head
+        skin = scene.nodes[node]["skin"]
+        for prim in scene.doc["meshes"][scene.nodes[node]["mesh"]]["primitives"]:
+            if "JOINTS_0" not in prim["attributes"]:
+                n = scene.doc["accessors"][prim["attributes"]["POSITION"]]["count"]
+                J, Wt = np.zeros((n, 4), np.int64), np.zeros((n, 4))
+                J[:, 0], Wt[:, 0] = slots[skin][info.head], 1.0
+                _set_influences(scene, prim, J, Wt)
         _to_root(scene, node)
     return {
         "face_rig": "added",

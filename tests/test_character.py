@@ -425,3 +425,19 @@ def test_a_skeleton_without_a_head_is_one_line(tmp_path):
     src.write_bytes(scene_glb(s))
     rc, text = run_forked(["rig", str(src), "-o", str(tmp_path / "o.glb"), "--head-bone", "bone"])
     assert rc == 2 and text.count("\n") == 1 and "--head-bone" in text, text
+
+
+def test_fbx_character_in(tmp_path):
+    """An FBX character through Blender: its armature found, the Rocketbox's own facial bones kept."""
+    from conftest import REPO
+
+    require((REPO / ".venv-blender" / "bin" / "python").exists(), "Blender: run scripts/setup_blender.sh")
+    src = corpus_file("rocketbox-female-adult-01/rocketbox_Female_Adult_01_facial.fbx")
+    rep = tmp_path / "r.json"
+    rc, text = run_forked(["rig", str(src), "-o", str(tmp_path / "o.glb"), "--report", str(rep), "--quiet"])
+    assert rc == 0, text
+    ch = json.loads(rep.read_text())["character"]
+    assert ch["head_bone"] == "Bip01 Head" and ch["face_rig"] == "kept" and ch["kept"]["morph_targets"] == 175
+    out = read_scene(tmp_path / "o.glb")
+    names = {n.get("name") for n in out.nodes}
+    assert {"Bip01 Head", "Bip01 MJaw", "Bip01 LEye"} <= names and out.doc["animations"]
