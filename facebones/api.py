@@ -265,7 +265,8 @@ class Rig(_pl.Rig):
 
         out = Path(path)
         kind = check_output(out)
-        refuse_overwrite({"path": out}, {"input": self.source if os.path.exists(self.source) else None})
+        read = getattr(self.mesh, "files", ()) or ((self.source,) if os.path.exists(self.source) else ())
+        refuse_overwrite({"path": out}, input_files(read))
         if kind == "usd":
             from .usd import write_usd
 
@@ -806,6 +807,20 @@ class CharacterRig:
             return out
         write_bytes(out, self.to_glb())
         return out
+
+
+def input_files(files: Sequence) -> dict:
+    """Labels for the files an input was read from, for :func:`~facebones.io.refuse_overwrite`: the
+    first is ``input``, the others the files it uses (``head.obj's material file``, ``texture``, ...).
+    """
+    out: dict = {}
+    for i, f in enumerate(files):
+        kind = {".mtl": "material", ".bin": "buffer"}.get(Path(f).suffix.lower(), "texture")
+        label = "input" if i == 0 else f"{Path(files[0]).name}'s {kind} file"
+        while label in out:
+            label += "'"
+        out[label] = f
+    return out
 
 
 def _character_scene(mesh_or_path) -> Any:

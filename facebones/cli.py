@@ -281,6 +281,8 @@ def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
         progress=not args.quiet and sys.stderr.isatty(),  # a bar on a terminal, never in a log
         **_rig_options(args),
     )
+    files = getattr(getattr(r, "mesh", None), "files", ())  # the .mtl and textures, known once read
+    refuse_overwrite({"-o": out_path, "--report": report_path}, api.input_files(files) if files else {})
     t = time.perf_counter()
     r.save(out_path)
     rep = r.report()

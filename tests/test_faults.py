@@ -369,3 +369,16 @@ def test_non_manifold_fins_do_not_stop_a_head(tmp_path, kind):
     rc, text = run_forked(["rig", str(p), "-o", str(out), "--quiet", "--no-clips"])
     assert rc == 0, text
     assert out.is_file()
+
+
+def test_the_material_file_of_an_obj_is_an_input_too(tmp_path):
+    """``--report head.mtl``: the OBJ's material library is read, so it is never written."""
+    obj = tmp_path / "s.obj"
+    (tmp_path / "s.mtl").write_text("newmtl skin\nKd 0.8 0.6 0.5\n")
+    obj.write_bytes(b"mtllib s.mtl\nusemtl skin\n" + corpus_file("suzanne/suzanne.obj").read_bytes())
+    before = sha(tmp_path / "s.mtl")
+    rc, text = run_forked(
+        ["rig", str(obj), "-o", str(tmp_path / "o.glb"), "--report", str(tmp_path / "s.mtl")]
+    )
+    one_line(rc, text, "--report", "material file")
+    assert sha(tmp_path / "s.mtl") == before and not (tmp_path / "o.glb").exists()
