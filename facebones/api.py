@@ -54,6 +54,7 @@ __all__ = [
     "read_rig",
     "Rig",
     "CharacterRig",
+    "FigureRig",
     "RigFile",
     "ParameterError",
     "check_output",
@@ -668,6 +669,12 @@ def rig(
     where = mesh.source or "mesh"
     for note in mesh.assets.notes if mesh.assets is not None else ():  # a missing .mtl or texture
         log.warning("warning: %s", note)
+    if not isinstance(mesh_or_path, Mesh) or mesh.source:
+        figure = _figure_of(mesh, up)
+        if figure is not None:  # a whole static figure: its head is rigged, the rest rides a body bone
+            opts = dict(bones=bones, density=density, seed=seed, forward=forward, landmarks=landmarks)
+            opts |= dict(expressions=expressions, runs=runs, progress=progress, clips=clips, arkit=arkit)
+            return _rig_figure(mesh, figure, opts)
     bar = _Bar() if progress is True else None
     try:
         r = _pl.rig(
@@ -732,6 +739,147 @@ def rig(
         if cache in r.__dict__:
             out.__dict__[cache] = r.__dict__[cache]
     return out
+
+
+def _figure_of(mesh: Mesh, up) -> Any:
+    """The head of a static whole figure (:func:`facebones.figure.figure_head`), or None for a head."""
+    from .face.frame import parse_axis
+    from .figure import figure_head
+
+    V = np.asarray(mesh.V, np.float64)
+    if len(V) < 4 or not np.isfinite(V).all():
+        return None  # the pipeline's checks say what is wrong
+    return figure_head(V, mesh.F, up=None if up is None else parse_axis(up, "up"))
+
+
+@dataclass(eq=False)
+class FigureRig:
+    """A static whole figure: its head rigged, the rest of it on one ``body`` bone (the neck's parent).
+
+    Attributes
+    ----------
+    face : Rig
+        The rig of the head (the figure's vertices ``head_rows``, their triangles).
+    mesh : Mesh
+        The whole figure as loaded (its UVs and materials are written back with it).
+    head_rows : (h,) int
+        The figure's vertices that are the head and a short neck.
+    figure : dict
+        The report's ``figure`` section.
+    """
+
+    face: Rig
+    mesh: Mesh
+    head_rows: np.ndarray
+    figure: dict
+
+    @property
+    def clips(self) -> tuple:
+        return self.face.clips
+
+    @property
+    def source(self) -> str:
+        return self.mesh.source
+
+    def report(self) -> dict[str, Any]:
+        rep = self.face.report()
+        rep["figure"] = self.figure
+        return rep
+
+    def to_glb(self) -> bytes:
+        from .export import Clip, build_glb
+
+        f, n = self.face, len(self.mesh.V)
+        names = [BODY_BONE, *f.joint_names]  # the body bone first: parents precede their children
+        parents = np.concatenate(
+            [[-1], np.where(np.asarray(f.joint_parents) < 0, 0, np.asarray(f.joint_parents) + 1)]
+        )
+        rest = np.setdiff1d(np.arange(n), self.head_rows)
+        # the body bone at the origin: the head rig's roots keep their translations, in clips too
+        positions = np.vstack([np.zeros(3), f.joint_positions])
+        J, W = np.zeros((n, 4), np.int64), np.zeros((n, 4))
+        J[self.head_rows], W[self.head_rows] = np.asarray(f.joints) + 1, f.weights
+        W[rest, 0] = 1.0  # joint 0, the body bone
+        clips = [
+            Clip(
+                name=c.name,
+                times=c.times,
+                joints=c.joints + 1,
+                rotations=c.rotations,
+                translations=c.translations,
+                scales=c.scales,
+            )
+            for c in f.clips
+        ]
+        morphs = []
+        for name, D in f.arkit_morphs() if f.arkit is not None else []:
+            full = np.zeros((n, 3))
+            full[self.head_rows] = D
+            morphs.append((name, full))
+        assets = getattr(self.mesh, "assets", None)
+        return build_glb(
+            self.mesh.V,
+            self.mesh.parts,
+            names,
+            parents,
+            positions,
+            J,
+            W,
+            clips,
+            extras=f.glb_extras() | {"facebones_figure": self.figure},
+            **({"assets": assets} if assets is not None else {}),
+            **({"morphs": morphs} if morphs else {}),
+            **({"limits": f.limits} if f.clips else {}),
+        )
+
+    def save(self, path: PathLike) -> Path:
+        """Write the figure as a GLB (atomically); ``path`` must not be one of its input files."""
+        from .io import refuse_overwrite, write_bytes
+
+        out = Path(path)
+        if out.suffix.lower() != ".glb":
+            raise FacebonesError(
+                f"{out}: a rigged whole figure is written as .glb; give an output ending in .glb"
+            )
+        refuse_overwrite({"path": out}, input_files(getattr(self.mesh, "files", ()) or ()))
+        write_bytes(out, self.to_glb())
+        return out
+
+
+#: The bone a static figure's body rides, the parent of the head rig's neck.
+BODY_BONE = "body"
+
+
+def _rig_figure(mesh: Mesh, figure, opts: dict) -> FigureRig:
+    """Rig the head of a static figure: its vertices and the triangles among them."""
+    rows = np.flatnonzero(figure.mask)
+    local = np.full(len(mesh.V), -1, np.int64)
+    local[rows] = np.arange(len(rows))
+    parts = []
+    for name, F in mesh.parts:
+        keep = figure.mask[F].all(1)
+        if keep.any():
+            parts.append((name, local[F[keep]]))
+    where = mesh.source or "mesh"
+    log.warning(
+        "warning: %s: a whole figure (%s): its head (%d of %d vertices) is rigged, the rest rides the bone "
+        "%r; check the head region in the report",
+        where,
+        figure.why,
+        len(rows),
+        len(mesh.V),
+        BODY_BONE,
+    )
+    face = rig(Mesh(V=np.asarray(mesh.V)[rows], parts=parts, source=f"{where} (head of the figure)"), **opts)
+    section = {
+        "why": figure.why,
+        "confidence": round(float(figure.confidence), 3),
+        "up": [round(float(x), 6) for x in figure.up],
+        "head_vertices": int(len(rows)),
+        "vertices": int(len(mesh.V)),
+        "body_bone": BODY_BONE,
+    }
+    return FigureRig(face=face, mesh=mesh, head_rows=rows, figure=section)
 
 
 #: Inputs that may be whole characters (a skeleton, animations): read as scenes, written back whole.

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .errors import FacebonesError
+from .figure import principal_thinness
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -107,9 +108,10 @@ HEAD_CORE_SHARE = 0.5
 #: The head region is no head when it spans more than this share of the figure's height and is as
 #: thin as a figure (:data:`FIGURE_THINNESS`); a skinned head alone spans the whole of its "figure".
 HEAD_MAX_SHARE = 0.45
-#: Thinnest over longest extent (:func:`thinness`) below which a region is a figure, not a head: a
-#: head is about 0.8 deep for its height, 0.5 with neck and shoulders (the public heads 0.49-0.63,
-#: the characters' head regions 0.48-0.97), a standing body 0.15 (the public figures 0.18-0.19).
+#: Thinnest over longest extent (:func:`facebones.figure.principal_thinness`) below which a region
+#: is a figure, not a head: a head is about 0.8 deep for its height, 0.5 with neck and shoulders
+#: (the public heads 0.49-0.63, the characters' head regions 0.48-0.97), a standing body 0.15 (the
+#: public figures 0.18-0.19).
 FIGURE_THINNESS = 0.3
 #: Joints under the head bone, besides jaw, eyes and their ends, that make a character "already rigged".
 FACIAL_BONES_MIN = 4
@@ -319,7 +321,7 @@ def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
     ys = np.concatenate(all_y)
     V_all = np.concatenate([p["V"] for p in info.pieces])
     span, fig = float(np.ptp(V_all[:, 1])), float(np.ptp(ys))
-    if fig > 0 and span > HEAD_MAX_SHARE * fig and thinness(V_all) < FIGURE_THINNESS:
+    if fig > 0 and span > HEAD_MAX_SHARE * fig and principal_thinness(V_all)[0] < FIGURE_THINNESS:
         raise FacebonesError(
             f"{where}: the head bone {name!r} ({found_by}) carries {span / fig:.0%} of the figure's height: "
             "that is not a head; give --head-bone NAME of the bone that carries the head"
@@ -327,22 +329,6 @@ def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
     _classify(info)
     _face_joints(scene, info, par)
     return info
-
-
-def thinness(V: np.ndarray) -> float:
-    """Thinnest over longest principal extent of points V (n, 3), each the 1-99 % quantile span.
-
-    Examples
-    --------
-    >>> rng = np.random.default_rng(0)
-    >>> round(thinness(rng.normal(size=(2000, 3)) * [1.0, 6.0, 0.9]), 2)
-    0.16
-    """
-    X = V - V.mean(0)
-    _, _, Vt = np.linalg.svd(X[:: max(1, len(X) // 20000)], full_matrices=False)
-    P = X @ Vt.T
-    e = np.sort(np.percentile(P, 99, 0) - np.percentile(P, 1, 0))
-    return float(e[0] / e[-1]) if e[-1] > 0 else 0.0
 
 
 def _hint(name: str, words: tuple) -> bool:

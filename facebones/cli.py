@@ -239,7 +239,7 @@ def _character_line(ch: dict) -> str:
 
 def _summary(rep: dict, out: str, write_s: float) -> str:
     b = rep["bones"]
-    region = "head region: " if "character" in rep else ""
+    region = "head region: " if "character" in rep or "figure" in rep else ""
     lines = [
         f"facebones {__version__}: {region}{rep['vertices']} vertices, {rep['faces']} faces, "
         f"{count(len(rep['parts']), 'part')} "

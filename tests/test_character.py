@@ -441,3 +441,31 @@ def test_fbx_character_in(tmp_path):
     out = read_scene(tmp_path / "o.glb")
     names = {n.get("name") for n in out.nodes}
     assert {"Bip01 Head", "Bip01 MJaw", "Bip01 LEye"} <= names and out.doc["animations"]
+
+
+def test_a_static_whole_figure_gets_its_head_rigged_and_its_body_on_one_bone(tmp_path):
+    """RPM as a plain OBJ (no skeleton): the head is found on the figure and rigged; every other vertex
+    rides the body bone; the emotions move the head and no body vertex."""
+    import trimesh
+
+    from facebones.gltf_read import read_glb
+    from facebones.io import load_mesh
+    from facebones.render import pose_at
+
+    m = load_mesh(corpus_file(CHARACTERS["rpm"]))
+    obj = tmp_path / "figure.obj"
+    trimesh.Trimesh(m.V, m.F, process=False).export(obj)
+    r = facebones.rig(obj)
+    fig = r.report()["figure"]
+    assert fig["vertices"] == len(m.V) and 0.1 * len(m.V) < fig["head_vertices"] < 0.5 * len(m.V)
+    assert np.asarray(fig["up"]) @ [0, 1, 0] > 0.95
+    glb = read_glb(r.save(tmp_path / "figure.glb").read_bytes())
+    assert glb["joint_names"][0] == "body" and len(glb["V"]) == len(m.V)
+    head = np.zeros(len(m.V), bool)
+    head[r.head_rows] = True
+    assert (m.V[head, 1].min() > 1.4) and (m.V[~head, 1].min() < 0.1)  # the head up top, the feet below
+    rest = pose_at(glb, None, 0.0)
+    size = float(np.ptp(rest, 0).max())
+    for emo in EMOTIONS:
+        d = np.linalg.norm(pose_at(glb, emo, 0.4) - rest, axis=1)
+        assert d[~head].max() <= BODY_STILL * size and d[head].max() > 1e-3 * size, emo
