@@ -108,25 +108,10 @@ def bench(key: str, file: str, out_dir: Path) -> dict:
     pa, pb = a.parents(), b.parents()
     joints = sorted({j for sk in a.doc["skins"] for j in sk["joints"]})
     row["joints_same_parent"] = f"{sum(pa[j] == pb[j] for j in joints)}/{len(joints)}"
+    from facebones.character import weights_kept
+
     region = {(p["node"], p["prim"]): p["verts"] for p in r.head.pieces}
-    kept = total = 0
-    for i, n in enumerate(a.nodes):
-        if "skin" not in n or "mesh" not in n:
-            continue
-        nj = len(b.doc["skins"][b.nodes[i]["skin"]]["joints"])
-        prims = zip(
-            a.doc["meshes"][n["mesh"]]["primitives"], b.doc["meshes"][n["mesh"]]["primitives"], strict=True
-        )
-        for k, (qa, qb) in enumerate(prims):
-            (Ja, Wa), (Jb, Wb) = a.influences(qa), b.influences(qb)
-            keep = np.ones(len(Ja), bool)
-            keep[region.get((i, k), [])] = False
-            rows = np.arange(keep.sum())[:, None]
-            Da, Db = np.zeros((keep.sum(), nj)), np.zeros((keep.sum(), nj))
-            np.add.at(Da, (np.broadcast_to(rows, Ja[keep].shape), Ja[keep]), Wa[keep])
-            np.add.at(Db, (np.broadcast_to(rows, Jb[keep].shape), Jb[keep]), Wb[keep])
-            kept += int((np.abs(Da - Db).max(1, initial=0) <= 0.01).sum())
-            total += int(keep.sum())
+    kept, total = weights_kept(a, b, r.head)
     row["weights_kept"] = f"{kept / total:.4%}" if total else "-"
     an_a = [x.get("name") for x in a.doc.get("animations", [])]
     an_b = [x.get("name") for x in b.doc.get("animations", [])]

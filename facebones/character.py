@@ -819,3 +819,33 @@ def _pad_weight_channels(scene: Scene, mesh: int, n_old: int, n_new: int) -> Non
                 vals = scene.accessor(smp["output"]).astype(np.float32).reshape(-1, max(n_old, 1))
                 pad = np.concatenate([vals, np.zeros((len(vals), n_new), np.float32)], 1)
                 smp["output"] = scene.add_accessor(pad.reshape(-1))
+
+
+def weights_kept(before: Scene, after: Scene, info: HeadInfo, tol: float = 0.01) -> tuple[int, int]:
+    """How many skinned vertices outside the head region kept their weights: (kept, total).
+
+    A vertex keeps them when every joint's weight (slots naming one joint summed) moved by at most
+    ``tol``. ``after`` is ``before`` with a face rig added (its skins' joint lists only grew).
+    """
+    region = {(p["node"], p["prim"]): p["verts"] for p in info.pieces}
+    kept = total = 0
+    for i, n in enumerate(before.nodes):
+        if "skin" not in n or "mesh" not in n:
+            continue
+        nj = len(after.doc["skins"][after.nodes[i]["skin"]]["joints"])
+        prims = zip(
+            before.doc["meshes"][n["mesh"]]["primitives"],
+            after.doc["meshes"][n["mesh"]]["primitives"],
+            strict=True,
+        )
+        for k, (qa, qb) in enumerate(prims):
+            (Ja, Wa), (Jb, Wb) = before.influences(qa), after.influences(qb)
+            out = np.ones(len(Ja), bool)
+            out[region.get((i, k), [])] = False
+            rows = np.arange(out.sum())[:, None]
+            Da, Db = np.zeros((out.sum(), nj)), np.zeros((out.sum(), nj))
+            np.add.at(Da, (np.broadcast_to(rows, Ja[out].shape), Ja[out]), Wa[out])
+            np.add.at(Db, (np.broadcast_to(rows, Jb[out].shape), Jb[out]), Wb[out])
+            kept += int((np.abs(Da - Db).max(1, initial=0) <= tol).sum())
+            total += int(out.sum())
+    return kept, total

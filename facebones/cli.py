@@ -606,7 +606,35 @@ def _configure_logging(debug: bool, live: bool) -> _Deferred | None:
     return h if isinstance(h, _Deferred) else None
 
 
+def _stop_on_sigterm():
+    """SIGTERM stops a command as Ctrl-C does (KeyboardInterrupt: temporary files removed, exit 130),
+    unless the process was started with it ignored; a batch installs its own handler while it runs.
+    Returns the handler to restore (None: unchanged)."""
+    import signal
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+            return signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread (an embedding host): leave it to the host
+        pass
+    return None
+
+
 def main(argv=None) -> int:
+    previous = _stop_on_sigterm()
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
     ap = build_parser()
     args = ap.parse_args(_glue_axis_values(list(sys.argv[1:] if argv is None else argv)))
     held = _configure_logging(args.debug, live=args.command in LIVE_LOG_COMMANDS)

@@ -1155,26 +1155,17 @@ def _container(js: bytes, data) -> bytes:
 
 
 def split_glb(data: bytes) -> tuple[dict, bytes]:
-    """A GLB container's JSON document and BIN chunk (``b""`` when it has none).
+    """A GLB container's JSON document and BIN chunk (``b""`` when it has none): the reader of
+    :mod:`facebones.formats.gltf`.
 
     Raises
     ------
     FacebonesError
         When ``data`` is not a GLB 2.0 container.
     """
-    if len(data) < 20 or data[:4] != b"glTF" or struct.unpack_from("<I", data, 4)[0] != 2:
-        raise FacebonesError("not a GLB 2.0 file (no glTF header)")
-    n_js, kind = struct.unpack_from("<I4s", data, 12)
-    if kind != b"JSON":
-        raise FacebonesError("not a GLB 2.0 file (the first chunk is not JSON)")
-    doc = json.loads(data[20 : 20 + n_js])
-    rest = 20 + n_js
-    blob = b""
-    if rest + 8 <= len(data):
-        n_bin, kind = struct.unpack_from("<I4s", data, rest)
-        if kind == b"BIN\0":
-            blob = data[rest + 8 : rest + 8 + n_bin]
-    return doc, blob
+    from .formats.gltf import parse_glb
+
+    return parse_glb(data)
 
 
 def append_clips(data: bytes, clips: Sequence[Clip], *, replace: bool = False) -> bytes:

@@ -71,6 +71,9 @@ def _standing(out: Path) -> dict[str, dict]:
 
 
 def _rigs(out: Path) -> list[str]:
+    """The rigs in OUT (none when the batch was stopped before it made the folder)."""
+    if not out.is_dir():
+        return []
     return sorted(p.name for p in out.iterdir() if p.is_file() and p.name.endswith(RIG_SUFFIXES))
 
 

@@ -15,7 +15,7 @@ from conftest import corpus_file, require
 from fuzzing import run_forked
 
 import facebones
-from facebones.character import _top, find_head
+from facebones.character import _top, find_head, weights_kept
 from facebones.errors import FacebonesError
 from facebones.formats.gltf import parse_glb, read_scene, scene_glb
 from facebones.scene import Scene
@@ -115,29 +115,7 @@ def test_nothing_of_the_input_is_lost(rigged, key):
         "extensions"
     )
     # weights outside the head region
-    info = r.head
-    region = {(p["node"], p["prim"]): p["verts"] for p in info.pieces}
-    kept = total = 0
-    for i, n in enumerate(a.nodes):
-        if "skin" not in n or "mesh" not in n:
-            continue
-        nj = len(b.doc["skins"][b.nodes[i]["skin"]]["joints"])
-        for k, (qa, qb) in enumerate(
-            zip(
-                a.doc["meshes"][n["mesh"]]["primitives"],
-                b.doc["meshes"][n["mesh"]]["primitives"],
-                strict=True,
-            )
-        ):
-            (Ja, Wa), (Jb, Wb) = a.influences(qa), b.influences(qb)
-            out = np.ones(len(Ja), bool)
-            out[region.get((i, k), [])] = False
-            Da, Db = np.zeros((out.sum(), nj)), np.zeros((out.sum(), nj))
-            rows = np.arange(out.sum())[:, None]
-            np.add.at(Da, (np.broadcast_to(rows, Ja[out].shape), Ja[out]), Wa[out])
-            np.add.at(Db, (np.broadcast_to(rows, Jb[out].shape), Jb[out]), Wb[out])
-            kept += int((np.abs(Da - Db).max(1, initial=0) <= WEIGHT_KEPT).sum())
-            total += int(out.sum())
+    kept, total = weights_kept(a, b, r.head, WEIGHT_KEPT)
     assert kept >= 0.999 * total, (kept, total)
 
 

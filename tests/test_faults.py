@@ -144,14 +144,27 @@ def test_render_and_groups_outputs_onto_their_input_are_refused(tmp_path, small_
     assert sha(rigf) == before and sha(obj) == obj_before
 
 
-def test_retarget_may_edit_the_rig_in_place_never_the_capture(tmp_path):
-    rig = tmp_path / "rig.glb"
+@pytest.fixture(scope="module")
+def arkit_glb(tmp_path_factory) -> Path:
+    """Suzanne rigged with --arkit (what retarget replays a capture on)."""
+    rig = tmp_path_factory.mktemp("arkit") / "rig.glb"
     rc, text = run_forked(
         ["rig", str(corpus_file("suzanne/suzanne.obj")), "-o", str(rig), "--arkit", "--quiet", "--bones", "8"]
     )
     assert rc == 0, text
-    cap = tmp_path / "take.json"
-    cap.write_text(json.dumps([{"time": t, "weights": {"jawOpen": t}} for t in (0.0, 0.5, 1.0)]))
+    return rig
+
+
+def _take(folder: Path, shape: str) -> Path:
+    cap = folder / "take.json"
+    cap.write_text(json.dumps([{"time": t, "weights": {shape: t}} for t in (0.0, 0.5, 1.0)]))
+    return cap
+
+
+def test_retarget_may_edit_the_rig_in_place_never_the_capture(tmp_path, arkit_glb):
+    rig = tmp_path / "rig.glb"
+    shutil.copy(arkit_glb, rig)
+    cap = _take(tmp_path, "jawOpen")
     before = sha(cap)
     rc, text = run_forked(["retarget", str(rig), str(cap), "-o", str(cap)])
     one_line(rc, text, "-o", "CAPTURE")
@@ -169,14 +182,9 @@ def test_retarget_may_edit_the_rig_in_place_never_the_capture(tmp_path):
     assert "take" in read_glb(rig.read_bytes())["clips"]
 
 
-def test_retarget_never_replaces_a_clip_silently(tmp_path):
-    rig = tmp_path / "rig.glb"
-    rc, text = run_forked(
-        ["rig", str(corpus_file("suzanne/suzanne.obj")), "-o", str(rig), "--arkit", "--quiet", "--bones", "8"]
-    )
-    assert rc == 0, text
-    cap = tmp_path / "take.json"
-    cap.write_text(json.dumps([{"time": t, "weights": {"mouthSmile_L": t}} for t in (0.0, 0.5, 1.0)]))
+def test_retarget_never_replaces_a_clip_silently(tmp_path, arkit_glb):
+    rig = arkit_glb
+    cap = _take(tmp_path, "mouthSmile_L")
     out = tmp_path / "o.glb"
     rc, text = run_forked(["retarget", str(rig), str(cap), "-o", str(out), "--clip", "happiness"])
     one_line(rc, text, "--clip happiness", "already has", "--force")

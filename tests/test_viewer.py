@@ -287,12 +287,11 @@ def test_foreign_host_headers_are_refused(start):
 
 
 def test_ipv6_server_takes_its_own_bracketed_host(start):
-    if not socket.has_ipv6:
-        pytest.skip("no IPv6")
+    require(socket.has_ipv6, "this Python has no IPv6")
     try:
         server, port = start(host="::1")
     except FacebonesError as exc:
-        pytest.skip(f"no IPv6 loopback here: {exc}")
+        require(False, f"no IPv6 loopback here: {exc}")
     with socket.create_connection(("::1", port), timeout=ANSWER_S) as s:
         s.sendall(f"GET / HTTP/1.1\r\nHost: [::1]:{port}\r\nConnection: close\r\n\r\n".encode())
         assert s.recv(64).startswith(b"HTTP/1.1 200 ")

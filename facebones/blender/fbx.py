@@ -115,20 +115,9 @@ def write_fbx(
         raise FacebonesError(f"{src}: no such GLB file")
     if dst.suffix.lower() != ".fbx":
         raise FacebonesError(f"{dst}: the output must end in .fbx")
-    py = blender_python()
-    t0 = time.perf_counter()
-    with atomic_path(dst) as tmp:
-        out = tmp + ".fbx"  # Blender's exporter wants the .fbx suffix; renamed onto tmp when done
-        try:
-            info = _run_blender(
-                py, src, out, dst, "FBX export", "the FBX export", "FBX export failed in Blender", timeout
-            )
-            os.replace(out, tmp)
-        finally:
-            if os.path.exists(out):
-                os.unlink(out)
-    info["seconds"] = time.perf_counter() - t0
-    return info
+    return _convert(
+        src, dst, None, "FBX export", "the FBX export", "FBX export failed in Blender", timeout, where=dst
+    )
 
 
 def _run_blender(
@@ -218,14 +207,24 @@ def _check_paths(src: Path, dst: Path, src_suffix: str, dst_suffix: str) -> None
         raise FacebonesError(f"{dst}: is the input file; choose another output")
 
 
-def _convert(src: Path, dst: Path, command: str, what: str, doing: str, failed: str, timeout: float) -> dict:
-    """Run ``command`` of the script from ``src`` onto ``dst`` atomically; the script's JSON, timed."""
+def _convert(
+    src: Path,
+    dst: Path,
+    command: str | None,
+    what: str,
+    doing: str,
+    failed: str,
+    timeout: float,
+    where: Path | None = None,
+) -> dict:
+    """Run ``command`` of the script from ``src`` onto ``dst`` atomically; the script's JSON, timed.
+    ``where`` names the file in messages (default ``src``)."""
     py = blender_python(what)
     t0 = time.perf_counter()
     with atomic_path(dst) as tmp:
         out = tmp + dst.suffix.lower()  # Blender's exporters want their suffix; renamed onto tmp when done
         try:
-            info = _run_blender(py, src, out, src, what, doing, failed, timeout, command)
+            info = _run_blender(py, src, out, where or src, what, doing, failed, timeout, command)
             os.replace(out, tmp)
         finally:
             if os.path.exists(out):

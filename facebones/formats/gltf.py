@@ -29,27 +29,34 @@ _MIME = {
 }
 
 
-def parse_glb(data: bytes, where: str = "GLB") -> tuple[dict, bytes]:
+def parse_glb(data: bytes, where: str | None = None) -> tuple[dict, bytes]:
     """A GLB 2.0 container's JSON document and BIN chunk (``b""`` when it has none).
+
+    Parameters
+    ----------
+    data : bytes
+    where : str, optional
+        The file's name, to begin the messages with.
 
     Raises
     ------
     FacebonesError
         When ``data`` is not a GLB 2.0 container or its chunks are cut short.
     """
+    at = f"{where}: " if where else ""
     if len(data) < 20 or data[:4] != b"glTF" or struct.unpack_from("<I", data, 4)[0] != 2:
-        raise FacebonesError(f"{where}: not a GLB 2.0 file (no glTF header)")
+        raise FacebonesError(f"{at}not a GLB 2.0 file (no glTF header)")
     n_js, kind = struct.unpack_from("<I4s", data, 12)
     if kind != b"JSON" or 20 + n_js > len(data):
-        raise FacebonesError(f"{where}: not a GLB 2.0 file (no whole JSON chunk); the file is broken")
+        raise FacebonesError(f"{at}not a GLB 2.0 file (no whole JSON chunk); the file is broken")
     try:
         doc = json.loads(data[20 : 20 + n_js])
     except (ValueError, UnicodeDecodeError) as exc:
         raise FacebonesError(
-            f"{where}: the GLB's JSON chunk is not valid JSON ({exc}); the file is broken"
+            f"{at}the GLB's JSON chunk is not valid JSON ({exc}); the file is broken"
         ) from None
     if not isinstance(doc, dict):
-        raise FacebonesError(f"{where}: the GLB's JSON chunk is not a glTF document")
+        raise FacebonesError(f"{at}the GLB's JSON chunk is not a glTF document")
     rest = 20 + n_js
     blob = b""
     if rest + 8 <= len(data):
