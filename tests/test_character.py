@@ -447,3 +447,14 @@ def test_a_static_whole_figure_gets_its_head_rigged_and_its_body_on_one_bone(tmp
     for emo in EMOTIONS:
         d = np.linalg.norm(pose_at(glb, emo, 0.4) - rest, axis=1)
         assert d[~head].max() <= BODY_STILL * size and d[head].max() > 1e-3 * size, emo
+
+
+def test_two_skins_on_the_head_are_one_line():
+    """The head skinned by two skins (EyeLeft on a copy of the skin): refused, naming --head-bone."""
+    s = read_scene(corpus_file(CHARACTERS["rpm"]))
+    s.doc["skins"].append(dict(s.doc["skins"][0]))
+    eye = next(i for i, n in enumerate(s.nodes) if n.get("name") == "EyeLeft")
+    s.nodes[eye]["skin"] = 1
+    with pytest.raises(FacebonesError, match="2 skins") as ei:
+        find_head(s)
+    assert "--head-bone" in str(ei.value) and "\n" not in str(ei.value)
