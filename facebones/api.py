@@ -742,14 +742,16 @@ def rig(
 
 
 def _figure_of(mesh: Mesh, up) -> Any:
-    """The head of a static whole figure (:func:`facebones.figure.figure_head`), or None for a head."""
+    """The head of a static whole figure (:func:`facebones.figure.figure_head`), or None for a head.
+
+    The mesh is checked first (:func:`facebones.pipeline.validate_mesh`): a broken one gets the
+    pipeline's one-line error here, before the figure's cross-sections are cut.
+    """
     from .face.frame import parse_axis
     from .figure import figure_head
 
-    V = np.asarray(mesh.V, np.float64)
-    if len(V) < 4 or not np.isfinite(V).all():
-        return None  # the pipeline's checks say what is wrong
-    return figure_head(V, mesh.F, up=None if up is None else parse_axis(up, "up"))
+    V, F = _pl.validate_mesh(mesh.V, mesh.parts, mesh.source or "mesh")
+    return figure_head(V, F, up=None if up is None else parse_axis(up, "up"))
 
 
 @dataclass(eq=False)
