@@ -270,7 +270,6 @@ def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
     W = scene.world_matrices()
     info = HeadInfo(head=head, found_by=found_by, skin=None, subtree=sub)
     skins_used = set()
-    par = scene.parents()
     all_y = []
     for i, n in enumerate(scene.nodes):
         if "mesh" not in n:
@@ -327,7 +326,7 @@ def find_head(scene: Scene, head_bone: str | None = None) -> HeadInfo:
             "that is not a head; give --head-bone NAME of the bone that carries the head"
         )
     _classify(info)
-    _face_joints(scene, info, par)
+    _face_joints(scene, info)
     return info
 
 
@@ -391,7 +390,7 @@ def _piece(scene, i, n, k, prim, kind, V, verts, share) -> dict:
     }
 
 
-def _face_joints(scene: Scene, info: HeadInfo, par: np.ndarray) -> None:
+def _face_joints(scene: Scene, info: HeadInfo) -> None:
     """The input's jaw, eyes and other facial joints under the head bone."""
     nodes = scene.nodes
     for j in info.subtree[1:]:
