@@ -95,6 +95,7 @@ from facebones import __version__
 from facebones.constants import MAX_INFLUENCES, WEIGHT_CLIP
 from facebones.errors import FacebonesError
 from facebones.kinematics import rest_offsets
+from facebones.meshcheck import check_parts, check_vertices
 
 __all__ = [
     "Clip",
@@ -621,31 +622,12 @@ def _check_skeleton(
 
 
 def _check_mesh(V: np.ndarray, parts) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]:
-    V = np.asarray(V, dtype=np.float64)
-    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
-        raise FacebonesError(f"V must have shape (n, 3) with n > 0, got {V.shape}")
+    """The mesh check (:mod:`facebones.meshcheck`) plus what a GLB needs: float32 positions."""
+    V = check_vertices(V, "V", outliers=False)
     V32 = V.astype(np.float32)
     if not np.all(np.isfinite(V32)):
-        raise FacebonesError("V contains NaN or infinity (or values too large for float32)")
-    n = V.shape[0]
-    kept: list[tuple[str, np.ndarray]] = []
-    for item in parts:
-        try:
-            pname, F = item
-        except (TypeError, ValueError):
-            raise FacebonesError("parts must be a list of (name, faces) pairs") from None
-        F = np.asarray(F)
-        if F.size == 0:
-            continue
-        if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
-            raise FacebonesError(
-                f"part {pname!r}: faces must be an (m, 3) integer array, got {F.dtype} {F.shape}"
-            )
-        if F.min() < 0 or F.max() >= n:
-            raise FacebonesError(
-                f"part {pname!r}: face indices must lie in [0, {n}), got {F.min()}..{F.max()}"
-            )
-        kept.append((str(pname), F.astype(np.int64)))
+        raise FacebonesError("V: values too large for float32; the file is broken")
+    kept = check_parts(parts, len(V), "mesh")
     if not kept:
         raise FacebonesError("no part has any faces; nothing to export")
     return V32, kept

@@ -16,24 +16,19 @@ import numpy as np
 from . import proxy as px_mod
 from . import topology as tp
 from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, KMEANS_RUNS, MOBILITY_GAIN, WELD_TOL
-from .errors import FacebonesError, count
+from .errors import FacebonesError
 from .face import FRAME_WARN, Face, body_cut, find_frame, locate_face
 from .face.eyes import APERTURE_CLOSED, BLINK_MEET
 from .face.frame import Frame
 from .face.landmarks import LANDMARK_KEYS
 from .grouping import DepthGrouping, group_head
+from .meshcheck import check_mesh
 from .placement import FaceKMeans, place_bones
 from .skeleton import Skeleton, assemble_skeleton
 from .weights import skin_weights
 
 log = logging.getLogger(__name__)
 
-#: A vertex farther than OUTLIER_SPANS times the mesh's robust size (the span between the
-#: OUTLIER_QUANTILE and 1 − OUTLIER_QUANTILE quantiles) from its median is no part of a head or its
-#: character: a corrupt coordinate (3e38 where 0.3 was meant). Accessories and whole bodies lie within
-#: a few sizes; a thousand leaves three orders of magnitude of room.
-OUTLIER_SPANS = 1000.0
-OUTLIER_QUANTILE = 0.1
 FACE_EVIDENCE = 1.4  # below this roughness contrast (a sphere 1.18, a capsule 1.25, ICT 1.57) no face
 STAGES = ("frame", "parts", "grouping", "features", "placement", "skeleton", "weights")
 #: Extra timings of a rig solved on a proxy (not reported to ``progress``).
@@ -169,51 +164,10 @@ def resolve_bones(n_bones: int | None, density: str | None) -> int:
 
 
 def validate_mesh(V: np.ndarray, parts: list, where: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
-    """Check the input once at the boundary; returns (V float64, all faces)."""
-    V = np.asarray(V)
-    if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
-        raise FacebonesError(
-            f"{where}: no vertices found (expected an (n, 3) array of positions, got "
-            f"shape {V.shape}); check the file"
-        )
-    V = V.astype(np.float64)
-    bad = ~np.isfinite(V).all(1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise FacebonesError(
-            f"{where}: vertex {i} has a NaN or infinite coordinate "
-            f"({count(int(bad.sum()), 'such vertex', 'such vertices')}); the file is broken: fix or remove "
-            "them"
-        )
-    lo, mid, hi = np.percentile(V, [100 * OUTLIER_QUANTILE, 50, 100 * (1 - OUTLIER_QUANTILE)], axis=0)
-    span = float((hi - lo).max())
-    far = (np.abs(V - mid) > OUTLIER_SPANS * max(span, np.finfo(float).tiny)).any(1) if span > 0 else None
-    if far is not None and far.any():
-        i = int(np.flatnonzero(far)[0])
-        ratio = float(np.abs(V[i] - mid).max() / span)
-        raise FacebonesError(
-            f"{where}: vertex {i} at ({', '.join(f'{c:.3g}' for c in V[i])}) lies {ratio:.2g} mesh sizes "
-            f"away from the rest ({count(int(far.sum()), 'such vertex', 'such vertices')}); the file is "
-            "broken: fix or remove them"
-        )
-    F = (
-        np.concatenate([np.asarray(f, np.int64).reshape(-1, 3) for _, f in parts])
-        if parts
-        else np.zeros((0, 3), np.int64)
-    )
-    if len(F) == 0:
-        raise FacebonesError(
-            f"{where}: the mesh has no faces (a point cloud cannot be skinned); export it with its faces"
-        )
-    if F.min() < 0 or F.max() >= len(V):
-        raise FacebonesError(
-            f"{where}: a face refers to vertex {int(F.max())}, but there are {len(V)} vertices"
-        )
-    C = V - V.mean(0)
-    sv = np.linalg.svd(C[:: max(1, len(C) // 20000)], compute_uv=False)
-    if sv[0] <= 0 or sv[1] <= 1e-9 * sv[0]:
-        raise FacebonesError(f"{where}: all vertices lie on a line or a point; this is not a head")
-    return V, F
+    """Check the input once at the boundary (:func:`facebones.meshcheck.check_mesh`); returns
+    (V float64, all faces (m, 3) int64 in part order)."""
+    V, kept = check_mesh(V, parts, where)
+    return V, np.concatenate([f for _, f in kept])
 
 
 def rig(

@@ -36,6 +36,7 @@ from facebones.export import part_colour, vertex_normals
 from facebones.gltf_read import character_pose, pose_globals, skin_vertices
 from facebones.io import atomic_path, write_bytes
 from facebones.kinematics import rest_offsets, rotations, slerp
+from facebones.meshcheck import check_faces
 from facebones.raster import rasterize as _rasterize
 from facebones.topology import OVERLAY_HINTS
 
@@ -407,16 +408,10 @@ def _faces_and_colours(parts, n: int) -> tuple[np.ndarray, np.ndarray]:
             raise FacebonesError(
                 f"part {k}: give a triangle array, (name, triangles) or (triangles, colour), got {type(item)}"
             )
-        F = np.asarray(F)
-        if F.size == 0:
+        F = check_faces(F, n, f"part {k}")
+        if not len(F):
             continue
-        if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
-            raise FacebonesError(
-                f"part {k}: triangles must be an (m, 3) integer array, got {F.dtype} {F.shape}"
-            )
-        if F.min() < 0 or F.max() >= n:
-            raise FacebonesError(f"part {k}: triangle indices must lie in [0, {n}), got {F.min()}..{F.max()}")
-        Fs.append(F.astype(np.int64))
+        Fs.append(F)
         Cs.append(np.broadcast_to(col, (len(F), 3)))
     if not Fs:
         return np.zeros((0, 3), np.int64), np.zeros((0, 3))

@@ -33,6 +33,7 @@ import numpy as np
 from PIL import Image
 
 from facebones.errors import FacebonesError
+from facebones.meshcheck import check_faces, check_vertices
 from facebones.raster import rasterize, shade_lambert, vertex_normals_area
 
 __all__ = [
@@ -324,21 +325,15 @@ def _landmarks(img: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _check_mesh(V, F, faces_mask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise FacebonesError(f"vertices must be an (n, 3) array, got shape {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or not np.issubdtype(F.dtype, np.integer):
-        raise FacebonesError(f"triangles must be an (m, 3) integer array, got {F.dtype} {F.shape}")
-    if len(F) and (F.min() < 0 or F.max() >= len(V)):
-        raise FacebonesError(f"triangle indices must lie in [0, {len(V)})")
+    V = check_vertices(V, "vertices", outliers=False)
+    F = check_faces(F, len(V), "triangles")
     drawn = np.arange(len(F))
     if faces_mask is not None:
         mask = np.asarray(faces_mask, dtype=bool)
         if mask.shape != (len(F),):
             raise FacebonesError(f"faces_mask must have one entry per triangle ({len(F)}), got {mask.shape}")
         drawn = np.flatnonzero(mask)
-    return V, F.astype(np.int64), drawn
+    return V, F, drawn
 
 
 def _check_basis(basis) -> np.ndarray:
