@@ -463,14 +463,7 @@ def add_face_rig(scene: Scene, info: HeadInfo, face_rig) -> dict:
     some engines below an animated bone). The node keeps its index, name, mesh and morph animations.
     """
     if info.facial and len(info.facial) >= FACIAL_BONES_MIN:
-        return {
-            "face_rig": "kept",
-            "reason": f"the character has {len(info.facial)} facial bones of its own",
-            "reused_bones": [],
-            "added_bones": [],
-            "clips": [],
-            "skinned_rigid_meshes": [],
-        }
+        return drive_own_bones(scene, info, face_rig)
     names = {str(n.get("name")) for n in scene.nodes if n.get("name")}
     fj = list(face_rig.joint_names)
     fpar = np.asarray(face_rig.joint_parents)
@@ -544,6 +537,112 @@ def add_face_rig(scene: Scene, info: HeadInfo, face_rig) -> dict:
         "clips": _face_clips(scene, face_rig, cmap, fj, fpar, fpos, W1),
         "skinned_rigid_meshes": [scene.nodes[n].get("name") for n in rigid_nodes],
     }
+
+
+def drive_own_bones(scene: Scene, info: HeadInfo, face_rig) -> dict:
+    """The face rig's clips played by a character's own facial bones (in place); the report section.
+
+    A character that is rigged already (its head carries :data:`FACIAL_BONES_MIN` or more facial
+    bones: the Rocketbox Biped's brows, lids, lips, cheeks) keeps its skeleton and weights exactly; no
+    bone is added. The face rig of its head region only says how the face should move: at every key
+    of every clip its skinned displacement ``D`` (the face bones only; head and neck still) is fitted
+    by one rigid transform per own bone (facial, jaw, eyes) with the character's weights fixed,
+
+        min Σ_i ‖ Σ_j w_ij (R_j (v_i − c_j) + c_j + t_j − v_i) − d_i ‖²,
+
+    linearised in the rotations (:func:`facebones.quality.fit_bone_transforms`, rotation vectors
+    turned back into rotations), and written as the bones' local transforms of a new animation of
+    the clip's name. ``fit`` reports, per clip, the share of the face rig's motion the character's
+    own bones reproduce at the clip's apex (``1 − ‖D − D̂‖² / ‖D‖²``).
+
+    Returns
+    -------
+    dict
+        ``face_rig: "driven"``, ``reason``, ``driven_bones``, ``clips``, ``fit`` and the empty
+        ``reused_bones`` / ``added_bones`` / ``skinned_rigid_meshes``.
+    """
+    from .kinematics import parents_first, rest_offsets
+    from .quality import fit_bone_transforms
+    from .units import pose_displacement
+
+    own = [j for j in dict.fromkeys((*info.facial, info.jaw, info.eye_L, info.eye_R)) if j is not None]
+    col = {n: k for k, n in enumerate(own)}
+    skin_joints = np.asarray(scene.doc["skins"][info.skin]["joints"]) if info.skin is not None else None
+    offsets = np.cumsum([0] + [len(p["verts"]) for p in info.rigged])
+    rows, Ws, done = [], [], set()
+    for p, o in zip(info.rigged, offsets[:-1], strict=True):
+        if p["kind"] != "skinned" or (p["mesh"], p["prim"]) in done:
+            continue
+        done.add((p["mesh"], p["prim"]))
+        J0, W0 = scene.influences(scene.doc["meshes"][p["mesh"]]["primitives"][p["prim"]])
+        nodes, w = skin_joints[J0[p["verts"]]], W0[p["verts"]]
+        Wp = np.zeros((len(nodes), len(own)))
+        for k in range(nodes.shape[1]):
+            c = np.array([col.get(int(n), -1) for n in nodes[:, k]])
+            m = np.flatnonzero(c >= 0)
+            np.add.at(Wp, (m, c[m]), w[m, k])
+        rows.append(np.arange(o, o + len(nodes)))
+        Ws.append(Wp)
+    rows, Wd = np.concatenate(rows), np.concatenate(Ws)
+    W1 = scene.world_matrices()
+    C = np.stack([W1[n][:3, 3] for n in own])
+    names, fpar = list(face_rig.joint_names), np.asarray(face_rig.joint_parents)
+    rest_tr = rest_offsets(np.asarray(face_rig.joint_positions, np.float64), fpar)
+    keys, spans = [], []
+    for clip in face_rig.clips:
+        for t in range(len(clip.times)):
+            rot, tr = np.tile([0.0, 0, 0, 1], (len(names), 1)), rest_tr.copy()
+            for k, j in enumerate(clip.joints):
+                if names[j] in BODY_JOINTS:
+                    continue
+                if clip.rotations is not None:
+                    rot[j] = clip.rotations[t, k]
+                if clip.translations is not None:
+                    tr[j] = clip.translations[t, k]
+            keys.append(pose_displacement(face_rig, rot, tr, rows))
+        spans.append(len(keys))
+    out = {
+        "face_rig": "driven",
+        "reason": f"the character has {len(info.facial)} facial bones of its own: they play the face clips",
+        "driven_bones": [scene.nodes[n].get("name") for n in own],
+        "reused_bones": [],
+        "added_bones": [],
+        "clips": [],
+        "fit": {},
+        "skinned_rigid_meshes": [],
+    }
+    if not keys:
+        return out
+    fit = fit_bone_transforms(face_rig.V[rows], Wd, C, np.stack(keys), "rigid")
+    T = np.asarray(fit.transforms)  # (keys, bones, 4, 4), R = I + [ω]×
+    L = T[..., :3, :3]
+    omega = np.stack([L[..., 2, 1], L[..., 0, 2], L[..., 1, 0]], -1)
+    t_lin = T[..., :3, 3] - C + np.einsum("sbij,bj->sbi", L, C)
+    R = Rotation.from_rotvec(omega.reshape(-1, 3)).as_matrix().reshape(L.shape)
+    M = np.tile(np.eye(4), (*L.shape[:2], 1, 1))
+    M[..., :3, :3] = R
+    M[..., :3, 3] = C + t_lin - np.einsum("sbij,bj->sbi", R, C)
+    par = scene.parents()
+    order = [int(n) for n in parents_first(par) if int(n) in set(info.subtree)]
+    local_rest = {n: np.linalg.inv(W1[par[n]]) @ W1[n] if par[n] >= 0 else W1[n] for n in order}
+    taken = {a.get("name") for a in scene.doc.get("animations") or []}
+    start = 0
+    for clip, end in zip(face_rig.clips, spans, strict=True):
+        tracks = {n: np.zeros((end - start, 4, 4)) for n in own}
+        for s in range(start, end):
+            world = {}
+            for n in order:
+                up = world.get(par[n], W1[par[n]] if par[n] >= 0 else np.eye(4))
+                world[n] = M[s, col[n]] @ W1[n] if n in col else up @ local_rest[n]
+                if n in col:
+                    tracks[n][s - start] = np.linalg.inv(up) @ world[n]
+        name = _add_animation(scene, _free_name(taken, clip.name), clip.times, tracks)
+        if name is not None:
+            out["clips"].append(name)
+            apex = start + int(np.argmax([np.abs(k).max() for k in keys[start:end]]))
+            out["fit"][name] = round(float(np.asarray(fit.capacity)[apex]), 3)
+        start = end
+    return out
 
 
 def _extend_skin(scene: Scene, skin_i: int, face_nodes: list, head: int, W0, W1) -> dict:
@@ -695,16 +794,12 @@ def _top(J: np.ndarray, W: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
 def _face_clips(scene: Scene, face_rig, cmap: dict, fj: list, fpar, fpos, W1) -> list:
     """The face rig's clips as the character's animations, on the face bones only."""
     par = scene.parents()
-    anims = scene.doc.setdefault("animations", [])
-    taken = {a.get("name") for a in anims}
+    taken = {a.get("name") for a in scene.doc.get("animations") or []}
     out = []
     lin = {c: W1[c][:3, :3] for c in cmap.values()}  # a reused bone keeps its rest orientation and scale
     for clip in face_rig.clips:
-        name = clip.name if clip.name not in taken else f"face_{clip.name}"
-        taken.add(name)
-        t = clip.times.astype(np.float32)
-        samplers, channels = [], []
-        t_acc = None
+        T = len(clip.times)
+        tracks = {}
         for k, j in enumerate(clip.joints):
             j = int(j)
             if fj[j] in BODY_JOINTS or j not in cmap:
@@ -716,7 +811,6 @@ def _face_clips(scene: Scene, face_rig, cmap: dict, fj: list, fpar, fpos, W1) ->
             Cj = np.eye(4)
             Cj[:3, :3] = lin[c]
             A = np.linalg.inv(W1[par[c]]) @ Tp
-            T = len(t)
             R = clip.rotations[:, k] if clip.rotations is not None else np.tile([0, 0, 0, 1.0], (T, 1))
             tr = (
                 clip.translations[:, k]
@@ -726,19 +820,35 @@ def _face_clips(scene: Scene, face_rig, cmap: dict, fj: list, fpar, fpos, W1) ->
             M = np.tile(np.eye(4), (T, 1, 1))
             M[:, :3, :3] = Rotation.from_quat(R).as_matrix()
             M[:, :3, 3] = tr
-            L = A @ M @ Cj
-            Lq = np.stack([_quat(Li) for Li in L])
-            Lt = L[:, :3, 3]
-            if t_acc is None:
-                t_acc = scene.add_accessor(t, min_max=True)
-            for path, vals in (("rotation", Lq), ("translation", Lt)):
-                out_acc = scene.add_accessor(vals.astype(np.float32))
-                samplers.append({"input": t_acc, "output": out_acc, "interpolation": "LINEAR"})
-                channels.append({"sampler": len(samplers) - 1, "target": {"node": c, "path": path}})
-        if channels:
-            anims.append({"name": name, "samplers": samplers, "channels": channels})
+            tracks[c] = A @ M @ Cj
+        name = _add_animation(scene, _free_name(taken, clip.name), clip.times, tracks)
+        if name is not None:
             out.append(name)
     return out
+
+
+def _free_name(taken: set, name: str) -> str:
+    """``name``, or ``face_<name>`` when the character has an animation of that name already."""
+    name = name if name not in taken else f"face_{name}"
+    taken.add(name)
+    return name
+
+
+def _add_animation(scene: Scene, name: str, times: np.ndarray, tracks: dict) -> str | None:
+    """One animation of local transforms: ``tracks`` maps node → (T, 4, 4) local matrices at ``times``
+    (rotation and translation channels, linear); None when there is no track."""
+    if not tracks:
+        return None
+    t_acc = scene.add_accessor(np.asarray(times, np.float32), min_max=True)
+    samplers, channels = [], []
+    for node, L in tracks.items():
+        Lq = np.stack([_quat(Li) for Li in L])
+        for path, vals in (("rotation", Lq), ("translation", L[:, :3, 3])):
+            out_acc = scene.add_accessor(vals.astype(np.float32))
+            samplers.append({"input": t_acc, "output": out_acc, "interpolation": "LINEAR"})
+            channels.append({"sampler": len(samplers) - 1, "target": {"node": int(node), "path": path}})
+    scene.doc.setdefault("animations", []).append({"name": name, "samplers": samplers, "channels": channels})
+    return name
 
 
 def _quat(M: np.ndarray) -> np.ndarray:

@@ -228,6 +228,11 @@ def _character_line(ch: dict) -> str:
         + (f"; reused {', '.join(ch['reused_bones'])}" if ch.get("reused_bones") else "")
         + ")"
         if ch["face_rig"] == "added"
+def _fit_range(ch: dict) -> str:
+    fit = list(ch.get("fit", {}).values())
+    return f"{min(fit):.2f}-{max(fit):.2f} of the motion" if fit else "no clip"
+
+
         else f"face rig not added: {ch['reason']}"
     )
     return (
@@ -236,6 +241,8 @@ def _character_line(ch: dict) -> str:
         f"{kept['animations']} animations, {kept['morph_targets']} morph targets"
     )
 
+        else f"its own {len(ch['driven_bones'])} facial bones play the face clips (fit {_fit_range(ch)})"
+        if ch["face_rig"] == "driven"
 
 def _summary(rep: dict, out: str, write_s: float) -> str:
     b = rep["bones"]

@@ -23,7 +23,15 @@ import numpy as np
 import pygltflib as gl
 
 from facebones.errors import FacebonesError
-from facebones.kinematics import chain, rest_offsets, rotations
+from facebones.kinematics import (  # noqa: F401  (pose_globals … trs_matrix: re-exported here)
+    chain,
+    pose_globals,
+    quat_to_matrix,
+    rest_offsets,
+    rotations,
+    skin_vertices,
+    trs_matrix,
+)
 
 __all__ = [
     "read_glb",
@@ -40,153 +48,6 @@ _DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: 
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])
 _NORM_DIV = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices from quaternions (:meth:`scipy.spatial.transform.Rotation.as_matrix`).
-
-    Parameters
-    ----------
-    q : numpy.ndarray, shape (..., 4)
-        Quaternions ``(x, y, z, w)``; normalised first.
-
-    Returns
-    -------
-    numpy.ndarray, shape (..., 3, 3)
-
-    Raises
-    ------
-    FacebonesError
-        If a quaternion has zero length.
-    """
-    q = np.asarray(q, dtype=np.float64)
-    if q.shape[-1:] != (4,):
-        raise FacebonesError(f"quaternions must have shape (..., 4), got {q.shape}")
-    if q.size == 0:
-        return np.zeros(q.shape[:-1] + (3, 3))
-    return rotations(q.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
-
-
-def trs_matrix(
-    translation: np.ndarray | None = None,
-    rotation: np.ndarray | None = None,
-    scale: np.ndarray | None = None,
-) -> np.ndarray:
-    """4x4 matrices ``T @ R @ S`` (glTF's node transform order).
-
-    Parameters
-    ----------
-    translation : numpy.ndarray, shape (..., 3), optional
-    rotation : numpy.ndarray, shape (..., 4), optional
-        Quaternions ``(x, y, z, w)``.
-    scale : numpy.ndarray, shape (..., 3), optional
-
-    Returns
-    -------
-    numpy.ndarray, shape (..., 4, 4)
-        Batch shape broadcast from the given arguments (``()`` if none given).
-    """
-    shapes = [np.shape(a)[:-1] for a in (translation, rotation, scale) if a is not None]
-    batch = np.broadcast_shapes(*shapes) if shapes else ()
-    M = np.zeros(batch + (4, 4))
-    M[..., 3, 3] = 1.0
-    R = np.broadcast_to(np.eye(3), batch + (3, 3)) if rotation is None else quat_to_matrix(rotation)
-    if scale is not None:
-        R = R * np.asarray(scale, dtype=np.float64)[..., None, :]
-    M[..., :3, :3] = R
-    if translation is not None:
-        M[..., :3, 3] = translation
-    return M
-
-
-def pose_globals(
-    joint_parents: np.ndarray,
-    joint_positions: np.ndarray,
-    local_rotations: np.ndarray,
-    local_translations: np.ndarray | None = None,
-    local_scales: np.ndarray | None = None,
-) -> np.ndarray:
-    """Forward kinematics: global joint matrices of a posed skeleton.
-
-    Parameters
-    ----------
-    joint_parents : numpy.ndarray, shape (b,)
-        Parent index per joint, ``-1`` for roots (any order; a cycle is an error).
-    joint_positions : numpy.ndarray, shape (b, 3)
-        GLOBAL rest positions (rest rotations are the identity).
-    local_rotations : numpy.ndarray, shape (b, 4)
-        LOCAL rotation of each joint relative to its parent, quaternions ``(x, y, z, w)``.
-    local_translations : numpy.ndarray, shape (b, 3), optional
-        LOCAL translation of each joint (absolute, as a glTF node stores it). ``None``
-        uses the rest offsets ``position - parent position``
-        (:func:`facebones.kinematics.rest_offsets`).
-    local_scales : numpy.ndarray, shape (b, 3), optional
-        LOCAL scale of each joint; ``None`` is unit scale.
-
-    Returns
-    -------
-    numpy.ndarray, shape (b, 4, 4)
-        Global transform of each joint; at rest this is ``translation(position)``.
-    """
-    parents = np.asarray(joint_parents, dtype=np.int64)
-    P = np.asarray(joint_positions, dtype=np.float64)
-    b = parents.shape[0]
-    if P.shape != (b, 3):
-        raise FacebonesError(f"joint_positions must have shape ({b}, 3), got {P.shape}")
-    q = np.asarray(local_rotations, dtype=np.float64)
-    if q.shape != (b, 4):
-        raise FacebonesError(f"local_rotations must have shape ({b}, 4), got {q.shape}")
-    if local_translations is None:
-        t = rest_offsets(P, parents)
-    else:
-        t = np.asarray(local_translations, dtype=np.float64)
-        if t.shape != (b, 3):
-            raise FacebonesError(f"local_translations must have shape ({b}, 3), got {t.shape}")
-    if local_scales is not None:
-        local_scales = np.asarray(local_scales, dtype=np.float64)
-        if local_scales.shape != (b, 3):
-            raise FacebonesError(f"local_scales must have shape ({b}, 3), got {local_scales.shape}")
-    return chain(parents, trs_matrix(t, q, local_scales))
-
-
-def skin_vertices(
-    rest_V: np.ndarray,
-    joints: np.ndarray,
-    weights: np.ndarray,
-    global_joint_matrices: np.ndarray,
-    inverse_bind: np.ndarray,
-) -> np.ndarray:
-    """Linear blend skinning.
-
-    ``v' = sum_k w_k  G[j_k] @ IBM[j_k] @ v`` (the glTF skinning equation).
-
-    Parameters
-    ----------
-    rest_V : numpy.ndarray, shape (n, 3)
-        Rest (bind) vertex positions.
-    joints : numpy.ndarray, shape (n, k)
-        Joint indices per vertex.
-    weights : numpy.ndarray, shape (n, k)
-        Weights per vertex (used as given, not renormalised).
-    global_joint_matrices : numpy.ndarray, shape (b, 4, 4)
-        Posed global joint transforms.
-    inverse_bind : numpy.ndarray, shape (b, 4, 4)
-        Inverse bind matrices.
-
-    Returns
-    -------
-    numpy.ndarray, shape (n, 3), float64
-        Skinned positions.
-    """
-    V = np.asarray(rest_V, dtype=np.float64)
-    J = np.asarray(joints, dtype=np.int64)
-    W = np.asarray(weights, dtype=np.float64)
-    S = np.asarray(global_joint_matrices, dtype=np.float64) @ np.asarray(inverse_bind, dtype=np.float64)
-    out = np.zeros_like(V)
-    for k in range(J.shape[1]):
-        Sk = S[J[:, k]]  # (n, 4, 4)
-        out += W[:, k, None] * (np.einsum("nij,nj->ni", Sk[:, :3, :3], V) + Sk[:, :3, 3])
-    return out
 
 
 # ----------------------------------------------------------------------------- reading
@@ -662,6 +523,8 @@ def read_character(scene) -> dict:
         for j in info.subtree[1:]:
             nm = str(nodes[j].get("name", ""))
             nm = own.get(j) or (nm[len(_FACE_PREFIX) :] if nm.startswith(_FACE_PREFIX) else None)
+            if nm is None and j in info.facial:  # the character's own facial bones frame its face too
+                nm = f"face_{nodes[j].get('name', j)}"
             if nm:
                 names.append(nm)
                 positions.append(W[j][:3, 3])

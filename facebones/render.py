@@ -33,9 +33,9 @@ from PIL import Image, ImageDraw, ImageFont
 
 from facebones.errors import FacebonesError
 from facebones.export import part_colour, vertex_normals
-from facebones.gltf_read import character_pose, pose_globals, skin_vertices
+from facebones.gltf_read import character_pose
 from facebones.io import atomic_path, write_bytes
-from facebones.kinematics import rest_offsets, rotations, slerp
+from facebones.kinematics import pose_globals, rest_offsets, rotations, skin_vertices, slerp
 from facebones.meshcheck import check_faces
 from facebones.raster import rasterize as _rasterize
 from facebones.topology import OVERLAY_HINTS

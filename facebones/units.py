@@ -384,7 +384,7 @@ def brow_motions(rig, aus: dict) -> dict:
 def pose_displacement(rig, rot: np.ndarray, tr: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
     """Skinned displacement (input coordinates) of a pose: local rotations (b, 4) xyzw and local
     translations (b, 3), at all vertices or at ``rows``; the rest pose gives zeros."""
-    from .gltf_read import pose_globals, skin_vertices
+    from .kinematics import pose_globals, skin_vertices
 
     rows = slice(None) if rows is None else rows
     ibm = np.tile(np.eye(4), (len(rig.skeleton.names), 1, 1))

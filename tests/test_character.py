@@ -24,6 +24,9 @@ from facebones.scene import Scene
 BODY_STILL = 0.002
 #: Outside the head region, a vertex keeps its weights when every joint's weight moved less than this.
 WEIGHT_KEPT = 0.01
+#: A rigged character's own facial bones reproduce at least this median share of the clips' motion
+#: (half: the Biped's 25 bones against the face rig's 20 facial bones, lids and jaw).
+FIT_MIN = 0.5
 
 CHARACTERS = {
     "rpm": "rpm-template-xr/rpm_core_Template_Mesh_XR.glb",
@@ -91,7 +94,7 @@ def test_head_found_by_the_skeletons_shape_without_names():
     assert head.nodes[info.head]["name"] == "Head"
 
 
-@pytest.mark.parametrize("key", ["rpm", "robot", "fox"])
+@pytest.mark.parametrize("key", ["rpm", "robot", "fox", "rocketbox"])
 def test_nothing_of_the_input_is_lost(rigged, key):
     a, b, r, _ = rigged(key)
     pa, pb = a.parents(), b.parents()
@@ -124,7 +127,7 @@ def _rest_and_pose(s: Scene, anim: int | None, t: float):
     return {i: s.skinned_positions(i, W) for i, n in enumerate(s.nodes) if "mesh" in n}
 
 
-@pytest.mark.parametrize("key", ["rpm", "robot", "fox"])
+@pytest.mark.parametrize("key", ["rpm", "robot", "fox", "rocketbox"])
 def test_face_clips_move_the_face_and_no_body_vertex(rigged, key):
     a, b, r, _ = rigged(key)
     region = {(p["node"], p["prim"]): p["verts"] for p in r.head.pieces}
@@ -151,7 +154,7 @@ def test_face_clips_move_the_face_and_no_body_vertex(rigged, key):
     assert moved >= 5, moved  # the emotions move the face
 
 
-@pytest.mark.parametrize("key", ["rpm", "robot", "fox"])
+@pytest.mark.parametrize("key", ["rpm", "robot", "fox", "rocketbox"])
 def test_no_validator_error_the_input_did_not_have(rigged, key):
     from facebones.validate import tools_dir, validate_glb
 
@@ -176,11 +179,21 @@ def test_rigid_head_becomes_skinned_keeping_its_morph_animations(rigged):
     assert weights_channels and all(c["target"]["node"] == head_mesh for c in weights_channels)
 
 
-def test_a_character_with_facial_bones_is_kept_and_says_so(rigged):
+def test_a_character_with_facial_bones_plays_the_clips_on_its_own_bones(rigged):
+    """The Rocketbox Biped (25 facial bones): no bone added, every weight as it was, the face clips are
+    new animations on its own facial bones, each fitted to the face rig's motion."""
     a, b, r, _ = rigged("rocketbox")
     ch = r.report()["character"]
-    assert ch["face_rig"] == "kept" and len(ch["own_facial_bones"]) >= 20
-    assert b.doc == a.doc  # written back unchanged
+    assert ch["face_rig"] == "driven" and len(ch["own_facial_bones"]) >= 20 and ch["added_bones"] == []
+    assert len(b.nodes) == len(a.nodes) and b.doc["skins"] == a.doc["skins"]
+    for ma, mb in zip(a.doc["meshes"], b.doc["meshes"], strict=True):
+        assert ma["primitives"] == mb["primitives"]  # the same accessors: weights untouched
+    own = {j for j, n in enumerate(a.nodes) if n.get("name") in set(ch["driven_bones"])}
+    added = b.doc["animations"][len(a.doc["animations"]) :]
+    assert [x["name"] for x in added] == ch["clips"] and set(EMOTIONS) <= set(ch["clips"])
+    assert all(c["target"]["node"] in own for x in added for c in x["channels"])
+    assert all(0 < f <= 1 for f in ch["fit"].values())
+    assert np.median(list(ch["fit"].values())) >= FIT_MIN, ch["fit"]
 
 
 def test_report_is_json_with_a_character_section(rigged):
@@ -415,7 +428,8 @@ def test_fbx_character_in(tmp_path):
     rc, text = run_forked(["rig", str(src), "-o", str(tmp_path / "o.glb"), "--report", str(rep), "--quiet"])
     assert rc == 0, text
     ch = json.loads(rep.read_text())["character"]
-    assert ch["head_bone"] == "Bip01 Head" and ch["face_rig"] == "kept" and ch["kept"]["morph_targets"] == 175
+    assert ch["head_bone"] == "Bip01 Head" and ch["face_rig"] == "driven"
+    assert ch["kept"]["morph_targets"] == 175
     out = read_scene(tmp_path / "o.glb")
     names = {n.get("name") for n in out.nodes}
     assert {"Bip01 Head", "Bip01 MJaw", "Bip01 LEye"} <= names and out.doc["animations"]
