@@ -689,6 +689,7 @@ def rig(
             progress=bar if bar is not None else (progress or None),
             where=where,
             landmarks=lm_data,
+            convention=mesh.axes,
         )
     except FacebonesError as exc:  # every message names the file
         if isinstance(exc, ParameterError) or str(exc).startswith(where):
@@ -1007,6 +1008,7 @@ def _character_scene(mesh_or_path) -> Any:
 def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
     """Find the head, rig its region, add the face rig to the scene."""
     from .character import add_face_rig, find_head
+    from .formats.gltf import GLTF_AXES
 
     t = time.perf_counter()
     info = find_head(scene, head_bone)
@@ -1016,7 +1018,7 @@ def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
         parts.append((p["name"], p["F"] + off))
         off += len(p["V"])
     find_s = time.perf_counter() - t
-    face = rig(Mesh(V=V, parts=parts, source=f"{scene.source} (head region)"), **opts)
+    face = rig(Mesh(V=V, parts=parts, source=f"{scene.source} (head region)", axes=GLTF_AXES), **opts)
     n_morphs = sum(len(m["primitives"][0].get("targets") or []) for m in scene.doc.get("meshes") or [])
     n_anims = len(scene.doc.get("animations") or [])
     section = add_face_rig(scene, info, face)

@@ -220,6 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _fit_range(ch: dict) -> str:
+    fit = list(ch.get("fit", {}).values())
+    return f"{min(fit):.2f}-{max(fit):.2f} of the motion" if fit else "no clip"
+
+
 def _character_line(ch: dict) -> str:
     """The summary's line about a character: its head bone, what was reused, added and kept."""
     kept = ch["kept"]
@@ -228,11 +233,8 @@ def _character_line(ch: dict) -> str:
         + (f"; reused {', '.join(ch['reused_bones'])}" if ch.get("reused_bones") else "")
         + ")"
         if ch["face_rig"] == "added"
-def _fit_range(ch: dict) -> str:
-    fit = list(ch.get("fit", {}).values())
-    return f"{min(fit):.2f}-{max(fit):.2f} of the motion" if fit else "no clip"
-
-
+        else f"its own {len(ch['driven_bones'])} facial bones play the face clips (fit {_fit_range(ch)})"
+        if ch["face_rig"] == "driven"
         else f"face rig not added: {ch['reason']}"
     )
     return (
@@ -241,8 +243,6 @@ def _fit_range(ch: dict) -> str:
         f"{kept['animations']} animations, {kept['morph_targets']} morph targets"
     )
 
-        else f"its own {len(ch['driven_bones'])} facial bones play the face clips (fit {_fit_range(ch)})"
-        if ch["face_rig"] == "driven"
 
 def _summary(rep: dict, out: str, write_s: float) -> str:
     b = rep["bones"]

@@ -30,6 +30,7 @@ from .files import (  # noqa: F401  (the writers, also from facebones.io)
     write_bytes,
     write_text,
 )
+from .formats.gltf import GLTF_AXES
 
 SUPPORTED = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".fbx", ".npz")
 
@@ -547,6 +548,10 @@ class Mesh:
         the texture images they name; for glTF (``.gltf`` / ``.glb``) also its external ``.bin``
         buffers and image files. Empty for a mesh not read from a file. The CLI refuses to write
         onto any of them.
+    axes : (str, str) or None
+        The format's up and forward axes where its specification fixes them (glTF:
+        :data:`facebones.formats.gltf.GLTF_AXES`), else None. The face stage uses them only where it
+        detects no face.
     """
 
     V: np.ndarray
@@ -554,6 +559,7 @@ class Mesh:
     source: str = ""
     assets: MeshAssets | None = None
     files: tuple = ()
+    axes: tuple | None = None
 
     @property
     def F(self) -> np.ndarray:
@@ -1761,7 +1767,8 @@ def _load_trimesh(path: Path) -> Mesh:
             assets = dataclasses.replace(assets, faces=tuple(f for _, f in parts))
     elif colours is not None and len(colours) == len(V):
         assets = MeshAssets(vertex=np.arange(len(V)), faces=tuple(f for _, f in parts), colors=colours)
-    return Mesh(V=V, parts=parts, source=str(path), assets=assets)
+    axes = GLTF_AXES if path.suffix.lower() in (".glb", ".gltf") else None
+    return Mesh(V=V, parts=parts, source=str(path), assets=assets, axes=axes)
 
 
 def _vertex_colours(m) -> np.ndarray | None:

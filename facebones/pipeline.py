@@ -186,6 +186,7 @@ def rig(
     landmarks: dict | None = None,
     detector: bool = True,
     proxy_above: int | None = px_mod.PROXY_ABOVE,
+    convention: tuple | None = None,
 ) -> Rig:
     """Rig a head: Lin & Cheng's bone placement with surface-diffusion skinning.
 
@@ -223,6 +224,9 @@ def rig(
         carried back to every input
         vertex (:mod:`facebones.proxy`); None never uses a proxy. At or below it the rig is the
         input's own.
+    convention : (up, forward), optional
+        The file format's axes (``Mesh.axes``: glTF's ``("y", "z")``), the frame where no face is
+        detected (:func:`facebones.face.frame.frame_and_detection`).
 
     Returns
     -------
@@ -232,7 +236,14 @@ def rig(
     V, F = validate_mesh(V, parts, where)
     given = check_landmarks(landmarks, V, where)
     opts = dict(
-        k=k, seed=seed, up=up, forward=forward, n_init=n_init, mobility_gain=mobility_gain, where=where
+        k=k,
+        seed=seed,
+        up=up,
+        forward=forward,
+        n_init=n_init,
+        mobility_gain=mobility_gain,
+        where=where,
+        convention=convention,
     )
     if proxy_above is not None and len(V) > proxy_above:
         target = min(px_mod.PROXY_VERTICES, max(proxy_above // 2, 1))
@@ -240,11 +251,15 @@ def rig(
     return _solve(V, F, parts, given, _Timer(progress), detector, **opts)[0]
 
 
-def _solve(V, F, parts, given, timer, detector, *, k, seed, up, forward, n_init, mobility_gain, where):
+def _solve(
+    V, F, parts, given, timer, detector, *, k, seed, up, forward, n_init, mobility_gain, where, convention
+):
     """The stages on one mesh → (Rig, Parts)."""
     with timer("frame"):  # where is the face: frame (and the detector's landmarks)
         draw = tp.detector_faces(parts)
-        face = find_frame(V, F, up=up, forward=forward, seed=seed, detector=detector, draw=draw)
+        face = find_frame(
+            V, F, up=up, forward=forward, seed=seed, detector=detector, draw=draw, convention=convention
+        )
         frame = face.frame
         if frame.confidence < FRAME_WARN:
             log.warning(

@@ -186,7 +186,14 @@ class Face:
 
 
 def find_frame(
-    V: np.ndarray, F: np.ndarray, up=None, forward=None, seed: int = 0, detector: bool = True, draw=None
+    V: np.ndarray,
+    F: np.ndarray,
+    up=None,
+    forward=None,
+    seed: int = 0,
+    detector: bool = True,
+    draw=None,
+    convention=None,
 ) -> Face:
     """Stage 1 of the face: the head frame and the detected face (see :func:`.frame.frame_and_detection`).
 
@@ -203,7 +210,7 @@ def find_frame(
     >>> face.frame.R[1].round(3).tolist(), face.detection is None
     ([0.0, 1.0, 0.0], True)
     """
-    frame, det = frame_and_detection(V, F, up, forward, seed, detector, draw)
+    frame, det = frame_and_detection(V, F, up, forward, seed, detector, draw, convention)
     return Face(frame=frame, detection=det)
 
 

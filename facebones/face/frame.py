@@ -49,6 +49,12 @@ GEOMETRY_CONFIDENCE = 0.6  # confidence of a frame decided by a clear geometric 
 PRIOR_CONFIDENCE = 0.3  # confidence of an up taken from the file's positive axis
 ROUGH_CONTRAST_FULL = 0.5  # roughest view this much rougher than the next: full geometric confidence
 FRAME_WARN = 0.5  # below this confidence the rig warns and names --up/--forward
+#: Confidence of a frame taken from the file format's axes (glTF: +Y up, +Z forward) where no face was
+#: detected: a format's rule that files may break, so the rig warns and names --up/--forward.
+CONVENTION_CONFIDENCE = 0.45
+#: The format's axis must keep this much length in the symmetry plane (else its head lies on its side:
+#: the convention says nothing and the geometric frame stays).
+CONVENTION_MIN = 0.5
 OPEN_SHELL = 0.25  # |mean normal| along the depth axis above which the mesh is a one-sided shell (mask)
 BUST_RATIO = 1.6  # shoulders at least this much wider than the head
 SYMMETRY_REFINE_DEG = (8.0, 4.0, 2.0, 1.0, 0.5)
@@ -466,6 +472,7 @@ def frame_and_detection(
     seed: int = 0,
     detector: bool = True,
     draw: np.ndarray | None = None,
+    convention: tuple | None = None,
 ) -> tuple:
     """Detect the head frame of a mesh, in any orientation and units.
 
@@ -477,6 +484,9 @@ def frame_and_detection(
     3. Where the head is human-like, a face detector on rendered views (:mod:`facebones.face.detect`)
        overrides them: up and forward of the canonical face fitted to the detected landmarks,
        made perpendicular to x. Views are tried from the geometric guess on.
+    4. Where no face is detected and the file format fixes its axes (``convention``: glTF's +Y up,
+       +Z forward), up and forward are the format's, made perpendicular to x: a creature's muzzle,
+       ears and neck are no cue the geometric rules of a human head read reliably.
 
     Parameters
     ----------
@@ -492,6 +502,9 @@ def frame_and_detection(
         Try the face detector (False: geometry only).
     draw : (m,) bool, optional
         Triangles the detector sees (e.g. without eyelashes: :func:`..topology.detector_faces`).
+    convention : (up, forward), optional
+        The file format's axes (:data:`facebones.formats.gltf.GLTF_AXES`), used only when no face is
+        detected and neither ``up`` nor ``forward`` is given.
 
     Returns
     -------
@@ -571,6 +584,15 @@ def frame_and_detection(
             info["frame_from"] = "detector"
             info["detector_score"] = round(float(det.score), 4)
             confidence = float(det.score)
+        elif convention is not None and up is None and forward is None:
+            u, f = (parse_axis(a, n) for a, n in zip(convention, ("up", "forward"), strict=True))
+            f = f - (f @ x) * x
+            u = u - (u @ x) * x
+            if min(np.linalg.norm(f), np.linalg.norm(u)) > CONVENTION_MIN:
+                fw_v, up_v = f / np.linalg.norm(f), u / np.linalg.norm(u)
+                info["frame_from"] = f"the file's axes (up {convention[0]}, forward {convention[1]})"
+                info["up_from"] = info["forward_from"] = "the file format's convention"
+                confidence = max(CONVENTION_CONFIDENCE, min(confidence, FRAME_WARN))
     up_v = up_v - (up_v @ fw_v) * fw_v
     up_v /= np.linalg.norm(up_v)
     x = np.cross(up_v, fw_v)

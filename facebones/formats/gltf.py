@@ -18,6 +18,10 @@ from urllib.parse import unquote
 from ..errors import FacebonesError
 from ..scene import Scene
 
+#: glTF 2.0's axes (the specification, "Coordinate System and Units": +Y is up and the front of an
+#: asset faces +Z), as ``(up, forward)``. The face stage uses them only where no face is detected.
+GLTF_AXES = ("y", "z")
+
 __all__ = ["read_scene", "scene_glb", "parse_glb"]
 
 _MIME = {
