@@ -1,0 +1,347 @@
+"""Speech timing: how fast recordings become viseme curves, and what can be measured of their timing.
+
+Run: .venv/bin/python bench/bench_speech.py  (writes the "## Speech timing" section of
+bench/RESULTS_speech.md, keeping any other section of that file)
+
+The recordings are tests/data/speech (copies of /work/shared/speech: CMU PocketSphinx test data,
+16 kHz, with transcripts, no phone alignments made by people). Every figure here is on that
+development set; there is no human alignment to score the phone timing against, so the timing
+figures are proxies (agreement of two methods, stability under resampling and noise).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+DATA = REPO / "tests" / "data" / "speech"
+OUT = HERE / "RESULTS_speech.md"
+PY = sys.executable
+LONG_S = 60.0
+REPEATS = 5
+
+sys.path.insert(0, str(REPO))
+from facebones.speech import speech_curves  # noqa: E402
+from facebones.speech.audio import as_audio, energy_envelope, read_audio  # noqa: E402
+from facebones.speech.phones import align, recognise  # noqa: E402
+from facebones.speech.timeline import (  # noqa: E402
+    OPEN_VOWELS,
+    blend,
+    blink_curve,
+    frame_times,
+    head_curve,
+    jaw_curve,
+)
+
+TRANSCRIPTS = dict(line.split("\t") for line in (DATA / "transcripts.tsv").read_text().splitlines() if line)
+
+
+def wall(cmd: list[str]) -> tuple[float, float]:
+    """Wall and CPU (user + system) seconds of a child process."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    dt = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def median_wall(code: str, repeats: int = REPEATS) -> tuple[float, float]:
+    runs = [wall([PY, "-c", code]) for _ in range(repeats)]
+    return statistics.median(w for w, _ in runs), statistics.median(c for _, c in runs)
+
+
+def timed(fn, *args, **kwargs) -> tuple[float, float]:
+    """Wall and CPU seconds of one call in this process."""
+    t, c = time.perf_counter(), time.process_time()
+    fn(*args, **kwargs)
+    return time.perf_counter() - t, time.process_time() - c
+
+
+def fmt(wc: tuple[float, float]) -> str:
+    return f"{wc[0]:.2f} | {wc[1]:.2f}"
+
+
+def long_recording() -> tuple[np.ndarray, str]:
+    """The recordings one after another, repeated, whole ones only, padded with silence to 60 s."""
+    parts, words, n = [], [], 0
+    names = list(TRANSCRIPTS)
+    i = 0
+    while True:
+        a = read_audio(DATA / names[i % len(names)])
+        if n + len(a.samples) > LONG_S * 16000:
+            break
+        parts.append(a.samples)
+        words.append(TRANSCRIPTS[names[i % len(names)]])
+        n += len(a.samples)
+        i += 1
+    parts.append(np.zeros(int(LONG_S * 16000) - n, dtype=np.float32))
+    return np.concatenate(parts), " ".join(words)
+
+
+def boundaries(phones) -> np.ndarray:
+    return np.array([p.start for p in phones[1:]])
+
+
+def nearest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """For each time of a, the distance to the nearest time of b."""
+    return np.abs(a[:, None] - b[None, :]).min(axis=1)
+
+
+def closure_figures(curves, ref_phones, window=0.04):
+    """Share of the reference p b m near which the lips close: within ±window of the phone's centre some
+    frame has PP ≥ 0.9 and the jaw at most 10 % of the median open-vowel jaw peak."""
+    open_peaks = [
+        curves.jaw[int(p.start * curves.fps) : int(p.end * curves.fps) + 1].max()
+        for p in ref_phones
+        if p.phone in OPEN_VOWELS
+    ]
+    ref_open = float(np.median(open_peaks)) if open_peaks else float(curves.jaw.max())
+    pp = curves.column("PP")
+    hits = n = 0
+    for p in ref_phones:
+        if p.phone in ("P", "B", "M"):
+            n += 1
+            sel = np.abs(curves.times - p.centre) <= window
+            hits += bool(np.any((pp[sel] >= 0.9) & (curves.jaw[sel] <= 0.1 * ref_open)))
+    return hits, n
+
+
+def main() -> None:
+    lines = ["## Speech timing", ""]
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    load = os.getloadavg()[0]
+    lines.append(
+        f"`.venv/bin/python bench/bench_speech.py` on {cores} cores (load average {load:.1f} at the start: "
+        "the machine is shared), PocketSphinx 5 with the wheel's US English model. **Development set**: "
+        "the 6 recordings of tests/data/speech (PocketSphinx test data, one or two US English speakers, "
+        "1.1-3.5 s each). There are **no phone alignments made by people** here, so the criteria on "
+        "phone timing are measured by proxies, said so in each row."
+    )
+    lines.append("")
+
+    # ---- start-up
+    base = median_wall("import facebones")
+    cli = median_wall("import facebones.cli")
+    imp = median_wall("import facebones.speech")
+    go = f"speech_curves({str(DATA / 'goforward.wav')!r}, text='go forward ten meters')"
+    first = median_wall(f"from facebones.speech import speech_curves; {go}")
+    both = median_wall(f"import facebones.cli; from facebones.speech import speech_curves; {go}")
+    lines += [
+        "### Start-up (median of 5 fresh processes)",
+        "",
+        "| what | wall s | CPU s |",
+        "|---|---|---|",
+        f"| `import facebones` | {fmt(base)} |",
+        f"| `import facebones.cli` (every command's start-up) | {fmt(cli)} |",
+        f"| `import facebones.speech` | {fmt(imp)} |",
+        f"| that + aligning goforward.wav (2.8 s: pocketsphinx, model, words, decoding) | {fmt(first)} |",
+        f"| `import facebones.cli` + the same | {fmt(both)} |",
+        "",
+        f"What `speak` adds to the CLI's start-up, decoding a 2.8 s recording included: "
+        f"**{both[0] - cli[0]:.2f} s** wall, {both[1] - cli[1]:.2f} s CPU (target ≤ 0.5 s): numpy, "
+        "PocketSphinx's import, its acoustic model, and the dictionary lines of the transcript's words "
+        "(the 134 860-word dictionary is searched in its file, not loaded: loading it costs 0.12 s CPU).",
+        "",
+    ]
+
+    # ---- 60 s
+    x, text = long_recording()
+    audio = as_audio(x, 16000, source="60 s")
+    speech_curves(text="warm up")  # the decoders are made once per process
+    t_align = timed(align, audio, text)
+    phones = align(audio, text)
+
+    def curves_only():
+        times = frame_times(audio.duration, 30)
+        level = energy_envelope(audio, times)
+        _, targets = blend(phones, times)
+        jaw_curve(targets, level, 30)
+        blink_curve(times)
+        head_curve(times, level, 30)
+
+    t_curves = timed(curves_only)
+    t_aligned = timed(speech_curves, audio, text=text, fps=30, idle=True)
+    recognise(audio)
+    t_rec = timed(recognise, audio)
+    t_recognised = timed(speech_curves, audio, fps=30, idle=True)
+    t_text = timed(speech_curves, text=text, fps=30, idle=True)
+    import soundfile as sf
+
+    tmp = HERE / ".bench_speech_60s.wav"
+    sf.write(tmp, x, 16000)
+    call = f"from facebones.speech import speech_curves; speech_curves({str(tmp)!r}"
+    try:
+        cold_a = median_wall(call + f", text={text!r})", 3)
+        cold_r = median_wall(call + ")", 3)
+        # three times as long: how the alignment's cost grows
+        sf.write(tmp, np.concatenate([x] * 3), 16000)
+        long3 = wall([PY, "-c", call + f", text={' '.join([text] * 3)!r})"])
+        rss3 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    finally:
+        tmp.unlink()
+    n_words = len(text.split())
+    lines += [
+        f"### A 60 s recording ({n_words} words: the recordings one after another, whole, then silence)",
+        "",
+        "| what | wall s | CPU s |",
+        "|---|---|---|",
+        f"| forced alignment alone (two PocketSphinx passes) | {fmt(t_align)} |",
+        f"| `speech_curves(audio, text, fps=30, idle=True)`, warm process | {fmt(t_aligned)} |",
+        f"| phone recognition alone (allphone) | {fmt(t_rec)} |",
+        f"| `speech_curves(audio, fps=30, idle=True)`, warm process | {fmt(t_recognised)} |",
+        f"| `speech_curves(text=..., fps=30, idle=True)` (Klatt timing, no audio) | {fmt(t_text)} |",
+        f"| fresh process: read the WAV, align, curves (median of 3) | {fmt(cold_a)} |",
+        f"| fresh process: read the WAV, recognise, curves (median of 3) | {fmt(cold_r)} |",
+        f"| fresh process, **180 s** (the same three times): read, align, curves | {fmt(long3)} |",
+        "",
+        f"Beyond PocketSphinx the curves (levels, visemes, jaw, blinks, head at 30 fps) take "
+        f"{t_curves[1]:.2f} s CPU ({t_curves[0]:.2f} s wall). PocketSphinx runs on one core "
+        "(its Python binding holds the GIL), so on an idle machine wall ≈ CPU; on this shared machine "
+        "wall is larger. Target: a 60 s recording becomes a clip in ≤ 5 s on 2 cores (the rig clip is "
+        "built by the caller and is not in these figures).",
+        "",
+        f"Alignment is one PocketSphinx utterance, and its cost grows a little faster than the length: 180 s "
+        f"take {long3[1] / max(cold_a[1], 1e-9):.1f}× the CPU of 60 s, with a peak memory of {rss3:.0f} MB "
+        "(the largest child process of this run). The test material repeats (the same 6 recordings over and "
+        "over), which keeps more alignment hypotheses alive than a text that does not; still, recordings of "
+        "many minutes will be slow and large — cutting them at pauses and aligning piece by piece is not "
+        "done yet.",
+        "",
+    ]
+
+    # ---- timing proxies per recording
+    rows = []
+    closure_a = [0, 0]
+    closure_r = [0, 0]
+    J_a, J_r, O = [], [], []
+    agree, shifts_rate, shifts_noise, rec_dist, word_onset = [], [], [], [], []
+    text_ratio = []
+    rng = np.random.default_rng(0)
+    for name, tx in TRANSCRIPTS.items():
+        a = read_audio(DATA / name)
+        c_a = speech_curves(a, text=tx, fps=100)
+        c_r = speech_curves(a, fps=100)
+        ref = c_a.phones
+        h, n = closure_figures(c_a, ref)
+        closure_a[0] += h
+        closure_a[1] += n
+        h, n = closure_figures(c_r, ref)
+        closure_r[0] += h
+        closure_r[1] += n
+        o = np.zeros(len(c_a.times))
+        for p in ref:
+            if p.phone in OPEN_VOWELS:
+                o[int(round(p.start * 100)) : int(round(p.end * 100))] = 1
+        O.append(o)
+        J_a.append(c_a.jaw)
+        J_r.append(c_r.jaw)
+        speaking = c_a.visemes.argmax(axis=1) != 0
+        agree.append(float((c_a.visemes.argmax(axis=1) == c_r.visemes.argmax(axis=1))[speaking].mean()))
+        b_ref = boundaries(ref)
+        rec_dist.extend(nearest(b_ref, boundaries(c_r.phones)))
+        # the same recording at 44.1 kHz (and back to 16 kHz inside read): boundaries should not move
+        from scipy.signal import resample_poly
+
+        up = as_audio(resample_poly(a.samples.astype(np.float64), 441, 160), 44100)
+        b_up = boundaries(align(up, tx))
+        if len(b_up) == len(b_ref):
+            shifts_rate.extend(np.abs(b_up - b_ref))
+        # white noise at 20 dB SNR (of the speech frames' power)
+        s = a.samples.astype(np.float64)
+        power = np.mean(s[np.abs(s) > 0.01 * np.abs(s).max()] ** 2)
+        noisy = as_audio(s + rng.normal(0, np.sqrt(power / 100.0), len(s)), 16000)
+        b_noise = boundaries(align(noisy, tx))
+        if len(b_noise) == len(b_ref):
+            shifts_noise.extend(np.abs(b_noise - b_ref))
+        # first word onset vs the energy onset (first 10 ms frame within 30 dB of the peak)
+        from facebones.speech.audio import frame_levels
+
+        ft, db = frame_levels(a)
+        onset = ft[np.argmax(db > db.max() - 30.0)] - 0.0125
+        first = next(p for p in ref if p.phone != "SIL")
+        word_onset.append(first.start - onset)
+        tp = [p for p in speech_curves(text=tx).phones if p.phone != "SIL"]
+        sp = [p for p in ref if p.phone != "SIL"]
+        text_ratio.append((tp[-1].end - tp[0].start) / (sp[-1].end - sp[0].start))
+        rows.append(
+            f"| {name} | {tx} | {sum(p.phone != 'SIL' for p in ref)} | "
+            f"{' '.join(p.phone for p in c_r.phones if p.phone != 'SIL')} | {agree[-1]:.2f} |"
+        )
+    O_all = np.concatenate(O)
+    r_a = float(np.corrcoef(O_all, np.concatenate(J_a))[0, 1])
+    r_r = float(np.corrcoef(O_all, np.concatenate(J_r))[0, 1])
+    ms = lambda v: 1000 * float(np.median(v))  # noqa: E731
+
+    lines += [
+        "### Criteria (development set; proxies where no human alignment exists)",
+        "",
+        "| criterion | target | measured | how |",
+        "|---|---|---|---|",
+        f"| lips closed within 40 ms of the p b m | ≥ 90 % | {closure_a[0]}/{closure_a[1]} with the "
+        f"transcript; {closure_r[0]}/{closure_r[1]} without (recognised phones, judged at the aligned p b m) "
+        "| PP ≥ 0.9 and jaw ≤ 10 % of the median open-vowel jaw peak at some frame within ±40 ms of the "
+        "phone's centre, 100 fps; the p b m are PocketSphinx's alignment, not a person's |",
+        f"| mouth opening vs open vowels | r ≥ 0.6 | r = {r_a:.2f} with the transcript, {r_r:.2f} without "
+        "| Pearson r between the jaw curve and the indicator of the aligned AA AE AH AO AW AY, 100 fps, "
+        "the 6 recordings pooled |",
+        "| phone timing error with the transcript | median ≤ 30 ms | not measurable here (no human "
+        f"alignment) | proxies: boundaries after resampling to 44.1 kHz move by a median "
+        f"{ms(shifts_rate):.0f} ms (mean {1000 * float(np.mean(shifts_rate)):.1f}); under white noise at "
+        "20 dB SNR by "
+        f"{ms(shifts_noise):.0f} ms (mean {1000 * float(np.mean(shifts_noise)):.1f}); the nearest recognised "
+        f"boundary (allphone, no transcript) is a median {ms(rec_dist):.0f} ms from each aligned one |",
+        f"| first word vs energy onset | — | median {ms(word_onset):+.0f} ms (aligned start minus the first "
+        "frame within 30 dB of the peak) | a check that alignment does not start in the leading silence |",
+        f"| text-only timing (Klatt) | — | speech duration {min(text_ratio):.2f}-{max(text_ratio):.2f} × "
+        "the speaker's | Klatt durations over the aligned speech span, per recording (these speakers read "
+        "isolated card names slowly) |",
+        "",
+        "Recognised phones (allphone, no transcript) against the aligned ones; agreement = share of speaking "
+        "frames (100 fps) where both give the same strongest viseme:",
+        "",
+        "| recording | transcript | aligned phones (n) | recognised phones | viseme agreement |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+        "What the figures show and do not: with a transcript the lips close at every aligned p b m by "
+        "construction (JALI's closure rule on the aligned intervals), so that row checks the model, not the "
+        "aligner; its real error is the aligner's timing, which needs human alignments to measure. The "
+        "open-vowel correlation is low on these recordings partly because their open vowels are mostly the "
+        "reduced AH of 'of' and 'clubs', shorter and weaker than the mid vowels of 'ten', 'seven', 'eight'. "
+        "Without a transcript, allphone recognition misses the word-final bilabials here (clubs → K OW D S), "
+        "hence 0 closures: give the transcript when there is one.",
+        "",
+        "Choices (also at the top of `facebones/speech/__init__.py`): PocketSphinx 5 (BSD-2-Clause) and the "
+        "US English model in its wheel (acoustic model `en-us`, `cmudict-en-us.dict`, `en-us-phone.lm.bin`); "
+        "forced alignment (`set_align_text`, then `set_alignment` / `get_alignment`) with a transcript, "
+        "allphone search with the phone trigram without one, Klatt (1979) durations for text alone; Oculus "
+        "Lipsync visemes; Cohen–Massaro (1993) dominance blending with JALI's closure rule and its jaw from "
+        "loudness.",
+        "",
+    ]
+    section = "\n".join(lines)
+    old = OUT.read_text() if OUT.exists() else "# Speech\n\n"
+    if "## Speech timing" in old:
+        head, _, rest = old.partition("## Speech timing")
+        nxt = re.search(r"^## ", rest[1:], flags=re.M)
+        tail = rest[1 + nxt.start() :] if nxt else ""
+        new = head + section + ("\n" + tail if tail else "")
+    else:
+        new = old.rstrip() + "\n\n" + section
+    OUT.write_text(new)
+    print(section)
+
+
+if __name__ == "__main__":
+    main()

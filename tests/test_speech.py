@@ -1,0 +1,308 @@
+"""facebones.speech: recordings to viseme weight curves (real PocketSphinx on real recordings)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import require
+
+from facebones.errors import FacebonesError
+
+DATA = Path(__file__).parent / "data" / "speech"
+TRANSCRIPTS = dict(
+    line.rstrip("\n").split("\t") for line in (DATA / "transcripts.tsv").read_text().splitlines() if line
+)
+# No weight may switch on or off within three 10 ms frames: the fastest lip closing movements take
+# about 60 ms or more (the model eases closures over 80 ms), so a change of 1/3 per 10 ms is a snap.
+MAX_STEP_AT_100FPS = 1.0 / 3.0
+
+
+@pytest.fixture(scope="module")
+def speech():
+    try:
+        import pocketsphinx  # noqa: F401
+        import soundfile  # noqa: F401
+    except ImportError:
+        pocketsphinx = None
+    require(pocketsphinx is not None, "pocketsphinx/soundfile missing: pip install 'facebones[speech]'")
+    import facebones.speech as sp
+
+    return sp
+
+
+@pytest.fixture(scope="module")
+def aligned(speech):
+    """Every test recording aligned to its transcript, at 100 fps."""
+    return {f: speech.speech_curves(DATA / f, text=t, fps=100) for f, t in TRANSCRIPTS.items()}
+
+
+def _frame(c, t):
+    return int(round(t * c.fps))
+
+
+def test_goforward_alignment_words_in_order_with_plausible_times(aligned):
+    c = aligned["goforward.wav"]
+    assert c.source == "aligned"
+    words = []
+    spans = {}
+    for p in c.phones:
+        if p.word is not None:
+            if not words or words[-1] != p.word:
+                words.append(p.word)
+            a, b = spans.get(p.word, (p.start, p.end))
+            spans[p.word] = (min(a, p.start), max(b, p.end))
+    assert words == ["go", "forward", "ten", "meters"]
+    # the phones tile the recording: no gap, no overlap, from 0 to its end
+    starts = np.array([p.start for p in c.phones])
+    ends = np.array([p.end for p in c.phones])
+    assert starts[0] == 0 and np.allclose(starts[1:], ends[:-1]) and np.all(ends > starts)
+    assert abs(ends[-1] - 44580 / 16000) < 1e-6
+    # speech starts after the leading silence and each word lasts like a spoken word (80-800 ms)
+    assert 0.1 < spans["go"][0] < 1.0 and spans["meters"][1] < ends[-1] - 0.1
+    for w, (a, b) in spans.items():
+        assert 0.08 < b - a < 0.8, (w, a, b)
+    assert [p.phone for p in c.phones if p.word == "forward"] == ["F", "AO", "R", "W", "ER", "D"]
+
+
+def test_lips_close_at_every_bilabial_and_labiodental(aligned):
+    n = 0
+    for name, c in aligned.items():
+        for p in c.phones:
+            for phones, vis in ((("P", "B", "M"), "PP"), (("F", "V"), "FF")):
+                if p.phone in phones:
+                    n += 1
+                    assert c.column(vis)[_frame(c, p.centre)] >= 0.9, (name, p)
+                    if vis == "PP":  # and the jaw is shut: at most a tenth of the clip's widest opening
+                        assert c.jaw[_frame(c, p.centre)] <= 0.1 * c.jaw.max(), (name, p)
+    assert n >= 15  # clubs, spades, of, five, four, seven, forward, meters
+
+
+def test_curves_are_weights_and_continuous(aligned, speech):
+    rested = 0
+    for name, c in aligned.items():
+        T = len(c.times)
+        assert c.visemes.shape == (T, 15) and c.jaw.shape == (T,)
+        assert c.names == speech.VISEMES
+        assert c.visemes.min() >= 0 and c.visemes.max() <= 1 + 1e-12
+        assert np.allclose(c.visemes.sum(axis=1), 1.0)
+        assert 0 <= c.jaw.min() and c.jaw.max() <= 1 and c.jaw.max() > 0.2
+        assert np.abs(np.diff(c.visemes, axis=0)).max() <= MAX_STEP_AT_100FPS, name
+        assert np.abs(np.diff(c.jaw)).max() <= MAX_STEP_AT_100FPS, name
+        # at rest more than 250 ms before the first spoken phone and after the last
+        spoken = [p for p in c.phones if p.phone != "SIL"]
+        far = (c.times < spoken[0].start - 0.25) | (c.times > spoken[-1].end + 0.25)
+        assert not far.any() or c.visemes[far, 0].min() > 0.99, name
+        rested += bool(far.any())
+    assert rested >= 2
+
+
+def test_jaw_opens_wider_on_open_vowels(aligned):
+    from facebones.speech.phones import VOWELS
+    from facebones.speech.timeline import OPEN_VOWELS
+
+    open_jaw, close_jaw = [], []
+    for c in aligned.values():
+        for p in c.phones:
+            if p.phone in VOWELS and p.phone not in ("AY", "AW", "OY", "EY"):
+                jaw = c.jaw[_frame(c, p.start) : _frame(c, p.end) + 1].max()
+                if p.phone in OPEN_VOWELS:
+                    open_jaw.append(jaw)
+                elif p.phone in ("IY", "UW"):
+                    close_jaw.append(jaw)
+    # over all recordings (each has few vowels): open vowels open the jaw more than close ones
+    assert len(open_jaw) >= 8 and len(close_jaw) >= 2
+    assert np.median(open_jaw) > 1.5 * np.median(close_jaw)
+
+
+def test_recognition_without_transcript(speech, aligned):
+    c = speech.speech_curves(DATA / "goforward.wav", fps=100)
+    assert c.source == "recognised" and all(p.word is None for p in c.phones)
+    spoken = [p for p in c.phones if p.phone != "SIL"]
+    assert len(spoken) >= 8
+    ref = aligned["goforward.wav"]
+    # speech is found where the aligner found it (within 100 ms at both ends)
+    ref_spoken = [p for p in ref.phones if p.phone != "SIL"]
+    assert abs(spoken[0].start - ref_spoken[0].start) < 0.1
+    assert abs(spoken[-1].end - ref_spoken[-1].end) < 0.1
+    # and the lips agree with the aligned ones on most speech frames
+    speaking = ref.visemes.argmax(axis=1) != 0
+    agree = (c.visemes.argmax(axis=1) == ref.visemes.argmax(axis=1))[speaking].mean()
+    assert agree > 0.5
+
+
+def test_text_only_timing(speech, aligned):
+    from facebones.speech.phones import KLATT_DURATIONS, KLATT_FINAL_LENGTHENING
+
+    c = speech.speech_curves(text="Bob, bob.", fps=100)
+    assert c.source == "text" and c.jaw.max() > 0.5
+    aa = [p for p in c.phones if p.phone == "AA"]
+    assert len(aa) == 2
+    for p in c.phones:
+        if p.phone != "SIL":
+            inh, mn = KLATT_DURATIONS[p.phone]
+            assert mn / 1000 - 1e-9 <= p.end - p.start <= KLATT_FINAL_LENGTHENING * inh / 1000 + 1e-9
+    # each "bob" ends a phrase (a comma, a full stop): its vowel is lengthened, and a pause separates them
+    assert any(p.phone == "SIL" and p.end - p.start >= 0.2 - 1e-9 for p in c.phones[1:-1])
+    for name, ref in aligned.items():
+        ours = speech.speech_curves(text=TRANSCRIPTS[name], fps=100)
+        a = [p for p in ref.phones if p.phone != "SIL"]
+        b = [p for p in ours.phones if p.phone != "SIL"]
+        assert [p.phone for p in a] == [p.phone for p in b]  # the same dictionary pronunciations
+        ratio = (b[-1].end - b[0].start) / (a[-1].end - a[0].start)
+        assert 0.6 < ratio < 1.5, (name, ratio)  # a speaking rate like the speaker's
+    for p in c.phones:
+        if p.phone in ("B",):
+            assert c.column("PP")[_frame(c, p.centre)] >= 0.9
+
+
+def test_flac_ogg_and_other_rates_align_alike(speech, aligned, tmp_path):
+    import soundfile as sf
+    from scipy.signal import resample_poly
+
+    x, rate = sf.read(DATA / "goforward.wav", dtype="float64")
+    ref = [p for p in aligned["goforward.wav"].phones if p.word]
+    for fmt, new_rate, channels in (("FLAC", 44100, 2), ("OGG", 22050, 1), ("WAV", 8000, 1)):
+        y = resample_poly(x, new_rate // 100, rate // 100)
+        if channels == 2:
+            y = np.stack([y, y], axis=1)
+        p = tmp_path / f"go.{fmt.lower()}"
+        sf.write(p, y, new_rate, format=fmt)
+        c = speech.speech_curves(p, text=TRANSCRIPTS["goforward.wav"], fps=100)
+        got = [q for q in c.phones if q.word]
+        assert [q.phone for q in got] == [q.phone for q in ref], fmt
+        shift = np.median([abs(q.start - r.start) for q, r in zip(got, ref, strict=True)])
+        limit = 0.03 if new_rate >= 16000 else 0.05  # 8 kHz loses the band above 4 kHz
+        assert shift <= limit, (fmt, shift)
+
+
+def test_silence_is_a_warning_and_a_rest_clip(speech, tmp_path, caplog):
+    import soundfile as sf
+
+    p = tmp_path / "quiet.wav"
+    sf.write(p, np.zeros(24000), 48000)
+    for text in (None, "go forward"):
+        with caplog.at_level(logging.WARNING, logger="facebones.speech"):
+            c = speech.speech_curves(p, text=text, fps=30)
+        assert c.source == "silence" and len(c.warnings) == 1 and "silent" in c.warnings[0]
+        assert "silent" in caplog.text
+        assert np.allclose(c.visemes[:, 0], 1.0) and not c.jaw.any()
+        assert abs(c.duration - 0.5) < 1 / 30
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({}, "recording, a transcript"),
+        ({"audio": DATA / "nope.wav"}, "no such audio file"),
+        ({"audio": DATA / "SOURCES.md"}, "not a readable audio file"),
+        ({"audio": DATA / "goforward.wav", "text": "... !!!"}, "no pronounceable word"),
+        ({"text": "   "}, "no pronounceable word"),
+        ({"text": "你好，世界"}, "not in the Latin alphabet"),
+        ({"text": "Der schnelle braune Fuchs springt über den faulen Hund"}, "does not look like English"),
+        ({"audio": DATA / "goforward.wav", "text": "Le chien est dans la maison"}, "not look like English"),
+        ({"text": "xyzzy plugh"}, "not in the English dictionary"),
+        ({"text": "go", "fps": 0}, "fps 0 is out of range"),
+        ({"text": "go", "fps": "fast"}, "not a number"),
+    ],
+)
+def test_bad_input_is_one_line(speech, kwargs, words):
+    with pytest.raises(FacebonesError) as e:
+        speech.speech_curves(**kwargs)
+    assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_empty_and_unalignable_audio(speech, tmp_path):
+    import soundfile as sf
+
+    empty = tmp_path / "empty.wav"
+    sf.write(empty, np.zeros(0), 16000)
+    with pytest.raises(FacebonesError, match="no samples"):
+        speech.speech_curves(empty)
+    long_text = " ".join(["the quick brown fox jumps over the lazy dog"] * 3)
+    with pytest.raises(FacebonesError, match="cannot be aligned|no word of the transcript"):
+        speech.speech_curves(DATA / "goforward.wav", text=long_text)
+
+
+def test_idle_blinks_and_head(speech):
+    c = speech.speech_curves(DATA / "cards_005.wav", fps=30, idle=True, seed=3)
+    assert c.blink is not None and c.head is not None
+    assert c.blink.min() >= 0 and c.blink.max() <= 1
+    assert np.degrees(np.abs(c.head)).max() < 6
+    again = speech.speech_curves(text="five five " * 10, fps=30, idle=True, seed=3)
+    closed = again.blink > 0.5
+    blinks = int(np.sum(closed[1:] & ~closed[:-1]))
+    minutes = again.duration / 60
+    assert 5 <= blinks / minutes <= 40  # spontaneous blink rates of people talking
+    assert speech.speech_curves(text="go", idle=False).blink is None
+
+
+def test_live_link_csv_and_json_read_back(speech, aligned, tmp_path):
+    from facebones.capture import read_capture
+    from facebones.speech.livelink import arkit_weights, write_weights
+
+    c = speech.speech_curves(DATA / "goforward.wav", text=TRANSCRIPTS["goforward.wav"], fps=30, idle=True)
+    write_weights(c, tmp_path / "take.csv")
+    write_weights(c, tmp_path / "take.json")
+    with pytest.raises(FacebonesError, match="as .csv"):
+        write_weights(c, tmp_path / "take.txt")
+    assert not (tmp_path / "take.txt").exists()
+    header = (tmp_path / "take.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["Timecode", "BlendShapeCount", "EyeBlinkLeft"] and len(header) == 63
+    for name in ("take.csv", "take.json"):
+        cap = read_capture(tmp_path / name)
+        assert cap.unknown == ()
+        assert np.abs(cap.times - c.times).max() < 1e-3
+        assert np.abs(cap.weights - arkit_weights(c)).max() < 1e-5
+        assert np.abs(cap.column("jawOpen") - c.jaw).max() < 1e-5
+        assert np.abs(cap.head - c.head).max() < 1e-5
+    import json
+
+    doc = json.loads((tmp_path / "take.json").read_text())
+    assert doc["visemes"] == list(c.names) and len(doc["frames"][0]["visemes"]) == 15
+    assert [p["phone"] for p in doc["phones"]] == [p.phone for p in c.phones]
+
+
+def test_docstring_examples(speech):
+    import doctest
+    import importlib
+
+    for name in ("", ".audio", ".phones", ".timeline", ".livelink"):
+        mod = importlib.import_module("facebones.speech" + name)
+        res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+        assert res.failed == 0 and res.attempted > 0, name
+
+
+def test_transcript_file(speech, tmp_path):
+    from facebones.speech.phones import read_text
+
+    p = tmp_path / "t.txt"
+    p.write_bytes("\ufeffGo forward,\r\nten meters.\n".encode())
+    c = speech.speech_curves(DATA / "goforward.wav", text=read_text(p), fps=30)
+    words = [q.word for q in c.phones if q.word]
+    assert words[0] == "go" and words[-1] == "meters" and c.source == "aligned"
+    (tmp_path / "bad.txt").write_bytes(b"\xff\xfe\x00go")
+    with pytest.raises(FacebonesError, match="not UTF-8"):
+        read_text(tmp_path / "bad.txt")
+    with pytest.raises(FacebonesError, match="no such transcript file"):
+        read_text(tmp_path / "none.txt")
+
+
+def test_lips_anticipate_the_next_vowel(speech):
+    def at(c, phone, vis):
+        p = next(p for p in c.phones if p.phone == phone)
+        return float(c.column(vis)[_frame(c, p.centre)])
+
+    stoop, steep = speech.speech_curves(text="stoop", fps=100), speech.speech_curves(text="steep", fps=100)
+    # the tongue consonants take the coming vowel's lips: rounded in "stoop", spread in "steep"
+    assert at(stoop, "T", "U") > 0.5 and at(steep, "T", "I") > 0.5
+    assert at(stoop, "T", "I") < 0.05 and at(steep, "T", "U") < 0.05
+    # rounding starts two consonants ahead (during the s of "stoop"), more than spreading does
+    assert at(stoop, "S", "U") > 0.3 and at(stoop, "S", "U") > 2 * at(steep, "S", "I")
+
+
+def test_messages_name_the_transcript_source(speech):
+    with pytest.raises(FacebonesError, match=r"^notes\.txt: no pronounceable word"):
+        speech.speech_curves(text="?!", text_source="notes.txt")
