@@ -45,7 +45,7 @@ import numpy as np
 
 from . import __version__
 from . import pipeline as _pl
-from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DENSITIES, KMEANS_RUNS
+from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DEFAULT_VISEMES, DENSITIES, KMEANS_RUNS
 from .errors import FacebonesError
 from .io import Mesh, load_mesh, os_fault
 
@@ -115,6 +115,10 @@ class Rig(_pl.Rig):
     arkit : facebones.arkit.ArkitPoses or None
         The 52 ARKit shapes as bone poses (``rig(..., arkit=True)``): written to the GLB's extras
         (``facebones.arkit``, what ``facebones retarget`` replays) and baked as morph targets.
+    visemes : facebones.arkit.ArkitPoses or None
+        The 15 Oculus visemes as bone poses (``rig(..., visemes=True)``,
+        :func:`facebones.visemes.viseme_poses`): written to the GLB's extras (``facebones.visemes``)
+        and baked as morph targets named after them.
     clips : tuple of facebones.export.Clip
         The animation clips (:func:`facebones.expressions.build_clips`): six emotions, ``blink``,
         ``jaw_open``, ``showcase``, one per action unit, then the custom ones. Empty when
@@ -133,13 +137,15 @@ class Rig(_pl.Rig):
     settings: dict = field(default_factory=dict)
     mesh: Mesh | None = field(default=None, repr=False)
     arkit: Any = None
+    visemes: Any = None
 
-    def pose(self, aus=None, arkit=None, emotions=None) -> tuple[np.ndarray, np.ndarray]:
+    def pose(self, aus=None, arkit=None, emotions=None, visemes=None) -> tuple[np.ndarray, np.ndarray]:
         """Local joint rotations (b, 4) xyzw and translations (b, 3) for a mix of controls.
 
         :func:`facebones.expressions.pose`: ``aus={"12": 0.8}``, ``arkit={"jawOpen": 0.3}`` (a rig
-        made with ``arkit=True``), ``emotions={"happiness": 1.0}``, each in [0, 1]; the composition
-        rules are documented there. The clips are made with it.
+        made with ``arkit=True``), ``emotions={"happiness": 1.0}``, ``visemes={"viseme_aa": 0.7}`` (a
+        rig made with ``visemes=True``), each in [0, 1]; the composition rules are documented there.
+        The clips are made with it.
 
         Examples
         --------
@@ -152,7 +158,7 @@ class Rig(_pl.Rig):
         """
         from .expressions import pose
 
-        return pose(self, aus=aus, arkit=arkit, emotions=emotions)
+        return pose(self, aus=aus, arkit=arkit, emotions=emotions, visemes=visemes)
 
     @property
     def limits(self) -> dict:
@@ -175,6 +181,23 @@ class Rig(_pl.Rig):
             lim = self.limits if self.clips else None  # the rigs whose files carry limits
             cached = self.__dict__["_arkit_morphs"] = arkit_morphs(self, self.arkit, lim)
         return cached
+
+    def viseme_morphs(self) -> list:
+        """The 15 viseme poses baked as morph targets ``[(name, D (n, 3))]`` (empty without
+        ``visemes``), each clamped to :attr:`limits` as :meth:`arkit_morphs` are."""
+        if self.visemes is None:
+            return []
+        cached = self.__dict__.get("_viseme_morphs")
+        if cached is None:
+            from .visemes import viseme_morphs
+
+            lim = self.limits if self.clips else None  # the rigs whose files carry limits
+            cached = self.__dict__["_viseme_morphs"] = viseme_morphs(self, self.visemes, lim)
+        return cached
+
+    def morph_targets(self) -> list:
+        """Every morph target the rig's files carry: :meth:`arkit_morphs`, then :meth:`viseme_morphs`."""
+        return self.arkit_morphs() + self.viseme_morphs()
 
     def report(self) -> dict[str, Any]:
         """The rig report (what ``facebones rig --report`` writes): strictly valid JSON.
@@ -211,6 +234,7 @@ class Rig(_pl.Rig):
                 "frame": rep["frame"],
                 "landmarks": {k: rep["landmarks"][k] for k in ("points", "sources")},
                 **({"arkit": self.arkit.to_json(self.joint_names)} if self.arkit is not None else {}),
+                **({"visemes": self.visemes.to_json(self.joint_names)} if self.visemes is not None else {}),
                 "settings": {
                     "facial_bones": rep["bones"]["facial"],
                     "seed": st.get("seed", DEFAULT_SEED),
@@ -237,7 +261,7 @@ class Rig(_pl.Rig):
             self.clips,
             extras=self.glb_extras(),
             **({"assets": assets} if assets is not None else {}),
-            **({"morphs": self.arkit_morphs()} if self.arkit is not None else {}),
+            **({"morphs": self.morph_targets()} if self.morph_targets() else {}),
             **({"limits": self.limits} if self.clips else {}),
         )
 
@@ -272,7 +296,7 @@ class Rig(_pl.Rig):
             from .usd import write_usd
 
             limits = self.limits if self.clips else None
-            write_usd(self, out, list(self.clips), morphs=self.arkit_morphs() or None, limits=limits)
+            write_usd(self, out, list(self.clips), morphs=self.morph_targets() or None, limits=limits)
             return out
         from .io import write_bytes
 
@@ -330,6 +354,8 @@ class RigFile:
         The UVs per face corner, in the parts' triangle order (both formats).
     arkit : facebones.arkit.ArkitPoses or None
         The ARKit bone poses from the extras (``rig --arkit``), what ``facebones retarget`` replays.
+    visemes : facebones.arkit.ArkitPoses or None
+        The viseme bone poses from the extras (``rig --visemes``).
     """
 
     V: np.ndarray
@@ -349,6 +375,7 @@ class RigFile:
     uv: np.ndarray | None = None
     uv_corners: np.ndarray | None = None
     arkit: Any = None
+    visemes: Any = None
 
     @property
     def settings(self) -> dict[str, Any]:
@@ -568,6 +595,7 @@ def rig(
     clips: bool = True,
     arkit: bool = False,
     head_bone: str | None = None,
+    visemes: bool = DEFAULT_VISEMES,
 ) -> Rig | CharacterRig:
     """Rig a head: skeleton, skin weights and expression clips (what ``facebones rig`` does).
 
@@ -607,6 +635,10 @@ def rig(
     arkit : bool
         Also pose the 52 ARKit shapes (:func:`facebones.arkit.arkit_poses`): saved as morph targets
         named after them and as bone poses in the extras, which ``facebones retarget`` replays.
+    visemes : bool
+        Also pose the 15 Oculus visemes (:func:`facebones.visemes.viseme_poses`: jaw opening and
+        lip shape per phoneme group): saved as morph targets named after them (``viseme_sil`` …
+        ``viseme_U``) and as bone poses in the extras; :meth:`Rig.pose` takes ``visemes={...}``.
     head_bone : str, optional
         A character's head bone by node name, instead of the search (names, then the skeleton's
         shape).
@@ -643,12 +675,15 @@ def rig(
     True
     """
     _check_params(bones, density, seed, runs, up, forward, progress, clips, arkit)
+    if not isinstance(visemes, (bool, np.bool_)):
+        raise ParameterError("visemes", f"must be True or False, got {visemes!r}")
     if head_bone is not None and not isinstance(head_bone, str):
         raise ParameterError("head_bone", f"must be a node name (str), got {head_bone!r}")
     scene = _character_scene(mesh_or_path)
     if scene is not None:
         opts = dict(bones=bones, density=density, seed=seed, up=up, forward=forward, landmarks=landmarks)
         opts |= dict(expressions=expressions, runs=runs, progress=progress, clips=clips, arkit=arkit)
+        opts |= dict(visemes=visemes)
         return _rig_character(scene, head_bone, opts)
     if head_bone is not None:
         raise ParameterError(
@@ -674,6 +709,7 @@ def rig(
         if figure is not None:  # a whole static figure: its head is rigged, the rest rides a body bone
             opts = dict(bones=bones, density=density, seed=seed, forward=forward, landmarks=landmarks)
             opts |= dict(expressions=expressions, runs=runs, progress=progress, clips=clips, arkit=arkit)
+            opts |= dict(visemes=visemes)
             return _rig_figure(mesh, figure, opts)
     bar = _Bar() if progress is True else None
     try:
@@ -710,6 +746,17 @@ def rig(
             raise FacebonesError(f"{where}: {exc}") from None
         r.arkit = poses
         timings["arkit"] = time.perf_counter() - t
+    vis = None
+    if visemes:  # before the clips too: the limits include the visemes' reach
+        from .visemes import viseme_poses
+
+        t = time.perf_counter()
+        try:
+            vis = viseme_poses(r, poses)
+        except FacebonesError as exc:
+            raise FacebonesError(f"{where}: {exc}") from None
+        r.visemes = vis
+        timings["visemes"] = time.perf_counter() - t
     built: tuple = ()
     if clips:
         from .expressions import build_clips
@@ -735,7 +782,7 @@ def rig(
     )
     base = {f.name: getattr(r, f.name) for f in fields(_pl.Rig)}
     base["timings"] = timings
-    out = Rig(**base, clips=built, source=where, settings=settings, mesh=mesh, arkit=poses)
+    out = Rig(**base, clips=built, source=where, settings=settings, mesh=mesh, arkit=poses, visemes=vis)
     for cache in ("_limits", "_au_system"):  # derived once, on the pipeline's rig, for the same arrays
         if cache in r.__dict__:
             out.__dict__[cache] = r.__dict__[cache]
@@ -815,7 +862,7 @@ class FigureRig:
             for c in f.clips
         ]
         morphs = []
-        for name, D in f.arkit_morphs() if f.arkit is not None else []:
+        for name, D in f.morph_targets():
             full = np.zeros((n, 3))
             full[self.head_rows] = D
             morphs.append((name, full))
@@ -1034,6 +1081,10 @@ def _rig_character(scene, head_bone: str | None, opts: dict) -> CharacterRig:
                 len(section["arkit"]["kept"]),
                 len(section["arkit"]["added"]),
             )
+    if face.visemes is not None and section["face_rig"] == "added":
+        from .character import add_morphs
+
+        section["visemes"] = add_morphs(scene, info, face.viseme_morphs())
     nodes = scene.nodes
     section = {
         "found_by": info.found_by,
@@ -1161,13 +1212,14 @@ def read_rig(path: PathLike) -> RigFile:
         uv=vertex_uv,
         uv_corners=corner_uv,
         arkit=_arkit_from(meta, d["joint_names"]),
+        visemes=_arkit_from(meta, d["joint_names"], "visemes"),
     )
 
 
-def _arkit_from(meta: Mapping, joint_names) -> Any:
-    """The ARKit poses of a rig's extras, or None."""
-    if "arkit" not in meta:
+def _arkit_from(meta: Mapping, joint_names, key: str = "arkit") -> Any:
+    """The ARKit (``key="visemes"``: viseme) poses of a rig's extras, or None."""
+    if key not in meta:
         return None
     from .arkit import ArkitPoses
 
-    return ArkitPoses.from_json(meta["arkit"], list(joint_names))
+    return ArkitPoses.from_json(meta[key], list(joint_names))

@@ -74,7 +74,7 @@ PARTIAL_DIR = ".facebones-partial"
 #: The signals that stop a batch cleanly (where the platform has them).
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM") if hasattr(signal, n))
 _INT_OPTIONS = ("bones", "seed", "runs")
-_BOOL_OPTIONS = ("clips", "arkit")
+_BOOL_OPTIONS = ("clips", "arkit", "visemes")
 _FILE_OPTIONS = ("landmarks", "expressions")
 _TRUE = ("1", "true", "yes", "on")
 _FALSE = ("0", "false", "no", "off")

@@ -19,7 +19,15 @@ from pathlib import Path
 
 from . import __version__
 from .batching import FORMATS
-from .constants import DEFAULT_DENSITY, DEFAULT_SEED, DEFAULT_SMOOTH, DENSITIES, DEPTH_GROUPS, KMEANS_RUNS
+from .constants import (
+    DEFAULT_DENSITY,
+    DEFAULT_SEED,
+    DEFAULT_SMOOTH,
+    DEFAULT_VISEMES,
+    DENSITIES,
+    DEPTH_GROUPS,
+    KMEANS_RUNS,
+)
 from .engines import ENGINES
 from .errors import FacebonesError, count, error_line
 
@@ -67,6 +75,13 @@ def _add_rig_options(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also pose ARKit's 52 face shapes: baked as morph targets named after them, and kept as "
         "bone poses for facebones retarget",
+    )
+    p.add_argument(
+        "--visemes",
+        action=argparse.BooleanOptionalAction,
+        default=DEFAULT_VISEMES,
+        help="also pose the 15 Oculus visemes (viseme_sil … viseme_U: jaw opening and lip shape per "
+        "phoneme group): baked as morph targets named after them, and kept as bone poses",
     )
     p.add_argument(
         "--landmarks",
@@ -312,6 +327,7 @@ def _rig_options(args) -> dict:
         "expressions": args.expressions,
         "clips": not args.no_clips,
         "arkit": args.arkit,
+        "visemes": args.visemes,
         **({"head_bone": args.head_bone} if args.head_bone is not None else {}),
     }
 

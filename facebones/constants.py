@@ -14,6 +14,9 @@ KMEANS_MAX_POINTS = 20000  # larger face masks: runs on a subsample, the best re
 KMEANS_TOL = 1e-4  # Lloyd stops when at most this share of the vertices changed group
 MOBILITY_GAIN = 4.0  # extra k-means weight near lips, lids and brows (0 = the paper's k-means)
 
+# --- visemes ---
+DEFAULT_VISEMES = False  # rig(..., visemes=), rig --visemes: off unless asked (the ARKit transfer: ~1 s)
+
 # --- skinning ---
 MAX_INFLUENCES = 4  # engines take 4 influences
 

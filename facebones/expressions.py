@@ -29,7 +29,13 @@ from .units import (  # noqa: F401  (JAW_DROP_DEG … pose_displacement: the uni
 MAX_INTENSITY = 1.0
 
 
-def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict | None = None):
+def pose(
+    rig,
+    aus: dict | None = None,
+    arkit: dict | None = None,
+    emotions: dict | None = None,
+    visemes: dict | None = None,
+):
     """The one pose function: local joint rotations (b, 4) xyzw and translations (b, 3) for a mix of
     controls (what clips, sliders and ``Rig.pose`` use).
 
@@ -39,9 +45,9 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
        emotion weight × recipe intensity, added to ``aus``. Each unit's total is clipped to
        [0, ``MAX_INTENSITY``].
     2. The AU pose (:func:`pose_arrays`: the AU fields fitted to the facial bones, the jaw drop, the
-       lid bones) and the ARKit pose (:meth:`facebones.arkit.ArkitPoses.compose`) add per joint in
-       the joint's local space: rotation vectors add (the result is turned back into a unit
-       quaternion) and translation offsets from the rest add.
+       lid bones), the ARKit pose and the viseme pose (:meth:`facebones.arkit.ArkitPoses.compose`)
+       add per joint in the joint's local space: rotation vectors add (the result is turned back
+       into a unit quaternion) and translation offsets from the rest add.
     3. AU25 (lips part) and AU26 (jaw drop) both lower the mandible: the jaw takes the larger of
        their openings (:func:`au_offsets`), not their sum.
        Antagonists (AU12 lip corner puller against AU15 depressor, AU5 lid raiser against AU45 blink)
@@ -64,6 +70,9 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
         ``{"jawOpen": 0.3, ...}``; needs the rig's ARKit poses (``rig(..., arkit=True)``).
     emotions : dict, optional
         ``{"happiness": 1.0, ...}``.
+    visemes : dict, optional
+        ``{"viseme_aa": 0.7, ...}`` (:data:`facebones.visemes.VISEMES`); needs the rig's viseme
+        poses (``rig(..., visemes=True)``).
 
     Returns
     -------
@@ -74,7 +83,8 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
     Raises
     ------
     FacebonesError
-        An unknown name, an intensity outside [0, 1], or ARKit weights on a rig without ARKit poses.
+        An unknown name, an intensity outside [0, 1], or ARKit (viseme) weights on a rig without
+        ARKit (viseme) poses.
     """
     from scipy.spatial.transform import Rotation
 
@@ -92,22 +102,31 @@ def pose(rig, aus: dict | None = None, arkit: dict | None = None, emotions: dict
     # --- limits (facebones.limits, issue 13): every pose, whatever the mix, is clamped to the rig's
     # joint limits (jaw 0-30° about the hinge, lids never past the closed margin, facial bones inside
     # the boxes of the single controls' extents), after rules 1-3 have composed it.
-    from .limits import clamp, rig_limits
-
-    if not arkit:
-        return clamp(rot, tr, rig_limits(rig))
     from .arkit import ARKIT_NAMES
+    from .limits import clamp, rig_limits
+    from .visemes import VISEMES
 
-    poses = getattr(rig, "arkit", None)
-    if poses is None:
-        raise FacebonesError("pose: ARKit weights need a rig made with arkit=True (facebones rig --arkit)")
-    w = np.zeros(len(ARKIT_NAMES))
-    for name, v in arkit.items():
-        if name not in ARKIT_NAMES:
-            raise FacebonesError(f"pose: unknown ARKit shape {name!r}; allowed: {', '.join(ARKIT_NAMES)}")
-        w[ARKIT_NAMES.index(name)] = _unit(v, f"arkit[{name!r}]")
-    rv = Rotation.from_quat(rot).as_rotvec() + np.einsum("k,kbc->bc", w, poses.rotvec)
-    rot, tr = Rotation.from_rotvec(rv).as_quat(), tr + np.einsum("k,kbc->bc", w, poses.offset)
+    mixes = (
+        (arkit, "arkit", ARKIT_NAMES, "ARKit", "arkit=True (facebones rig --arkit)"),
+        (visemes, "visemes", VISEMES, "viseme", "visemes=True (facebones rig --visemes)"),
+    )
+    rv = None
+    for weights, attr, names, what, how in mixes:
+        if not weights:
+            continue
+        poses = getattr(rig, attr, None)
+        if poses is None:
+            raise FacebonesError(f"pose: {what} weights need a rig made with {how}")
+        w = np.zeros(len(names))
+        for name, v in weights.items():
+            if name not in names:
+                raise FacebonesError(f"pose: unknown {what} shape {name!r}; allowed: {', '.join(names)}")
+            w[names.index(name)] = _unit(v, f"{attr}[{name!r}]")
+        rv = Rotation.from_quat(rot).as_rotvec() if rv is None else rv
+        rv = rv + np.einsum("k,kbc->bc", w, poses.rotvec)
+        tr = tr + np.einsum("k,kbc->bc", w, poses.offset)
+    if rv is not None:
+        rot = Rotation.from_rotvec(rv).as_quat()
     return clamp(rot, tr, rig_limits(rig))
 
 
@@ -271,5 +290,3 @@ def build_clips(rig, custom: dict | None = None) -> list[Clip]:
             raise FacebonesError(f"expressions: clip name {name!r} is already a built-in clip; rename it")
         clips.append(clip_for(rig, name, aus))
     return clips
-
-

@@ -53,7 +53,8 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   character).
 - **facial bones** and **brows**: translation boxes (and, where a control turns them, rotation
   boxes) from the extents of every single control at intensity 0..1: each AU of
-  :data:`facebones.expressions.AUS`, each emotion and, when the rig has them, each ARKit pose, plus
+  :data:`facebones.expressions.AUS`, each emotion and, when the rig has them, each ARKit and viseme
+  pose, plus
   ``MARGIN`` of the extent per axis and ``MARGIN_FLOOR`` · h (≈ 0.4 mm) either side. A bone no control
   turns gets a zero rotation box (facial bones translate only). Mixes beyond the furthest single
   control are clamped to it: two pullers in the same direction do not add past what the strongest
@@ -148,8 +149,9 @@ def _control_poses(rig):
     specs += [{au: min(float(i), 1.0) for au, i in recipes[e]["aus"].items()} for e in EMOTIONS]
     rots, trs = zip(*(pose_arrays(rig, s) for s in specs), strict=True)
     rots, trs = np.stack(rots), np.stack(trs)
-    poses = getattr(rig, "arkit", None)
-    if poses is not None:
+    for poses in (getattr(rig, "arkit", None), getattr(rig, "visemes", None)):
+        if poses is None:
+            continue
         rest_rot, rest_tr = pose_arrays(rig, {})
         k, b = poses.rotvec.shape[:2]
         q = Rotation.from_rotvec(poses.rotvec.reshape(-1, 3)).as_quat().reshape(k, b, 4)
@@ -162,7 +164,8 @@ def derive(rig) -> dict[str, dict]:
     """The limits of every joint of ``rig``, ``{joint name: entry}`` in joint order (module notes).
 
     Uses ``rig.skeleton``, ``rig.frame.R``, ``rig.joint_positions``, ``rig.landmarks`` and, when set,
-    ``rig.arkit`` (its poses widen the boxes); computes the pose of every single control once.
+    ``rig.arkit`` and ``rig.visemes`` (their poses widen the boxes); computes the pose of every single
+    control once.
     """
     from .face.eyes import EYE_LOOK_DEG
     from .kinematics import rest_offsets
@@ -406,9 +409,10 @@ def _tr(lo, hi) -> dict:
 
 
 def rig_limits(rig) -> dict[str, dict]:
-    """:func:`derive` once per rig (cached on it; derived again when ``rig.arkit`` is replaced); a rig
+    """:func:`derive` once per rig (cached on it; derived again when ``rig.arkit`` or ``rig.visemes`` is
+    replaced); a rig
     solved on a proxy (:mod:`facebones.proxy`) is derived on the proxy's own rig (same joints)."""
-    key = id(getattr(rig, "arkit", None))
+    key = (id(getattr(rig, "arkit", None)), id(getattr(rig, "visemes", None)))
     cached = rig.__dict__.get("_limits")
     if cached is not None and cached[0] == key:
         return cached[1]
@@ -416,6 +420,7 @@ def rig_limits(rig) -> dict[str, dict]:
     src = rig.__dict__.get("_solved_on", rig)
     if src is not rig:
         src.arkit = getattr(rig, "arkit", None)
+        src.visemes = getattr(rig, "visemes", None)
     lim = derive(src)
     rig.__dict__["_limits"] = (key, lim)
     return lim

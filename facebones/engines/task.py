@@ -39,6 +39,7 @@ RIG_OPTIONS = (
     "clips",
     "arkit",
     "head_bone",
+    "visemes",
 )
 #: ``error_kind`` of a failed asset: ``input`` (the head or its options: failing again on the same
 #: bytes, so a rerun skips it), ``output`` (writing the rig), ``internal`` (a bug), ``lost`` (the

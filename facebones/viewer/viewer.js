@@ -21,7 +21,8 @@
 // capture() -> {width, height, data}, regions() -> {mouth, top} rectangles in canvas pixels,
 // limited (names of the bones with extras.limits), setLimits(on), limitsOn, boneStates() ->
 // {bone: {euler: [x, y, z] (Blender XYZ = three.js order 'ZYX'), position: [x, y, z]}},
-// poseSliders (the sliders made here: AU…_L / AU…_R halves and ARKit bone poses)}.
+// poseSliders (the sliders made here: AU…_L / AU…_R halves, ARKit and viseme bone poses),
+// visemeSliders (those of the visemes)}.
 //
 // Limits (issue 13, schema in facebones/limits.py): every bone whose glTF node has extras.limits
 // (three.js: bone.userData.limits) is clamped after each mixer update: the Euler angles of its local
@@ -53,6 +54,7 @@ const api = {
   limited: [],
   limitsOn: true,
   poseSliders: [],
+  visemeSliders: [],
   groups: {},
   playingGroups: {},
   playingLoop: false,
@@ -610,8 +612,8 @@ function trackValues(clip, t) {
 
 function buildPoseSliders(userData) {
   // Mirrored halves of every bilateral AU clip (AU12_L / AU12_R: that side's bones fully, mid-line
-  // bones half; the two add up to AU12) and, with the ARKit poses in the extras, one slider per
-  // ARKit shape posing the bones (rotation vector and offset per joint).
+  // bones half; the two add up to AU12) and, with the ARKit or viseme poses in the extras, one
+  // slider per shape posing the bones (rotation vector and offset per joint).
   api.poseSliders = [];
   const aus = api.clips.filter((n) => /^AU\d\d$/.test(n) && entries.get(n).peaks === 1);
   for (const name of aus) {
@@ -640,13 +642,17 @@ function buildPoseSliders(userData) {
       addPoseSlider($('halves'), `${name}_${side}`, half);
     }
   }
-  const ark = userData && userData.facebones && userData.facebones.arkit;
-  if (ark && Array.isArray(ark.names) && Array.isArray(ark.joints)) {
-    ark.names.forEach((shape, k) => {
+  // The ARKit and the viseme poses of the extras (the same schema): one slider per shape.
+  const fb = (userData && userData.facebones) || {};
+  const bonePoses = { arkit: [], visemes: [] };
+  for (const key of ['arkit', 'visemes']) {
+    const set = fb[key];
+    if (!set || !Array.isArray(set.names) || !Array.isArray(set.joints)) continue;
+    set.names.forEach((shape, k) => {
       const pose = {};
-      ark.joints.forEach((bone, c) => {
-        const rv = ark.rotvec[k][c];
-        const off = ark.offset[k][c];
+      set.joints.forEach((bone, c) => {
+        const rv = set.rotvec[k][c];
+        const off = set.offset[k][c];
         if (!rv.some((x) => x !== 0) && !off.some((x) => x !== 0)) return;
         const node = root.getObjectByName(bone);
         if (!node) return;
@@ -654,11 +660,13 @@ function buildPoseSliders(userData) {
         const q = angle > 0 ? new THREE.Quaternion().setFromAxisAngle(new THREE.Vector3(...rv).divideScalar(angle), angle) : new THREE.Quaternion();
         pose[bone] = { q: q.toArray(), p: node.position.toArray().map((x, i) => x + off[i]) };
       });
-      if (Object.keys(pose).length) addPoseSlider($('arkit'), shape, pose);
+      if (Object.keys(pose).length && addPoseSlider($(key), shape, pose)) bonePoses[key].push(shape);
     });
   }
+  api.visemeSliders = bonePoses.visemes;
   $('halves-section').hidden = !api.poseSliders.some((n) => /^AU\d\d_[LR]$/.test(n));
-  $('arkit-section').hidden = !api.poseSliders.some((n) => !/^AU\d\d_[LR]$/.test(n));
+  $('arkit-section').hidden = !bonePoses.arkit.length;
+  $('visemes-section').hidden = !bonePoses.visemes.length;
 }
 
 function morphRow(parent, name) {

@@ -209,8 +209,8 @@ def read_clip_names(glb_path: str) -> list[str]:
 # the joint limits (joint nodes' extras.limits, schema in facebones.limits) and one control per
 # single-peak clip (rest → apex → hold → rest: the emotions, blink, jaw_open, AU01 … AU45, custom
 # clips), per bilateral AU side (AU12_L / AU12_R, mirror images that add up to AU12) and per ARKit
-# shape when the extras have the poses (facebones.arkit). A control's pose is the clip's apex, the
-# very key the clip plays, so a control at 1 is the clip's apex.
+# shape and per viseme when the extras have the poses (facebones.arkit, facebones.visemes). A
+# control's pose is the clip's apex, the very key the clip plays, so a control at 1 is the clip's apex.
 
 CONTROL_EPS = 1e-9
 _AU_CLIP = re.compile(r"^AU\d\d$")
@@ -292,8 +292,9 @@ def read_rig_controls(glb_path: str) -> dict:
                         half[j] = (_quat_xyzw_from_rotvec(0.5 * _rotvec(q))[0], 0.5 * d)
                 controls.append((f"{name}_{side}", half))
     meta = ((doc.get("scenes") or [{}])[doc.get("scene", 0)].get("extras") or {}).get("facebones") or {}
-    ark = meta.get("arkit")
-    if ark:
+    for ark in (meta.get("arkit"), meta.get("visemes")):  # the same schema (facebones.arkit.ArkitPoses)
+        if not ark:
+            continue
         idx = list(ark.get("joints") or [])
         rv = np.asarray(ark.get("rotvec") or np.zeros((len(ark["names"]), 0, 3)), np.float64)
         off = np.asarray(ark.get("offset") or np.zeros((len(ark["names"]), 0, 3)), np.float64)

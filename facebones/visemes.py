@@ -1,0 +1,406 @@
+"""The 15 Oculus visemes as bone poses of the rig: jaw opening and lip shape, set apart (JALI).
+
+A viseme is the mouth shape of a group of phonemes (Meta's OVRLipSync set: ``viseme_sil`` …
+``viseme_U``). Each is a recipe (``data/visemes.json``, with its sources) of two independent parts,
+as in JALI (Edwards, Landreth, Fiume & Singh, *JALI: an animator-centric viseme model*, SIGGRAPH
+2016):
+
+- **jaw**: the vertical opening of the lower incisors from occlusion, ``jaw_mm`` (mm on an adult
+  face, h = 200 mm: the AU fields' convention), from the phonetics of jaw height (sibilants the
+  highest, /a/ the lowest; Burnett 1999, Vatikiotis-Bateson & Ostry 1995). A bare turn of the jaw
+  about the head's x axis through its joint opens the incisors by o for
+
+      θ = 2 · asin(o / 2L),   o = jaw_mm · h / 200,
+
+  with L the distance from the jaw joint to the mid-line of the lips (where the incisors are). The
+  rig opens by its own ARKit ``jawOpen`` pose instead (``JAW_FROM_ARKIT``: the mandible turns and
+  glides forward as it opens, and carries the skin of the chin and the lower lip), at the weight
+  whose incisal drop equals that of θ (:func:`_incisal_drop`); a rig without it takes the bare turn.
+- **lips**: FACS action units of the rig (:data:`facebones.units.AU_FIELDS`) and, for the lip
+  units the AU fields do not cover (AU18 pucker, AU22 funnel, AU28 suck), the rig's ARKit shapes of
+  those units (:mod:`facebones.arkit`: ``mouthPucker``, ``mouthFunnel``, ``mouthRollLower``). The
+  lip parts never move the jaw: the jaw joint takes the recipe's opening alone.
+- **closed** (the bilabials, ``viseme_PP``): the lips must meet. After the recipe, the vertical gap
+  between the upper and the lower lip at the mid-line (:func:`lip_gap`) is closed exactly by a
+  lip-closing field fitted to the facial bones (:func:`_closure`): the upper lip comes down by
+  ``UPPER_LIP_SHARE`` of the gap and the lower lip up by the rest, solved by the secant method
+  until the gap is below ``CLOSE_TOL`` of the mouth width.
+
+Each pose is then averaged with its mirror image (:func:`_symmetric`): the ARKit parts carry the
+template artist's small asymmetries. The poses are stored like the ARKit poses
+(:class:`facebones.arkit.ArkitPoses`: one rotation vector and one translation offset per joint and
+viseme) and composed the same way; the rig's limits include their reach
+(:func:`facebones.limits.derive`). Nothing here reads example shapes of the head.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .arkit import ARKIT_NAMES, ArkitPoses
+from .constants import DEFAULT_VISEMES  # noqa: F401  (rig(..., visemes=)'s default, also from here)
+from .errors import FacebonesError
+
+#: Meta's OVRLipSync visemes, in their order (the ``viseme_*`` names ReadyPlayerMe and others use).
+VISEMES: tuple[str, ...] = (
+    "viseme_sil", "viseme_PP", "viseme_FF", "viseme_TH", "viseme_DD", "viseme_kk", "viseme_CH",
+    "viseme_SS", "viseme_nn", "viseme_RR", "viseme_aa", "viseme_E", "viseme_I", "viseme_O", "viseme_U",
+)  # fmt: skip
+RECIPES = Path(__file__).parent / "data" / "visemes.json"
+#: Share of a bilabial closure the upper lip makes (the lower lip, carried by the jaw and its own
+#: elevators, makes the rest): the upper lip's share of the lip-closing movement is about a third
+#: (Gracco & Abbs 1986, lip and jaw contributions to bilabial closure).
+UPPER_LIP_SHARE = 0.35
+#: The lips meet when the mid-line gap is below this share of the mouth width (a sheet of paper on
+#: an adult mouth of 50 mm is 0.2 %; the criterion of the task is 5 %).
+CLOSE_TOL = 0.005
+CLOSE_ITERS = 8  # secant steps of the closure (it is linear in the bone offsets but for skinning)
+#: The mid-line of the lips: vertices within this share of the half mouth width of the mid-plane ...
+MIDLINE_SHARE = 0.15
+#: ... and less than this share of the mouth width behind the lips' front there: the red lips (about
+#: 10 mm deep on an adult mouth 50 mm wide), not the teeth or the mouth's lining behind them.
+LIP_DEPTH_SHARE = 0.2
+#: The jaw's opening is the rig's ARKit ``jawOpen`` pose (its turn and glide, the skin it carries:
+#: the mandible turns and slides forward as it opens, Ostry & Munhall 1994), scaled to the recipe's
+#: angle; False: a bare turn about the jaw joint.
+JAW_FROM_ARKIT = True
+JAW_ITERS = 4  # fixed-point steps of the jawOpen weight that gives the recipe's incisal opening
+FACE_MM = 200.0  # h in millimetres (the AU fields' convention; facebones.limits.FACE_MM)
+
+
+@lru_cache(maxsize=1)
+def load_recipes(path: str | Path = RECIPES) -> dict:
+    """The viseme recipes ``{name: {"jaw_mm", "aus", "arkit", "closed", ...}}`` of ``data/visemes.json``."""
+    data = json.loads(Path(path).read_text())["visemes"]
+    if tuple(data) != VISEMES:
+        raise FacebonesError(f"{path}: the recipes must list the 15 visemes in order: {', '.join(VISEMES)}")
+    return data
+
+
+@dataclass(frozen=True)
+class LipLine:
+    """The mid-line of the lips (:func:`lip_midline`).
+
+    Attributes
+    ----------
+    upper, lower : (u,) int, (l,) int
+        Vertex rows of the upper and the lower lip at the mid-line; empty when the head has no lips.
+    width : float
+        The mouth width, ``‖mouth_L − mouth_R‖`` (input units).
+    bridged : bool
+        A triangle joins an upper and a lower mid-line vertex: the lips are one surface there (a
+        closed-mouth mesh), so they meet at rest whatever the distance between those vertices.
+    rest : float
+        The gap at rest (share of the width; see :func:`lip_gap`).
+    split : str
+        How the two lips were told apart: ``"seal"`` (the rig's lip seal) or ``"corners"`` (the
+        mouth corners' height, where the seal puts every mid-line vertex on one side: the rig's
+        lip line misses the lips, and its jaw does not part them).
+    """
+
+    upper: np.ndarray
+    lower: np.ndarray
+    width: float
+    bridged: bool = False
+    rest: float = float("nan")
+    split: str = "seal"
+
+
+def lip_midline(rig) -> LipLine:
+    """The mid-line vertices of the upper and the lower lip, and the mouth width.
+
+    Face-mask vertices (``rig.facial_group >= 0``) within ``MIDLINE_SHARE`` of the half mouth
+    width of the mid-plane, between the vermilion edges (the ``lip_lower`` and ``lip_upper``
+    landmarks, with 5 % of the width to spare), and less than ``LIP_DEPTH_SHARE`` of the mouth
+    width behind the lips' front. The rig's own lip line splits them: a vertex mostly skinned to
+    the jaw and its children (the lip seal, :func:`facebones.weights.seal_lips`) is on the lower
+    lip, any other on the upper lip; where that puts them all on one side, the mouth corners'
+    height does (``LipLine.split``).
+    """
+    from .weights import dense_from_top, lower_bones
+
+    empty = np.zeros(0, np.int64)
+    pts = rig.face.points if getattr(rig, "face", None) is not None else {}
+    need = ("mouth_L", "mouth_R", "lip_upper", "lip_lower")
+    if any(pts.get(k) is None or pts[k].point is None for k in need) or "jaw" not in rig.skeleton.names:
+        return LipLine(empty, empty, 0.0)
+    fr = rig.frame
+    P = {k: fr.to_frame(pts[k].point[None])[0] for k in need}
+    width = float(np.linalg.norm(P["mouth_L"] - P["mouth_R"]))
+    U = fr.to_frame(rig.V)
+    y_lo, y_hi = float(P["lip_lower"][1]), float(P["lip_upper"][1])
+    band = (
+        (np.asarray(rig.facial_group) >= 0)
+        & (np.abs(U[:, 0]) < MIDLINE_SHARE * 0.5 * width)
+        & (U[:, 1] > y_lo - 0.05 * width)
+        & (U[:, 1] < y_hi + 0.05 * width)
+    )
+    if not band.any():
+        return LipLine(empty, empty, width)
+    front = float(U[band, 2].max())
+    band &= U[:, 2] > front - LIP_DEPTH_SHARE * width
+    rows = np.flatnonzero(band)
+    W = dense_from_top(rig.joints[rows], rig.weights[rows], len(rig.skeleton.names))
+    low = W[:, lower_bones(rig.skeleton)].sum(1) >= 0.5
+    split = "seal"
+    if low.all() or not low.any():  # the rig's lip line misses these lips: split at the corners' height
+        low = U[rows, 1] < 0.5 * (P["mouth_L"][1] + P["mouth_R"][1])
+        split = "corners"
+    upper, lower = rows[~low], rows[low]
+    F = np.concatenate([np.asarray(F, np.int64).reshape(-1, 3) for _, F in rig.parts])
+    up_v, lo_v = np.zeros(len(rig.V), bool), np.zeros(len(rig.V), bool)
+    up_v[upper], lo_v[lower] = True, True
+    bridged = bool((up_v[F].any(1) & lo_v[F].any(1)).any())
+    line = LipLine(upper, lower, width, bridged)
+    return LipLine(upper, lower, width, bridged, _gap(rig, line, None), split)
+
+
+def _gap(rig, line: LipLine, D) -> float:
+    if not len(line.upper) or not len(line.lower) or line.width <= 0:
+        return float("nan")
+    idx = np.concatenate([line.upper, line.lower])
+    V = np.asarray(rig.V, float)[idx]
+    if D is not None:
+        D = np.asarray(D, float)
+        V = V + (D[idx] if len(D) == len(rig.V) else D)
+    y = rig.frame.to_frame(V)[:, 1]
+    return float((y[: len(line.upper)].min() - y[len(line.upper) :].max()) / line.width)
+
+
+def lip_gap(rig, D: np.ndarray | None = None, line: LipLine | None = None) -> float:
+    """The vertical gap between the lips at the mid-line, as a share of the mouth width.
+
+    The lowest upper-lip vertex less the highest lower-lip vertex (:func:`lip_midline`), head-frame
+    heights, at rest or displaced by ``D`` (n, 3) (input coordinates; or (r, 3) at the upper then
+    the lower mid-line rows); on bridged lips (one surface: they meet at rest) less the same at
+    rest. 0 or less where the lips meet (below 0: pressed into each other); NaN without lips.
+
+    Examples
+    --------
+    >>> import facebones
+    >>> from facebones.api import DEMO_MESH
+    >>> r = facebones.rig(DEMO_MESH, clips=False)
+    >>> bool(abs(lip_gap(r)) < 0.05)  # the demo head's mouth is closed at rest
+    True
+    """
+    line = lip_midline(rig) if line is None else line
+    g = _gap(rig, line, D)
+    return g - line.rest if line.bridged else g
+
+
+def jaw_angle(rig, jaw_mm: float) -> float:
+    """The jaw's turn (radians, about the head's x axis) that opens the incisors by ``jaw_mm``.
+
+    θ = 2 · asin(o / 2L), o = ``jaw_mm`` · h / 200 (h: the AU span, 200 mm on an adult), L: the
+    distance from the jaw joint to the middle of the lips (the ``lip_upper`` / ``lip_lower``
+    landmarks) in the head's mid-plane; capped at 90°.
+    """
+    from .units import face_anchors
+
+    if jaw_mm <= 0 or "jaw" not in rig.skeleton.names:
+        return 0.0
+    pts = rig.face.points
+    fr = rig.frame
+    lips = [pts[k].point for k in ("lip_upper", "lip_lower") if pts.get(k) is not None]
+    lips = [p for p in lips if p is not None]
+    if not lips:
+        return 0.0
+    mid = fr.to_frame(np.mean(lips, axis=0)[None])[0]
+    hinge = fr.to_frame(rig.joint_positions[rig.skeleton.index("jaw")][None])[0]
+    L = float(np.hypot(mid[1] - hinge[1], mid[2] - hinge[2]))
+    o = jaw_mm * float(face_anchors(rig)[1]) / FACE_MM
+    return float(2.0 * np.arcsin(min(o / (2.0 * L), 1.0))) if L > 0 else 0.0
+
+
+def _incisal_drop(rig, rv: np.ndarray, off: np.ndarray) -> float:
+    """How far (input units, down the head's y axis) the jaw's local motion (rotation vector ``rv``
+    about its joint, translation offset ``off``) carries the middle of the lips (the incisors)."""
+    from scipy.spatial.transform import Rotation
+
+    pts = rig.face.points
+    p = np.mean([pts[k].point for k in ("lip_upper", "lip_lower")], axis=0)
+    c = rig.joint_positions[rig.skeleton.index("jaw")]
+    moved = c + off + Rotation.from_rotvec(rv).apply(p - c)
+    return float(-(moved - p) @ rig.frame.R[1])
+
+
+def viseme_poses(rig, arkit: ArkitPoses | None = None) -> ArkitPoses:
+    """The 15 visemes as bone poses of one rig (module notes).
+
+    Parameters
+    ----------
+    rig : Rig
+        With its face stage (``rig.face``).
+    arkit : ArkitPoses, optional
+        The rig's ARKit poses, for the lip units the AU fields lack; posed here
+        (:func:`facebones.arkit.arkit_poses`) when not given and a recipe needs them.
+
+    Returns
+    -------
+    ArkitPoses
+        ``names`` = :data:`VISEMES`, ``rotvec`` / ``offset`` (15, b, 3) in the joints' local
+        space (input coordinates); ``noop``: every viseme on a head where no mouth was found.
+
+    Raises
+    ------
+    FacebonesError
+        No face was found on the head.
+
+    Examples
+    --------
+    >>> import facebones
+    >>> from facebones.api import DEMO_MESH
+    >>> r = facebones.rig(DEMO_MESH, clips=False)
+    >>> p = viseme_poses(r)
+    >>> p.names[1], p.rotvec.shape == (15, len(r.joint_names), 3)
+    ('viseme_PP', True)
+    """
+    from scipy.spatial.transform import Rotation
+
+    from .kinematics import rest_offsets
+    from .units import pose_arrays
+
+    if getattr(rig, "face", None) is None or not rig.landmarks.get("face_found", True):
+        raise FacebonesError("visemes need a face: none was found on the head; give --landmarks FILE")
+    sk = rig.skeleton
+    b = len(sk.names)
+    rotvec, offset = np.zeros((len(VISEMES), b, 3)), np.zeros((len(VISEMES), b, 3))
+    if not rig.landmarks.get("mouth_found", True):
+        return ArkitPoses(VISEMES, rotvec, offset, VISEMES)
+    recipes = load_recipes()
+    if arkit is None and (JAW_FROM_ARKIT or any(r["arkit"] for r in recipes.values())):
+        from .arkit import arkit_poses
+
+        arkit = arkit_poses(rig)
+    rest = rest_offsets(rig.joint_positions, sk.parents)
+    j_jaw = sk.index("jaw") if "jaw" in sk.names else None
+    mid = lip_midline(rig)
+    for k, name in enumerate(VISEMES):
+        rec = recipes[name]
+        rot, tr = pose_arrays(rig, {str(a): float(w) for a, w in rec["aus"].items()})
+        rv = Rotation.from_quat(rot).as_rotvec()
+        off = tr - rest
+        for shape, w in rec["arkit"].items():
+            i = ARKIT_NAMES.index(shape)
+            rv += float(w) * arkit.rotvec[i]
+            off += float(w) * arkit.offset[i]
+        if j_jaw is not None:  # JALI: the jaw takes the recipe's opening alone
+            rv[j_jaw], off[j_jaw] = 0.0, 0.0
+            d_rv, d_off = _jaw_pose(rig, arkit, jaw_angle(rig, float(rec["jaw_mm"])))
+            rv, off = rv + d_rv, off + d_off
+        rv, off = _symmetric(rig, rv, off)
+        if rec.get("closed"):
+            off = off + _closure(rig, rv, rest + off, mid)
+        rotvec[k], offset[k] = rv, off
+    return ArkitPoses(VISEMES, rotvec, offset, ())
+
+
+def _jaw_pose(rig, arkit: ArkitPoses | None, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """The jaw's opening for the bare turn ``theta``: rotation vectors and offsets (b, 3), input
+    coordinates. With ``JAW_FROM_ARKIT`` and an ARKit ``jawOpen`` that turns the jaw open, that pose
+    (the jaw's turn and glide, the skin it carries) at the weight w whose incisal drop equals the
+    bare turn's (:func:`_incisal_drop`; fixed-point steps w ← w · want / drop(w)); else the bare turn
+    about the head's x axis."""
+    b, j = len(rig.skeleton.names), rig.skeleton.index("jaw")
+    rv, off = np.zeros((b, 3)), np.zeros((b, 3))
+    if theta <= 0:
+        return rv, off
+    R = rig.frame.R
+    k = ARKIT_NAMES.index("jawOpen")
+    turn = float(arkit.rotvec[k, j] @ R[0]) if JAW_FROM_ARKIT and arkit is not None else 0.0
+    if turn <= 1e-6:
+        rv[j] = theta * R[0]
+        return rv, off
+    want = _incisal_drop(rig, theta * R[0], np.zeros(3))
+    w = theta / turn
+    for _ in range(JAW_ITERS):  # the drop is near linear in the weight
+        w *= want / max(_incisal_drop(rig, w * arkit.rotvec[k, j], w * arkit.offset[k, j]), 1e-12)
+    return w * arkit.rotvec[k], w * arkit.offset[k]
+
+
+def _symmetric(rig, rv: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A pose (rotation vectors and offsets (b, 3), input coordinates) averaged with its mirror image.
+
+    A viseme is the same on both sides (the Oculus reference is symmetric); the ARKit parts carry
+    the template artist's small asymmetries (1-3 % of the motion), which this removes. The mirror
+    is the reflection S = diag(−1, 1, 1) of the head frame, joints ``_L`` ↔ ``_R`` swapped: an
+    offset t ↦ S t, a rotation vector (an axial vector) ω ↦ det(S) S ω = −S ω. A joint whose
+    mirror partner is missing keeps its own pose.
+    """
+    names = list(rig.skeleton.names)
+    mate = []
+    for n in names:
+        m = n[:-2] + {"_L": "_R", "_R": "_L"}[n[-2:]] if n.endswith(("_L", "_R")) else n
+        mate.append(names.index(m) if m in names else names.index(n))
+    R = rig.frame.R
+    S = np.array([-1.0, 1.0, 1.0])
+    rv_h, off_h = rv @ R.T, off @ R.T  # head frame
+    rv_m, off_m = -(rv_h[mate] * S), off_h[mate] * S
+    return 0.5 * (rv_h + rv_m) @ R, 0.5 * (off_h + off_m) @ R
+
+
+def _closure(rig, rv: np.ndarray, tr: np.ndarray, mid) -> np.ndarray:
+    """Facial-bone offsets (b, 3), input coordinates, that bring the lips of a pose together.
+
+    The closing field on the face vertices is ``−UPPER_LIP_SHARE · ŷ`` on the upper lip and
+    ``(1 − UPPER_LIP_SHARE) · ŷ`` on the lower (each vertex by its weight on the jaw side of the
+    lip seal), each fading as the AU fields do
+    (a Gaussian of the AU falloff σ about the lip anchors), fitted to the facial bones through the
+    rig's weights (the AU fit's least squares, :func:`facebones.units.au_offsets`); its scale s is
+    found by the secant method on the mid-line gap g(s) = 0 (:func:`lip_gap`).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from .units import _au_system, face_anchors, pose_displacement
+    from .weights import dense_from_top, lower_bones
+
+    zero = np.zeros_like(tr)
+    system = _au_system(rig)
+    if system is None or not len(mid.upper) or not len(mid.lower):
+        return zero
+    face, P, A, G = system
+    anchors, _, sigma = face_anchors(rig)
+    W = dense_from_top(rig.joints[face], rig.weights[face], len(rig.skeleton.names))
+    low = W[:, lower_bones(rig.skeleton)].sum(1)  # the lip seal's sides: 1 on the lower lip
+    T = np.zeros_like(P)
+    for anchor, side, share in (
+        ("lip_upper", 1.0 - low, -UPPER_LIP_SHARE),
+        ("lip_lower", low, 1 - UPPER_LIP_SHARE),
+    ):
+        ax, ay = anchors[anchor]
+        g = np.exp(-((P[:, 0] - ax) ** 2 + (P[:, 1] - ay) ** 2) / (2 * sigma**2))
+        T[:, 1] += share * g * side
+    fac = np.flatnonzero(rig.skeleton.facial)
+    unit = np.zeros_like(tr)
+    unit[fac] = np.linalg.solve(G, A.T @ T) @ rig.frame.R  # head frame → input coordinates
+    q = Rotation.from_rotvec(rv).as_quat()
+    rows = np.concatenate([mid.upper, mid.lower])
+
+    def gap(s: float) -> float:
+        return lip_gap(rig, pose_displacement(rig, q, tr + s * unit, rows), mid)
+
+    s0, g0 = 0.0, gap(0.0)
+    if abs(g0) <= CLOSE_TOL:
+        return zero
+    s1 = g0 * mid.width  # the field moves the lips together by about one unit per unit of s
+    g1 = gap(s1)
+    for _ in range(CLOSE_ITERS):
+        if abs(g1) <= CLOSE_TOL or g1 == g0:
+            break
+        s0, g0, s1 = s1, g1, s1 - g1 * (s1 - s0) / (g1 - g0)
+        g1 = gap(s1)
+    return s1 * unit
+
+
+def viseme_morphs(rig, poses: ArkitPoses, limits=None) -> list[tuple[str, np.ndarray]]:
+    """Each viseme's pose baked as a morph target ``[(name, D (n, 3))]`` (input coordinates), in
+    :data:`VISEMES` order, each pose clamped to ``limits`` first when given (as ARKit's,
+    :func:`facebones.arkit.arkit_morphs`)."""
+    from .arkit import arkit_morphs
+
+    return arkit_morphs(rig, poses, limits)
