@@ -5,7 +5,8 @@
 >>> rig.save("head.glb")                        # doctest: +SKIP
 
 The public API (:mod:`facebones.api`): :func:`rig`, :func:`load_mesh`, :func:`read_rig`,
-:func:`retarget` (a face capture replayed on a rig, :mod:`facebones.replay`), :func:`batch` (a
+:func:`retarget` (a face capture replayed on a rig, :mod:`facebones.replay`), :func:`speak`
+(lip-sync from a recording or text, :mod:`facebones.lipsync`), :func:`batch` (a
 library of heads on a local process pool or Ray, :mod:`facebones.batching`), the
 result types :class:`Rig`, :class:`Mesh`, :class:`RigFile`, and :class:`FacebonesError` (the one
 exception type for bad input). They are imported on first use, so ``import facebones`` stays light.
@@ -23,7 +24,7 @@ from .errors import FacebonesError
 __version__ = "0.1.0"
 
 __all__ = [
-    "rig", "batch", "load_mesh", "read_rig", "retarget", "Rig", "Mesh", "RigFile", "FacebonesError",
+    "rig", "batch", "load_mesh", "read_rig", "retarget", "speak", "Rig", "Mesh", "RigFile", "FacebonesError",
     "__version__",
 ]  # fmt: skip
 
@@ -35,6 +36,7 @@ _LAZY = {
     "Rig": "facebones.api",
     "RigFile": "facebones.api",
     "retarget": "facebones.replay",
+    "speak": "facebones.lipsync",
     "load_mesh": "facebones.io",
     "Mesh": "facebones.io",
 }
@@ -43,6 +45,7 @@ if TYPE_CHECKING:
     from .api import Rig, RigFile, read_rig, rig
     from .batching import batch
     from .io import Mesh, load_mesh
+    from .lipsync import speak
     from .replay import retarget
 
 

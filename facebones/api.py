@@ -199,6 +199,18 @@ class Rig(_pl.Rig):
         """Every morph target the rig's files carry: :meth:`arkit_morphs`, then :meth:`viseme_morphs`."""
         return self.arkit_morphs() + self.viseme_morphs()
 
+    def read_expressions(self) -> dict:
+        """What a face tracker reads in each emotion clip's apex (computed once, then in :meth:`report`
+        as ``expressions.read``): :func:`facebones.face.tracker.read_expressions` — MediaPipe's
+        blendshape model scores front renders of the neutral and of each apex, and an emotion reads
+        when its signature's shapes rise most. ``warnings`` has one line per emotion that does not."""
+        cached = self.__dict__.get("_read")
+        if cached is None:
+            from .face.tracker import read_expressions
+
+            cached = self.__dict__["_read"] = read_expressions(self)
+        return cached
+
     def report(self) -> dict[str, Any]:
         """The rig report (what ``facebones rig --report`` writes): strictly valid JSON.
 
@@ -220,6 +232,8 @@ class Rig(_pl.Rig):
         rep = super().report()
         rep["clips"] = [c.name for c in self.clips]
         rep["settings"] = dict(self.settings)
+        if "_read" in self.__dict__:
+            rep["expressions"] = {"read": self.__dict__["_read"]}
         return strict_json(rep)
 
     def glb_extras(self) -> dict[str, Any]:

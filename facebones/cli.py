@@ -1,4 +1,4 @@
-"""Command line: ``facebones rig | batch | demo | groups | render | retarget | view``.
+"""Command line: ``facebones rig | batch | demo | groups | render | retarget | speak | view``.
 
 Defaults come from :mod:`facebones.constants`.
 
@@ -23,10 +23,13 @@ from .constants import (
     DEFAULT_DENSITY,
     DEFAULT_SEED,
     DEFAULT_SMOOTH,
+    DEFAULT_SPEECH_CLIP,
+    DEFAULT_SPEECH_FPS,
     DEFAULT_VISEMES,
     DENSITIES,
     DEPTH_GROUPS,
     KMEANS_RUNS,
+    READ_EXPRESSIONS,
 )
 from .engines import ENGINES
 from .errors import FacebonesError, count, error_line
@@ -117,6 +120,14 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="rig the built-in demo head (ICT-FaceKit neutral, MIT)")
     d.add_argument("-o", "--output-dir", default="demo_out", help="output folder (default demo_out)")
     _add_rig_options(d)
+    for q in (p, d):
+        q.add_argument(
+            "--read",
+            action=argparse.BooleanOptionalAction,
+            default=READ_EXPRESSIONS,
+            help="let MediaPipe's face tracker read each emotion clip's apex (report expressions.read; a "
+            "warning for each emotion it does not read; about 1-3 s)",
+        )
     rp = sub.add_parser("render", help="previews of a rig: contact sheet, animation, bones")
     rp.add_argument("rig", help="a GLB written by facebones rig")
     rp.add_argument(
@@ -187,6 +198,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rt.add_argument("--report", default=None, metavar="OUT.json", help="write what was replayed as JSON")
     rt.add_argument("--quiet", action="store_true", help="no summary")
+    sp = sub.add_parser(
+        "speak",
+        help="lip-sync: a recording (or a line of text) as a viseme clip on a rig made with --visemes",
+        description="Phones from the recording (forced alignment to --text / --text-file, phone "
+        "recognition without), blended into the 15 Oculus visemes (Cohen-Massaro dominance, lips always "
+        "closing on p b m f v), posed on the rig's viseme bones and appended as one clip.",
+    )
+    sp.add_argument("rig", help="a GLB written by facebones rig --visemes")
+    sp.add_argument("audio", nargs="?", default=None, help="WAV, FLAC or OGG, any rate (omit with --text)")
+    sp.add_argument("-o", "--output", required=True, help="output .glb: the rig with the clip (may be RIG)")
+    said = sp.add_mutually_exclusive_group()
+    said.add_argument("--text", default=None, help="the transcript (English): aligned to the audio")
+    said.add_argument("--text-file", default=None, metavar="F", help="the transcript from a UTF-8 file")
+    sp.add_argument("--clip", default=DEFAULT_SPEECH_CLIP, help=f"clip name (default {DEFAULT_SPEECH_CLIP})")
+    sp.add_argument(
+        "--fps", type=float, default=DEFAULT_SPEECH_FPS, help=f"frames per second ({DEFAULT_SPEECH_FPS:g})"
+    )
+    sp.add_argument("--idle", action="store_true", help="blinks (a rig made with --arkit) and head motion")
+    sp.add_argument(
+        "--weights-out", default=None, metavar="F", help="also the curves as Live Link Face .csv or .json"
+    )
+    sp.add_argument("--force", action="store_true", help="replace a clip of the same name")
+    sp.add_argument("--report", default=None, metavar="OUT.json", help="write phones and clip as JSON")
+    sp.add_argument("--quiet", action="store_true", help="no summary")
     v = sub.add_parser("view", help="show a rig in a local three.js page (loopback only, offline)")
     from .view import add_view_arguments
 
@@ -305,6 +340,10 @@ def _run_rig(args, source, out_path: Path, report_path: str | None) -> int:
     )
     files = getattr(getattr(r, "mesh", None), "files", ())  # the .mtl and textures, known once read
     refuse_overwrite({"-o": out_path, "--report": report_path}, api.input_files(files) if files else {})
+    head = r if isinstance(r, api.Rig) else getattr(r, "face", None)  # a character's or figure's face rig
+    if args.read and isinstance(head, api.Rig) and head.clips:
+        for w in head.read_expressions()["warnings"]:
+            log.warning("warning: %s: %s", head.source, w)
     t = time.perf_counter()
     r.save(out_path)
     rep = r.report()
@@ -580,6 +619,44 @@ def _cmd_retarget(args) -> int:
     return 0
 
 
+def _cmd_speak(args) -> int:
+    from .io import check_writable, refuse_overwrite, write_text
+    from .lipsync import speak
+    from .speech.phones import read_text
+
+    inputs = {"RIG": args.rig} | ({"AUDIO": args.audio} if args.audio else {})
+    inputs |= {"--text-file": args.text_file} if args.text_file else {}
+    refuse_overwrite(
+        {"-o": args.output, "--report": args.report, "--weights-out": args.weights_out}, inputs,
+        allow=(("-o", "RIG"),),
+    )
+    if args.report:
+        check_writable(args.report)
+    text = read_text(args.text_file) if args.text_file else args.text
+    res = speak(
+        args.rig,
+        args.audio,
+        text,
+        out=args.output,
+        clip=args.clip,
+        fps=args.fps,
+        idle=args.idle,
+        force=args.force,
+        weights_out=args.weights_out,
+        text_source=args.text_file or "--text",
+    )
+    if args.report:
+        write_text(args.report, json.dumps(res.report, indent=2, allow_nan=False))
+    if not args.quiet:
+        rep = res.report
+        print(
+            f"{args.output}: clip {rep['clip']!r}, {rep['frames']} frames, {rep['duration_s']:.2f} s, "
+            f"{len(rep['phones'])} phones ({rep['source']})" + (", idle" if args.idle else ""),
+            file=sys.stderr,
+        )
+    return 0
+
+
 def _glue_axis_values(argv: list) -> list:
     """``--up -z`` → ``--up=-z``: argparse would read a leading minus as an option."""
     out, i = [], 0
@@ -705,6 +782,8 @@ def _dispatch(args) -> int:
             return _cmd_render(args)
         if args.command == "retarget":
             return _cmd_retarget(args)
+        if args.command == "speak":
+            return _cmd_speak(args)
     except FacebonesError as exc:
         print(error_line(exc), file=sys.stderr)
         return 2

@@ -25,3 +25,8 @@ WEIGHT_CLIP = 1e-6  # weights below this are dropped before renormalising
 SIDE_TOL = 0.02  # |x| / head width below which a joint is on the mid-plane (_M)
 WELD_TOL = 1e-6  # relative to the head size: positions closer than this are one surface point
 DEFAULT_SMOOTH = 0.0  # retarget: seconds of Gaussian smoothing of the capture weights (0: as recorded)
+DEFAULT_SPEECH_CLIP = "speech"  # speak: the clip's name when none is given
+#: speak: frames per second (Oculus Lipsync and most viseme tools sample at 30; finer than any phone)
+DEFAULT_SPEECH_FPS = 30.0
+#: rig: let the face tracker read the emotion clips (facebones.face.tracker; the CLI's --read default)
+READ_EXPRESSIONS = True

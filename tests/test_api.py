@@ -46,8 +46,8 @@ def _cli(*args, cwd=None):
 
 def test_all_names_resolve_and_are_typed():
     assert sorted(facebones.__all__) == sorted(
-        ["rig", "batch", "load_mesh", "read_rig", "retarget", "Rig", "Mesh", "RigFile", "FacebonesError",
-         "__version__"]
+        ["rig", "batch", "load_mesh", "read_rig", "retarget", "speak", "Rig", "Mesh", "RigFile",
+         "FacebonesError", "__version__"]
     )  # fmt: skip
     for name in facebones.__all__:
         assert getattr(facebones, name) is not None
@@ -57,7 +57,8 @@ def test_all_names_resolve_and_are_typed():
     ns: dict = {}
     exec("from facebones import *", ns)
     assert set(facebones.__all__) <= set(ns)
-    fns = (facebones.rig, facebones.read_rig, facebones.load_mesh, facebones.retarget, facebones.batch)
+    fns = (facebones.rig, facebones.read_rig, facebones.load_mesh, facebones.retarget, facebones.speak)
+    fns += (facebones.batch,)
     for fn in (*fns, api.Rig.save, api.Rig.report, api.Rig.pose):
         hints = fn.__annotations__
         assert "return" in hints, fn

@@ -375,9 +375,9 @@ def _ict_landmarks(tmp_path, lm: dict):
 
 
 def _landmark_warnings(stderr: str) -> list[str]:
-    """Warning lines other than ICT's own: its OBJ names a material library the corpus does not ship."""
+    """The warning lines about landmarks (not ICT's missing material library, not the tracker's read)."""
     lines = stderr.splitlines()
-    return [ln for ln in lines if ln.startswith("facebones: warning:") and "material library" not in ln]
+    return [ln for ln in lines if ln.startswith("facebones: warning:") and "landmark" in ln]
 
 
 def test_far_landmark_warns_once(tmp_path):

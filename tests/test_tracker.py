@@ -134,3 +134,22 @@ def test_doctests():
 
     res = doctest.testmod(tk, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert res.attempted >= 8 and res.failed == 0
+
+
+def test_cli_rig_reports_the_read_and_warns(tmp_path):
+    """``facebones rig`` reads the clips by default: ``expressions.read`` in the report, one warning per
+    emotion that does not read; ``--no-read`` leaves it out."""
+    import json
+
+    from fuzzing import run_forked
+
+    src = str(corpus_file("mediapipe-canonical/canonical_face_model.obj"))
+    rep = tmp_path / "r.json"
+    rc, text = run_forked(["rig", src, "-o", str(tmp_path / "a.glb"), "--report", str(rep), "--quiet"])
+    assert rc == 0, text
+    read = json.loads(rep.read_text())["expressions"]["read"]
+    assert read["of"] == 6 and 0 <= read["reads"] <= 6
+    unread = [e for e, v in read["emotions"].items() if not v["reads"]]
+    assert all(any(f"{e} does not read" in line for line in text.splitlines()) for e in unread), text
+    rc, text = run_forked(["rig", src, "-o", str(tmp_path / "b.glb"), "--report", str(rep), "--no-read"])
+    assert rc == 0 and "expressions" not in json.loads(rep.read_text()), text

@@ -698,9 +698,10 @@ def _as_glb(glb_or_rig) -> dict:
 
     if isinstance(glb_or_rig, Mapping):
         return dict(glb_or_rig)
-    from facebones.api import Rig
+    from facebones.pipeline import Rig  # the base of facebones.api.Rig (the API imports this module)
 
-    if isinstance(glb_or_rig, Rig):  # a head rig (a character's or a figure's goes through its GLB)
+    if isinstance(glb_or_rig, Rig) and hasattr(glb_or_rig, "clips"):  # a head rig (a character's or a
+        # figure's goes through its GLB)
         return _head_rig_dict(glb_or_rig)
     if isinstance(glb_or_rig, (bytes, bytearray)):
         return read_glb(bytes(glb_or_rig))
