@@ -203,7 +203,155 @@ def robot_section(bones: int) -> str:
         "a trace as FACS says it may (as much as AU7 does): 0.442 → 0.617, 1 → 2 of 3. Sadness is the "
         "one left: EMFACS's sadness (AUs 1, 4, 15; no mouth here) moves only the brows, and 96 % of "
         "this Sad morph's motion is its eyes' raised lower lids, so the sadness clip's brows (inner "
-        "ends up, their middle a little up) resemble Surprised's raised brows more.\n"
+        "ends up, their middle a little up) resemble Surprised's raised brows more. The cross-artist "
+        "amplitudes (2026-12-21; held out here: no robot morph set them) cost this table 0.617 → "
+        f"{np.diag(M).mean():.3f}: anger's AU5 (0.5, now at 1.95 times the base raise) opens the bare "
+        "eyes against AU7's squint and AU4 lowers the brow bars 1.76 times as far, while the Angry morph "
+        "only squashes the eyes.\n"
+    )
+
+
+#: Heads by other artists with emotion references built from their ARKit shapes (emfacs.json).
+ARTIST_HEADS = {
+    "rocketbox": ("Rocketbox (Microsoft, realistic woman)", "rocketbox-female-adult-01/head.obj"),
+    "rpm": ("Ready Player Me (stylised-realistic man)", "rpm-template-xr/head.obj"),
+}
+
+
+#: The same heads' figures with the FACS base amplitudes (no gains), measured before the change.
+BASE_FIGURES = {
+    "rocketbox": "mean own cosine 0.349, 5 of 6; amplitude ratio 0.68–2.29 (median 1.18; 2 of 6 "
+    "within 0.8–1.25)",
+    "rpm": "mean own cosine 0.606, 5 of 6; amplitude ratio 0.50–0.99 (median 0.63; 2 of 6 within 0.8–1.25)",
+}
+
+
+def head_scores(r, ref) -> tuple:
+    """Cosine matrix, amplitude ratios and own count of the six clips on a rig against a reference npz."""
+    names = [str(n) for n in ref["names"]]
+    ours = apex_displacements(r, EMOTIONS)
+    refs = {n: remove_rigid(r.V, ref["deltas"][i]) for i, n in enumerate(names)}
+    return score(ours, refs, list(EMOTIONS), list(EMOTIONS)), refs
+
+
+def held_out_scores(head: str, r, ref) -> tuple:
+    """The same with the units' convention from the other two artists (bench_units.held_out)."""
+    from bench_units import held_out
+
+    with held_out(head):
+        return head_scores(r, ref)[0]
+
+
+#: Held-out rows for the summary table, filled by the sections as they run: (head, target, M, amp, own).
+HELD_OUT: list = []
+
+
+def summary_table() -> str:
+    """The held-out figures of every head against the issue's targets (mean own cosine ≥ 0.70 and 6
+    of 6 on full heads, ≥ 0.60 on a face mask; amplitude ratio 0.8–1.25)."""
+    lines = [
+        "\n## Held-out summary\n",
+        "Each head scored with the units' amplitudes from the artists other than the one whose shapes "
+        "built its reference (`units.unit_gains`, leave one artist out); the AU shapes were developed "
+        "on ICT, so ICT's and the mask's rows are held out for the amplitudes only.\n",
+        "| head | mean own cosine | own | target | amplitude ratio per clip (" + ", ".join(EMOTIONS) + ") "
+        "| within 0.8–1.25 |",
+        "|---|---|---|---|---|---|",
+    ]
+    for head, target, M, amp, own in HELD_OUT:
+        d = np.diag(M).mean()
+        ok = "met" if d >= target and (own == 6 or target < 0.7) else "not met"
+        lines.append(
+            f"| {head} | {d:.3f} | {own} of 6 | ≥ {target:.2f}: {ok} | "
+            + ", ".join(f"{a:.2f}" for a in amp)
+            + f" | {int(((amp >= 0.8) & (amp <= 1.25)).sum())} of 6 |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def summary(M, amp, own) -> str:
+    d = np.diag(M)
+    return (
+        f"mean own cosine {d.mean():.3f}; clips most similar to their own reference: {own} of 6; amplitude "
+        f"ratio {amp.min():.2f}–{amp.max():.2f} (median {np.median(amp):.2f}; "
+        f"{int(((amp >= 0.8) & (amp <= 1.25)).sum())} of 6 within 0.8–1.25)"
+    )
+
+
+def artists_section(bones: int) -> str:
+    """Rocketbox and RPM: held out (the convention from the other two artists) and in force."""
+    lines = []
+    for head, (title, obj) in ARTIST_HEADS.items():
+        m = load_mesh(CORPUS / obj)
+        r = rig(m.V, m.parts, n_bones=bones)
+        ref = np.load(Path(CORPUS / obj).parent / "emotions_reference.npz")
+        assert np.allclose(ref["neutral"], m.V, atol=1e-4), f"{head}: the reference is not on head.obj"
+        (M, amp, own), refs = head_scores(r, ref)
+        Mh, amph, ownh = held_out_scores(head, r, ref)
+        HELD_OUT.append((head, 0.70, Mh, amph, ownh))
+        top = ceiling(r, refs, list(EMOTIONS))
+        lines += [
+            f"\n## {title}: {head} head.obj ({int(r.skeleton.facial.sum())} facial bones) — held out\n",
+            "References: its own ARKit shapes through emfacs.json "
+            f"(`{Path(obj).parent}/emotions_reference.npz`). "
+            "Held out: the units' amplitudes from the other two artists only (`units.unit_gains`, "
+            "leave-one-artist-out); no AU shape was revised on this head.\n",
+            *table(list(EMOTIONS), list(EMOTIONS), Mh, amph, top),
+            f"\nHeld out: {summary(Mh, amph, ownh)}. Ceiling mean {top.mean():.3f}.\n",
+            f"With the FACS base amplitudes (before the cross-artist gains): {BASE_FIGURES[head]}.\n",
+            f"With the gains in force (all three artists, this one included, so development for the "
+            f"amplitudes): {summary(M, amp, own)}; per clip "
+            + ", ".join(f"{e} {a:.2f}" for e, a in zip(EMOTIONS, amp, strict=True))
+            + ".\n",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def mask_section(bones: int) -> str:
+    """The MediaPipe canonical face mask (vertex i = MediaPipe landmark i), its references carried
+    from ICT's through the detector: the face stage casts MediaPipe's 468 landmarks onto ICT
+    (``rig.face.detection.points``); landmark i takes the reference displacement of ICT's nearest
+    skin vertex, turned from ICT's head frame into the mask's and scaled by the two faces' h."""
+    from bench_units import held_out
+    from scipy.spatial import cKDTree
+
+    from facebones.units import face_anchors
+
+    ict = load_mesh(CORPUS / "ict-facekit" / "generic_neutral_mesh.obj")
+    ri = rig(ict.V, ict.parts, n_bones=bones)
+    ref = np.load(CORPUS / "ict-facekit" / "emotions_reference.npz")
+    names = [str(n) for n in ref["names"]]
+    pts = ri.face.detection.points
+    ok = np.all(np.isfinite(pts), axis=1)
+    skin = np.flatnonzero(ri.facial_group >= 0)
+    dist, near = cKDTree(ri.V[skin]).query(pts[ok])
+    m = load_mesh(CORPUS / "mediapipe-canonical" / "canonical_face_model.obj")
+    rm = rig(m.V, m.parts, n_bones=bones)
+    scale = face_anchors(rm)[1] / face_anchors(ri)[1]
+    D = np.zeros((len(names), len(m.V), 3))
+    for k in range(len(names)):
+        d_head = ref["deltas"][k][skin[near]] @ ri.frame.R.T
+        D[k, np.flatnonzero(ok)] = d_head @ rm.frame.R * scale
+    refs = {n: remove_rigid(rm.V, D[i]) for i, n in enumerate(names)}
+    ours = apex_displacements(rm, EMOTIONS)
+    M, amp, own = score(ours, refs, list(EMOTIONS), list(EMOTIONS))
+    with held_out("ict"):
+        Mh, amph, ownh = score(apex_displacements(rm, EMOTIONS), refs, list(EMOTIONS), list(EMOTIONS))
+    HELD_OUT.append(("mediapipe face mask", 0.60, Mh, amph, ownh))
+    h_ict = face_anchors(ri)[1]
+    return (
+        f"\n## MediaPipe canonical face mask ({len(m.V)} vertices, "
+        f"{int(rm.skeleton.facial.sum())} facial bones)\n\n"
+        "References carried from ICT's emotion references by our detector's correspondence (there is "
+        "no ground-truth ICT-to-canonical map in the corpus): the face stage casts MediaPipe's 468 "
+        "landmarks onto ICT, and mask vertex i (= landmark i) takes the displacement of ICT's nearest "
+        f"skin vertex ({int(ok.sum())} of 468 landmarks hit; median distance "
+        f"{np.median(dist) / h_ict:.4f} h, detector fit residual {ri.face.detection.fit_rms:.3f} of the "
+        "eye spacing), turned into the mask's head frame and scaled by the faces' h. The mask's eyes "
+        "and mouth are closed. Held out: the units' gains from Rocketbox and RPM (the reference is "
+        "ICT's motion); the AU shapes are ICT-developed.\n\n"
+        + "\n".join(table(list(EMOTIONS), list(EMOTIONS), Mh, amph))
+        + f"\n\nHeld out: {summary(Mh, amph, ownh)}. In force: {summary(M, amp, own)}.\n"
     )
 
 
@@ -218,6 +366,9 @@ def main():
     M, amp, own = score(ours, refs, list(EMOTIONS), list(EMOTIONS))
     diag = np.diag(M)
     top = ceiling(r, refs, list(EMOTIONS))
+    Mh, amph, ownh = held_out_scores("ict", r, ref)
+    HELD_OUT.clear()
+    HELD_OUT.append(("ict", 0.70, Mh, amph, ownh))
     text = (
         "# Emotion fidelity\n\n`.venv/bin/python bench/bench_emotions.py`: cosine between "
         "the apex displacement of our clip and the reference displacement, whole-head rigid motion removed "
@@ -261,7 +412,22 @@ def main():
         "sake; here it costs 0.750 → 0.749 (ICT's browDown moves the upper lid margin by 3 % of its "
         "blink only). The blink now closes with the upper lid (`face/eyes.py::BLINK_MEET`, from "
         "anatomy: the lower lid rises 1-2 mm of the 10-12 mm fissure); no emotion has a blink, so "
-        "this table is unchanged by it, while ICT's eyeBlink shapes went from 0.38 to 0.65.\n"
+        "this table is unchanged by it, while ICT's eyeBlink shapes went from 0.38 to 0.65.\n\n"
+        "Amplitudes (2026-12-21): the units' amplitudes are now a cross-artist convention, each unit's "
+        "intensity scaled by the median of three artists' amplitude over our FACS base field "
+        "(`units.AU_GAIN`; ICT's ARKit shapes, Rocketbox's FACS shapes and RPM's ARKit shapes, "
+        "`bench/bench_units.py` → RESULTS_units.md), bounded where geometry or the stress bench says "
+        "so (AU7, AU45, AU17, AU23 at the base; AU10 at 1, AU12 at 1.25, AU24 at 1.5). ICT is one of the "
+        "three, so the table above is development for the amplitudes too; the held-out table below "
+        "uses the gains of Rocketbox and RPM alone. With the FACS base (before) this table's mean was "
+        "0.749 (6 of 6) and its amplitude ratios 0.52–0.88 (2 of 6 within 0.8–1.25).\n"
+        + "\n\nHeld out for the amplitudes (the units' gains from Rocketbox and RPM only, "
+        "`units.unit_gains`; the AU shapes above are still ICT-developed):\n\n"
+        + "\n".join(table(list(EMOTIONS), list(EMOTIONS), Mh, amph))
+        + f"\n\nHeld out: {summary(Mh, amph, ownh)}. In force (development): {summary(M, amp, own)}.\n"
+        + artists_section(bones)
+        + mask_section(bones)
+        + summary_table()
         + robot_section(bones)
         + robustness_section(bones)
     )

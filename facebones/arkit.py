@@ -95,6 +95,17 @@ LID_AU = {"eyeBlink": "45", "eyeWide": "5", "eyeSquint": "7"}
 #: Shapes of the mouth and jaw: no-ops on a head where the face stage found no mouth.
 MOUTH_SHAPES = ("jaw", "mouth", "cheekPuff")
 SIDES = {"Left": "L", "Right": "R"}
+#: Per-shape gain on the transferred skin motion and the jaw's (not on the eye and lid bones the
+#: anatomy sets): shape name → gain, 1 where absent. None is set. The shapes' amplitude is the ICT
+#: template's, transferred; against three artists' (bench/bench_units.py, RESULTS_units.md: ‖our
+#: morph‖ / ‖theirs‖ on each artist's own head) the jaw shapes are at theirs (jawOpen: ICT 1.02,
+#: Rocketbox 1.13, RPM 1.20) and so are the lower-lip, dimple, brow-down and nose shapes, and the
+#: whole set's motion is 0.86, 1.16 and 0.98 of theirs. Where ours fall short of ICT's and RPM's
+#: (mouthPucker 0.31 and 0.31, mouthFunnel, cheekPuff, mouthRollUpper) it is short of the template
+#: itself, i.e. of what the bones can make, and Rocketbox's are fainter still (pucker 1.16, smile
+#: 3.76: its smile moves 4.5 mm), so a gain from two artists misses the third (the table's
+#: leave-one-out column) and would push shapes the bones cannot make.
+ARKIT_GAIN: dict[str, float] = {}
 
 
 @dataclass(frozen=True)
@@ -376,10 +387,11 @@ def arkit_poses(rig) -> ArkitPoses:
             noop.append(name)
             continue
         rv, offset[k] = (np.zeros((b, 3)), 0.0) if anat is None else anat
+        gain = ARKIT_GAIN.get(name, 1.0)
         if j_jaw is not None:
-            rv[j_jaw] = jaw[k, 0] @ Rf
-            offset[k, j_jaw] = jaw[k, 1] @ Rf
-        target = T[k]
+            rv[j_jaw] = gain * jaw[k, 0] @ Rf
+            offset[k, j_jaw] = gain * jaw[k, 1] @ Rf
+        target = gain * T[k]
         if rv.any() or offset[k].any():
             rotvec[k] = rv
             target = target - pose_displacement(rig, _quats(rv), rest_local + offset[k], rows) @ Rf.T

@@ -1,7 +1,8 @@
 """Rig a library of heads: :func:`batch` (what ``facebones batch`` runs).
 
 Inputs are mesh files, folders (searched recursively for the loader's extensions) and manifests
-(CSV or JSON lines with a ``path`` column / key and optional per-asset rig options). Each head is
+(CSV or JSON lines with a ``path`` column / key and optional per-asset rig options, and ``audio`` /
+``text`` to lip-sync that head's rig to a recording, :func:`facebones.lipsync.speak`). Each head is
 rigged by :func:`facebones.engines.task.run_asset` on an engine (a local process pool or Ray tasks,
 :mod:`facebones.engines`) and saved as ``OUT_DIR/<stem>.<format>``; ``OUT_DIR/manifest.jsonl`` gets
 one JSON row per asset. A bad asset is a ``failed`` row, never the end of the batch. A rerun skips
@@ -33,7 +34,7 @@ running assets too. A rerun resumes. The workers die with the batch however it d
 (:mod:`facebones.engines`).
 
 Input is sacred: a batch whose rig or manifest would be written onto one of its inputs (a head, a
-landmarks or expressions file, an input manifest: same file by device and inode, as
+landmarks, expressions or audio file, an input manifest: same file by device and inode, as
 :func:`os.path.samefile`) is refused before any work.
 """
 
@@ -56,7 +57,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .engines.task import RIG_OPTIONS, sha256_file
+from .engines.task import RIG_OPTIONS, SPEECH_OPTIONS, sha256_file, speech_options
 from .errors import FacebonesError
 
 __all__ = ["batch", "discover", "read_manifest", "Interrupted", "MANIFEST_NAME", "FORMATS"]
@@ -76,6 +77,9 @@ STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM") if hasatt
 _INT_OPTIONS = ("bones", "seed", "runs")
 _BOOL_OPTIONS = ("clips", "arkit", "visemes")
 _FILE_OPTIONS = ("landmarks", "expressions")
+#: Per-asset files named by a manifest (relative to it), hashed into ``option_files`` (a changed
+#: file reruns its asset) and never written onto: the JSON option files and the ``audio`` recording.
+_PATH_OPTIONS = (*_FILE_OPTIONS, "audio")
 _TRUE = ("1", "true", "yes", "on")
 _FALSE = ("0", "false", "no", "off")
 #: Fields of a manifest row, in order (``traceback`` is added for internal errors).
@@ -94,6 +98,7 @@ ROW_FIELDS = (
     "face_found",
     "face_confidence",
     "warnings",
+    "speech",
     "facebones",
 )
 
@@ -160,17 +165,17 @@ def _csv_value(key: str, raw: str, base: Path) -> Any:
             return s
     if key in _BOOL_OPTIONS:
         return True if s.lower() in _TRUE else False if s.lower() in _FALSE else s
-    if key in _FILE_OPTIONS:
+    if key in _PATH_OPTIONS:
         return str((base / s).resolve())
     return s
 
 
 def _check_columns(keys: Iterable[str], where: str) -> None:
-    unknown = [k for k in keys if k != "path" and k not in RIG_OPTIONS]
+    unknown = [k for k in keys if k != "path" and k not in RIG_OPTIONS and k not in SPEECH_OPTIONS]
     if unknown:
         raise FacebonesError(
             f"{where}: unknown column {unknown[0]!r}; a manifest has path and optional "
-            f"{', '.join(RIG_OPTIONS)}"
+            f"{', '.join(RIG_OPTIONS + SPEECH_OPTIONS)}"
         )
 
 
@@ -182,8 +187,10 @@ def read_manifest(path: str | os.PathLike) -> list[Asset]:
     path : path-like
         ``.csv`` (a ``path`` column and optional columns named after :func:`facebones.rig`'s
         options, empty cells meaning the batch's value) or ``.jsonl`` / ``.ndjson`` / ``.json`` (one
-        object per line, or one array, with a ``path`` key and optional option keys). Relative paths
-        (the heads, ``landmarks`` and ``expressions`` files) are relative to the manifest's folder.
+        object per line, or one array, with a ``path`` key and optional option keys). Besides the rig
+        options, ``audio`` (a recording) and ``text`` (its transcript) lip-sync that asset's rig
+        (made with visemes) with :func:`facebones.lipsync.speak`. Relative paths (the heads,
+        ``landmarks``, ``expressions`` and ``audio`` files) are relative to the manifest's folder.
 
     Returns
     -------
@@ -233,7 +240,7 @@ def read_manifest(path: str | os.PathLike) -> list[Asset]:
                 raise FacebonesError(f"{src}:{n}: each entry must be an object with a path")
             _check_columns(obj, f"{src}:{n}")
             row = {k: v for k, v in obj.items() if v is not None}
-            for k in _FILE_OPTIONS:
+            for k in _PATH_OPTIONS:
                 if isinstance(row.get(k), str):
                     row[k] = str((base / row[k]).resolve())
             items.append((n, row))
@@ -325,18 +332,18 @@ def _json(obj: Any) -> Any:
 
 def _effective(defaults: dict, common: dict, own: dict) -> dict:
     """The options one asset is rigged with: defaults < the batch's < its own (its ``bones`` or
-    ``density`` replaces both of the batch's)."""
+    ``density`` replaces both of the batch's); with ``audio`` or ``text``, visemes on."""
     opts = {**defaults, **common}
     if "bones" in own or "density" in own:
         opts["bones"], opts["density"] = defaults["bones"], defaults["density"]
     opts.update(own)
-    return _json(opts)
+    return _json(speech_options(opts))
 
 
 def _option_files(opts: dict) -> dict[str, str | None]:
-    """The SHA-256 of the option files (landmarks, expressions) an asset names: a changed file reruns it."""
+    """The SHA-256 of the files (landmarks, expressions, audio) an asset names: a changed file reruns it."""
     out = {}
-    for k in _FILE_OPTIONS:
+    for k in _PATH_OPTIONS:
         v = opts.get(k)
         if isinstance(v, str):
             try:
@@ -415,6 +422,7 @@ def _row(asset_input: str, options: dict, files: dict, output: str, res: dict) -
         "face_found": res.get("face_found"),
         "face_confidence": res.get("face_confidence"),
         "warnings": list(res.get("warnings") or []),
+        "speech": res.get("speech"),
         "facebones": res.get("facebones", __version__),
     }
     if res.get("traceback"):
@@ -555,8 +563,8 @@ def _check_sacred(
     inputs: Sequence, assets: list[Asset], options: list[dict], outputs: list[Path], out: Path
 ) -> None:
     """Refuse, before any work, a batch that would write onto one of its inputs (same device and inode,
-    as :func:`os.path.samefile`): a rig or the manifest onto a head, a landmarks / expressions file or
-    an input manifest; or an input inside :data:`PARTIAL_DIR`, whose files a batch removes."""
+    as :func:`os.path.samefile`): a rig or the manifest onto a head, a landmarks / expressions / audio
+    file or an input manifest; or an input inside :data:`PARTIAL_DIR`, whose files a batch removes."""
     held: dict[tuple[int, int], tuple[str, str]] = {}
 
     def hold(p: str | os.PathLike, what: str) -> None:
@@ -568,7 +576,7 @@ def _check_sacred(
 
     for a, opts in zip(assets, options, strict=True):
         hold(a.input, "a head")
-        for k in _FILE_OPTIONS:
+        for k in _PATH_OPTIONS:
             if isinstance(opts.get(k), str):
                 hold(opts[k], f"the {k} file of {a.input.name}")
     for item in inputs:
@@ -681,11 +689,13 @@ def batch(
     list of dict
         This run's manifest rows, in input order: ``input`` (absolute path), ``sha256`` (of the
         input's bytes), ``options`` (all of the rig options used), ``option_files`` (SHA-256 of the
-        landmarks / expressions files named), ``output``, ``status`` (``done``, ``failed`` or
+        landmarks / expressions / audio files named), ``output``, ``status`` (``done``, ``failed`` or
         ``skipped``: unchanged since a run whose row stands, its ``error`` kept if that run failed),
         ``error`` (the line ``facebones rig`` prints for the failure), ``error_kind`` (``input``,
         ``output``, ``internal``, ``lost``), ``wall_s``, ``vertices``, ``bones``, ``face_found``,
-        ``face_confidence`` (mean landmark confidence, 0 without a face), ``warnings`` and
+        ``face_confidence`` (mean landmark confidence, 0 without a face), ``warnings``, ``speech``
+        (an asset with ``audio`` / ``text``: the lip-sync clip appended to its rig, ``clip``,
+        ``source``, ``frames``, ``duration_s``, ``fps``, ``words``, ``warnings``; else None) and
         ``facebones`` (the version).
 
     Raises
@@ -694,7 +704,7 @@ def batch(
         Before any work: a missing input, a bad manifest, a bad batch-wide option
         (:class:`~facebones.api.ParameterError`), Ray or Blender or usd-core missing for the chosen
         engine or format, an output folder that cannot be made, a rig or the manifest that would be
-        written onto an input (a head, a landmarks / expressions file, an input manifest). A bad
+        written onto an input (a head, a landmarks / expressions / audio file, an input manifest). A bad
         asset never raises: it is a ``failed`` row (a bad value in a manifest's cell is reported
         with the manifest's file and line, the asset and the column).
     Interrupted

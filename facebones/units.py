@@ -7,7 +7,10 @@ that are found on the head itself (eye centres, nose tip, mouth line, chin; see
     d_j = Σ_a A_a · exp(−‖p_j − a‖² / 2σ²) · u_a,
 
 with anchors a, amplitudes A_a (a share of the face height h) and directions u_a in the
-head frame (x left, y up, z forward); σ is a share of the eye spacing. The jaw drop (AU26)
+head frame (x left, y up, z forward); σ is a share of the eye spacing. Each unit is posed at its
+intensity times a gain (``AU_GAIN``): the median of three artists' amplitude over these FACS base
+fields (ICT-FaceKit, Microsoft Rocketbox, Ready Player Me), bounded by geometry and by the stress
+bench. The jaw drop (AU26)
 and lips part (AU25) rotate the jaw about its hinge. Nothing here reads example shapes of the head.
 
 This is the bottom of the motion modules: :mod:`facebones.arkit` and :mod:`facebones.limits` build on
@@ -30,8 +33,10 @@ from .weights import dense_from_top
 EMFACS = Path(__file__).parent / "data" / "emfacs.json"
 EMOTIONS = ("happiness", "anger", "sadness", "fear", "disgust", "surprise")
 CLIP_TIMES = (0.0, 0.4, 1.1, 1.5)  # rest → apex → hold → rest
-JAW_DROP_DEG = 10.0  # AU26 at intensity 1 (jaw drop; a wider opening is AU27)
-LIPS_PART_DEG = 4.0  # AU25 at intensity 1
+#: AU26 and AU25 at intensity 1 before the artists' gains (below): FACS's jaw drop (a wider opening
+#: is AU27) and lips part, as angles of the mandible.
+JAW_DROP_FACS_DEG = 10.0
+LIPS_PART_FACS_DEG = 4.0
 ACTIVE_SHARE = 0.05  # a facial bone moves in an AU when its weighted share of the field is above this
 CORE_SHARE = 0.5  # ... and the skin the bone leads lies inside the field's half maximum (its usual extent)
 FIT_RIDGE = 1e-3  # ridge of the bone fit, relative to the mean diagonal of WᵀW
@@ -50,7 +55,8 @@ LID_LOWER_SLIGHT = 0.05
 # above the eye centre (the span the brow moves in: about 20 mm on an adult, 0.1 h; a cartoon head's
 # brows sit far higher over larger eyes and move as far again). They follow the usual FACS
 # excursions for an adult face (h ≈ 20 cm hairline to chin): lip corners 8 mm up and back in AU12,
-# 4 mm down in AU15, brows 7 mm in AU1/AU2, the upper lip 6 mm in AU10.
+# 4 mm down in AU15, brows 7 mm in AU1/AU2, the upper lip 6 mm in AU10. These are the base fields:
+# a unit is posed at its intensity times AU_GAIN (the artists' convention, below).
 # side: "LR" mirrored pair (x direction mirrored), "M" mid-plane.
 AU_FIELDS: dict[str, list] = {
     "1": [("brow_inner", "LR", 0.35, (0, 1, 0))],
@@ -89,6 +95,96 @@ AU_FIELDS: dict[str, list] = {
     "45": [("lid_upper", "LR", 0.03, (0, -1, 0)), ("lid_lower", "LR", 0.01, (0, 1, 0))],
 }
 AUS = tuple(AU_FIELDS)
+
+#: Three artists' amplitude of each unit over ours with no gain (the base fields and angles above):
+#: ‖theirs‖ / ‖ours‖, whole-head displacement norms with rigid motion removed, ours posed on a rig
+#: of the artist's own neutral head (20 facial bones). Artists, in order: ICT-FaceKit (its ARKit
+#: shapes through emfacs.json's ``au_to_arkit``), Microsoft Rocketbox (its own FACS shapes,
+#: ``AU_nn_*``), Ready Player Me (ARKit shapes, the same mapping). Measured by bench/bench_units.py
+#: (bench/RESULTS_units.md), which also checks each gain leave-one-artist-out.
+#: None: our rig cannot show the unit on that head (RPM's lid bones barely move its lid skin: the
+#: AU5 and AU45 peaks there are a quarter of ICT's and Rocketbox's), so it gives no gain.
+ARTIST_GAINS: dict[str, tuple] = {
+    "1": (1.5834, 2.04, 2.5922), "2": (2.1949, 2.6162, 1.4827), "4": (1.7599, 4.3575, 1.1857),
+    "5": (2.3468, 1.6198, None), "6": (1.9085, 2.6282, 1.5921), "7": (1.2368, 1.5622, 1.1561),
+    "9": (1.5475, 0.6654, 0.7184), "10": (1.5404, 0.1656, 1.3937), "12": (1.5315, 0.4021, 1.8076),
+    "15": (1.2185, 0.9598, 1.5722), "16": (0.8669, 0.9144, 1.0812), "17": (5.3223, 4.7474, 2.5127),
+    "20": (1.0718, 0.7051, 1.0737), "23": (2.2619, 4.7895, 3.7464), "24": (2.0104, 1.0488, 4.2566),
+    "25": (0.8085, 0.9216, 0.7092), "26": (1.0839, 1.0338, 0.9525), "45": (1.61, 1.2864, None),
+}  # fmt: skip
+#: Units whose amplitude geometry fixes, not the artists: AU45 closes the eye (the margins meet at
+#: ``BLINK_MEET``) and AU7 already lifts the lower lid to that meeting line (``LID_TIGHTEN``): more
+#: would pass it. The artists' larger norms there are the skin around the lids and the lashes.
+GEOMETRIC_AUS = ("7", "45")
+#: The most gain a unit may take before the stress bench (bench/bench_stress.py: 500 extreme and
+#: random AU mixes on every public head, limits applied) shows an artefact; a safety bound, not a
+#: fit to any shape. AU17 pushes the lower lip up into the upper, AU23 draws the two together: the
+#: artists' lips interpenetrate there (they raise the lower lip 0.016-0.023 h and the upper 0.002-
+#: 0.006 h in AU17, RESULTS_units.md), ours must stay sealed, and at 1.5 times the FACS base the
+#: lower lip's mid-line passes the upper's on ICT, so they keep the base until the lips press each
+#: other. At the artists' median, AU12 (1.53) flips skin triangles in mixes on ICT and Lee Perry-
+#: Smith (alone from 2.0), AU10 (1.39) with AU24 (2.01) one on Lee Perry-Smith, and AU10 alone at
+#: 1.2 flips 18 of RPM's (none at 1); 1.25, 1 and 1.5 leave all 500 clean on those heads.
+STRESS_CAP = {"17": 1.0, "23": 1.0, "12": 1.25, "10": 1.0, "24": 1.5}
+#: The units whose lid-bone share takes their gain: AU5's raise (the levator has room above the
+#: margin). The lower lid's shares stop at the blink's meeting line (AU7 reaches it, AU6 two thirds of
+#: it: more would pass the upper lid's margin in a blink) and AU4's is a trace, so AU6's and AU4's
+#: gains scale their skin fields only.
+LID_GAINED = ("5",)
+#: The jaw's units take their gain in the angles (JAW_DROP_DEG, LIPS_PART_DEG), not as a weight.
+JAW_AUS = ("25", "26")
+
+
+def artist_gain(gains) -> float:
+    """The convention from artists' gains: their median (one artist far off the others does not set
+    it; of two, their geometric mean); None (not measured) is left out, and none gives 1.
+
+    Examples
+    --------
+    >>> artist_gain((1.5315, 0.4021, 1.8076)), round(artist_gain((1.0, 4.0)), 6)
+    (1.5315, 2.0)
+    """
+    g = np.sort(np.asarray([x for x in gains if x is not None], float))
+    if len(g) == 0:
+        return 1.0
+    if len(g) % 2:
+        return float(g[len(g) // 2])
+    return float(np.sqrt(g[len(g) // 2 - 1] * g[len(g) // 2]))
+
+
+#: The artists' columns of ``ARTIST_GAINS``.
+ARTISTS = ("ict", "rocketbox", "rpm")
+
+
+def unit_gains(artists=ARTISTS) -> tuple[dict, float, float]:
+    """The units' convention from some of the artists: the weight each unit's intensity is
+    multiplied by when posed (:func:`pose_arrays`), :func:`artist_gain` of their ``ARTIST_GAINS``
+    (1 for ``GEOMETRIC_AUS`` and ``JAW_AUS``; at most ``STRESS_CAP``), and the jaw drop and lips
+    part angles (degrees) at intensity 1, the FACS angles by their gains. The bench holds one
+    artist out with it.
+
+    Examples
+    --------
+    >>> g, jaw, lips = unit_gains(("ict", "rpm"))
+    >>> g["45"], round(g["4"], 2), g["12"], round(jaw, 1)
+    (1.0, 1.45, 1.25, 10.2)
+    """
+    cols = [ARTISTS.index(a) for a in artists]
+
+    def gain(au):
+        return artist_gain([ARTIST_GAINS[au][c] for c in cols])
+
+    weights = {
+        au: 1.0 if au in GEOMETRIC_AUS + JAW_AUS else round(min(gain(au), STRESS_CAP.get(au, np.inf)), 3)
+        for au in AUS
+    }
+    return weights, round(JAW_DROP_FACS_DEG * gain("26"), 2), round(LIPS_PART_FACS_DEG * gain("25"), 2)
+
+
+#: The weight of each unit's intensity (:func:`unit_gains` of all three artists; AU5 of ICT and
+#: Rocketbox, 1.95), and AU26 and AU25 at intensity 1: the FACS angles by the median gain (ICT
+#: 1.08, Rocketbox 1.03, RPM 0.95 → 10.3°; 0.81, 0.92, 0.71 → 3.2°).
+AU_GAIN, JAW_DROP_DEG, LIPS_PART_DEG = unit_gains()
 #: AU6's lift of the lower lid as a share of AU7's: their lower-lid amplitudes in AU_FIELDS.
 CHEEK_LID = next(a for n, _, a, _ in AU_FIELDS["6"] if n == "lid_lower") / next(
     a for n, _, a, _ in AU_FIELDS["7"] if n == "lid_lower"
@@ -333,6 +429,10 @@ def _au_system(rig):
 def pose_arrays(rig, aus: dict) -> tuple[np.ndarray, np.ndarray]:
     """Local rotations (b, 4) xyzw and local translations (b, 3) in input coordinates for AUs."""
     sk = rig.skeleton
+    # the units' gains (AU_GAIN) scale the skin fields; of the lid bones' shares only AU5's raise
+    # takes its gain (LID_GAINED)
+    lids = {au: float(w) * (AU_GAIN.get(au, 1.0) if au in LID_GAINED else 1.0) for au, w in aus.items()}
+    aus = {au: float(w) * AU_GAIN.get(au, 1.0) for au, w in aus.items()}
     off_f, jaw = au_offsets(rig, aus)
     R = rig.frame.R
     # a bone under the jaw moves with it: its offset is in the jaw's (rotated) space; fine for small angles
@@ -340,9 +440,9 @@ def pose_arrays(rig, aus: dict) -> tuple[np.ndarray, np.ndarray]:
     rest_local = rest_offsets(rig.joint_positions, sk.parents)
     rot = np.tile([0.0, 0.0, 0.0, 1.0], (len(sk.names), 1))
     rot[sk.index("jaw")] = axis_angle_quat(R[0], jaw)  # about the head's x axis: positive opens the mouth
-    for name, ang in lid_angles(rig, aus).items():
+    for name, ang in lid_angles(rig, lids).items():
         rot[sk.index(name)] = axis_angle_quat(R[0], ang)  # positive turns the front of the eye downward
-    for name, t in aperture_offsets(rig, aus).items():
+    for name, t in aperture_offsets(rig, lids).items():
         off[sk.index(name)] += t @ R
     for name, (q, t) in brow_motions(rig, aus).items():
         rot[sk.index(name)] = q

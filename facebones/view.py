@@ -18,9 +18,17 @@ daemon thread and returns it with the page's URL. It serves
 
 * ``/`` and the static files of ``facebones/viewer/`` (``index.html``, ``viewer.js``, ``viewer.css``),
 * ``/rig.glb``: the rig, read from disk on every request (reload the page after re-rigging),
+* ``/audio``: with ``serve(audio=…)`` (``--audio FILE``), that one recording, read-only (single byte
+  ranges answered with 206, so the page's ``<audio>`` element can seek); without it, 404,
+* ``/view.json``: what the page is to show besides the rig: ``{"audio": "/audio" or null, "clip":
+  the clip the recording drives or null}``,
 * ``/three/…``: the installed npm package ``three`` (``tools/node_modules/three`` of the repo, or
   the folder named by the environment variable ``FACEBONES_THREE``); the page's import map points
   ``three`` and ``three/addons/`` there. Nothing is fetched from the network.
+
+With a recording the page shows an ``<audio controls>`` element and the clip ``clip`` (default
+``speech``, the clip ``facebones speak`` appends) follows it: every frame the clip's action time is
+set from ``audio.currentTime``, so play, pause and seeking the audio move the face with it.
 
 Paths outside these folders are refused (404), and so is any ``--host`` that is not a loopback
 address. The server is hardened against other programs on the same machine and web pages in the
@@ -46,6 +54,7 @@ user's browser:
 from __future__ import annotations
 
 import ipaddress
+import json
 import os
 import socket
 import sys
@@ -56,6 +65,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+from .constants import DEFAULT_SPEECH_CLIP
 from .errors import FacebonesError
 
 __all__ = [
@@ -70,6 +80,8 @@ __all__ = [
     "MAX_CONNECTIONS",
     "REQUEST_QUEUE_SIZE",
     "ALLOWED_METHODS",
+    "AUDIO_PATH",
+    "AUDIO_TYPES",
 ]
 
 VIEWER_DIR = Path(__file__).resolve().parent / "viewer"
@@ -90,6 +102,22 @@ MIME_TYPES = {
     ".map": "application/json",
 }
 _THREE_FILES = ("build/three.module.js", "examples/jsm/loaders/GLTFLoader.js")
+#: The one URL of the recording given with ``--audio`` (its name never reaches the page).
+AUDIO_PATH = "/audio"
+#: The page's settings (:func:`serve`'s ``audio`` and ``clip``).
+CONFIG_PATH = "/view.json"
+#: Recordings the viewer serves, by suffix: the containers browsers' ``<audio>`` plays (WHATWG HTML
+#: media elements; MIME types of RFC 2361 / IANA's media-type registry).
+AUDIO_TYPES = {
+    ".wav": "audio/wav",
+    ".flac": "audio/flac",
+    ".ogg": "audio/ogg",
+    ".oga": "audio/ogg",
+    ".opus": "audio/ogg",
+    ".mp3": "audio/mpeg",
+    ".m4a": "audio/mp4",
+    ".webm": "audio/webm",
+}
 
 #: Seconds a connection may wait for the client (one read or one complete write) before it is closed.
 CONNECTION_TIMEOUT = 10.0
@@ -144,6 +172,40 @@ def _check_glb(glb_path) -> Path:
     return p.resolve()
 
 
+def _check_audio(audio_path) -> Path:
+    p = Path(audio_path)
+    if p.suffix.lower() not in AUDIO_TYPES:
+        raise FacebonesError(f"--audio {p}: not a recording the browser plays; give {', '.join(AUDIO_TYPES)}")
+    if not p.is_file():
+        raise FacebonesError(f"--audio {p}: no such file; give the recording the clip was made from")
+    try:
+        with open(p, "rb") as fh:
+            fh.read(1)
+    except OSError as exc:
+        raise FacebonesError(f"--audio {p}: cannot read ({exc.strerror})") from None
+    return p.resolve()
+
+
+def _byte_range(header: str | None, size: int) -> tuple[int, int] | None | bool:
+    """The one byte range ``[start, end]`` (inclusive) a ``Range`` header asks of ``size`` bytes
+    (RFC 9110 §14.1.2: ``bytes=A-B``, ``bytes=A-``, ``bytes=-N``); None to send the whole file (no
+    header, another unit or several ranges, which a server may ignore); False if unsatisfiable (416)."""
+    if not header:
+        return None
+    unit, _, spec = header.strip().partition("=")
+    if unit.strip().lower() != "bytes" or "," in spec:
+        return None
+    first, dash, last = spec.strip().partition("-")
+    if not dash or not (first + last).isdigit():
+        return False
+    if not first:  # the last N bytes
+        n = int(last)
+        return (max(0, size - n), size - 1) if n > 0 and size > 0 else False
+    start = int(first)
+    end = min(int(last), size - 1) if last else size - 1
+    return (start, end) if start <= end and start < size else False
+
+
 def _check_host(host: str) -> None:
     if host == "localhost":
         return
@@ -187,7 +249,18 @@ def allowed_hosts(host: str, port: int) -> frozenset[str]:
     return frozenset(f"{name}:{port}".lower() for name in (*LOOPBACK_NAMES, shown))
 
 
-def _make_handler(glb: Path, three: Path, viewer: Path, hosts: frozenset[str], conn_timeout: float):
+def _make_handler(
+    glb: Path,
+    three: Path,
+    viewer: Path,
+    hosts: frozenset[str],
+    conn_timeout: float,
+    audio: Path | None = None,
+    clip: str | None = None,
+):
+    config = json.dumps({"audio": AUDIO_PATH if audio else None, "clip": clip if audio else None}).encode()
+    types = {**MIME_TYPES, **AUDIO_TYPES}
+
     class Handler(BaseHTTPRequestHandler):
         server_version = "facebones-view"
         protocol_version = "HTTP/1.1"
@@ -237,6 +310,8 @@ def _make_handler(glb: Path, three: Path, viewer: Path, hosts: frozenset[str], c
                 return viewer / "index.html"
             if path == "/rig.glb":
                 return glb
+            if path == AUDIO_PATH:
+                return audio
             if path.startswith("/three/"):
                 return _inside(three, path[len("/three/") :])
             if path.count("/") == 1:  # flat static folder
@@ -249,9 +324,11 @@ def _make_handler(glb: Path, three: Path, viewer: Path, hosts: frozenset[str], c
                 self.send_header("Content-Length", "0")
                 self.end_headers()
                 return
-            p = self._resolve()
-            data = None
-            if p is not None:
+            if unquote(urlsplit(self.path).path) == CONFIG_PATH:
+                p, data = Path(CONFIG_PATH), config
+            else:
+                p, data = self._resolve(), None
+            if p is not None and data is None:
                 try:
                     data = p.read_bytes()
                 except OSError:
@@ -265,9 +342,24 @@ def _make_handler(glb: Path, three: Path, viewer: Path, hosts: frozenset[str], c
                 if body:
                     self.wfile.write(msg)
                 return
-            self.send_response(HTTPStatus.OK)
-            self.send_header("Content-Type", MIME_TYPES.get(p.suffix.lower(), "application/octet-stream"))
+            size = len(data)
+            span = _byte_range(self.headers.get("Range"), size)
+            if span is False:
+                self._refuse(
+                    HTTPStatus.REQUESTED_RANGE_NOT_SATISFIABLE,
+                    "range not satisfiable",
+                    {"Content-Range": f"bytes */{size}"},
+                )
+                return
+            if span is None:
+                self.send_response(HTTPStatus.OK)
+            else:
+                self.send_response(HTTPStatus.PARTIAL_CONTENT)
+                self.send_header("Content-Range", f"bytes {span[0]}-{span[1]}/{size}")
+                data = data[span[0] : span[1] + 1]
+            self.send_header("Content-Type", types.get(p.suffix.lower(), "application/octet-stream"))
             self.send_header("Content-Length", str(len(data)))
+            self.send_header("Accept-Ranges", "bytes")
             self.send_header("Cache-Control", "no-store")
             self.send_header("X-Content-Type-Options", "nosniff")
             self.end_headers()
@@ -342,6 +434,8 @@ def serve(
     *,
     timeout: float = CONNECTION_TIMEOUT,
     max_connections: int = MAX_CONNECTIONS,
+    audio=None,
+    clip: str | None = None,
 ):
     """Serve the viewer for one rig on loopback, in a background thread.
 
@@ -359,6 +453,12 @@ def serve(
         Seconds a connection may wait for the client before it is closed (:data:`CONNECTION_TIMEOUT`).
     max_connections : int
         Connections served at once; more get 503 (:data:`MAX_CONNECTIONS`).
+    audio : str or path-like, optional
+        A recording (:data:`AUDIO_TYPES`) served at :data:`AUDIO_PATH`: the page shows an ``<audio
+        controls>`` element and the clip ``clip`` follows its time (play, pause, seek).
+    clip : str, optional
+        The clip the recording drives (only with ``audio``); default: ``speech`` when the rig has it
+        (:data:`facebones.constants.DEFAULT_SPEECH_CLIP`, the clip ``facebones speak`` appends).
 
     Returns
     -------
@@ -370,10 +470,23 @@ def serve(
     Raises
     ------
     FacebonesError
-        Missing or non-GLB input, a non-loopback host, three.js not installed, a port in use, or a
-        non-positive ``timeout`` / ``max_connections``.
+        Missing or non-GLB input, a missing or unplayable ``audio``, ``clip`` without ``audio``, a
+        non-loopback host, three.js not installed, a port in use, or a non-positive ``timeout`` /
+        ``max_connections``.
+
+    Examples
+    --------
+    >>> from facebones import view
+    >>> server, url = view.serve("rig.glb", audio="line.wav", open_browser=False)  # doctest: +SKIP
+    >>> server.shutdown(); server.server_close()  # doctest: +SKIP
     """
     glb = _check_glb(glb_path)
+    sound = _check_audio(audio) if audio is not None else None
+    if clip is not None and (sound is None or not str(clip).strip()):
+        raise FacebonesError(
+            "--clip names the clip the recording drives: give it with --audio FILE, and a non-empty name"
+        )
+    follow = None if sound is None else DEFAULT_SPEECH_CLIP if clip is None else str(clip)
     _check_host(host)
     three = find_three()
     if not (VIEWER_DIR / "index.html").is_file():
@@ -391,7 +504,9 @@ def serve(
         raise FacebonesError(f"cannot listen on {host}:{port} ({exc.strerror}); try another --port") from None
     bound = server.server_address[1]
     # the handler needs the bound port (port 0 picks one) for its Host check; nothing is served yet
-    server.RequestHandlerClass = _make_handler(glb, three, VIEWER_DIR, allowed_hosts(host, bound), timeout)
+    server.RequestHandlerClass = _make_handler(
+        glb, three, VIEWER_DIR, allowed_hosts(host, bound), timeout, sound, follow
+    )
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{bound}/"
     t = threading.Thread(target=server.serve_forever, name="facebones-view", daemon=True)
@@ -412,20 +527,34 @@ def add_view_arguments(p) -> None:
     p.add_argument("--port", type=int, default=0, help="TCP port (default: a free one)")
     p.add_argument("--host", default="127.0.0.1", help="loopback address to listen on (default 127.0.0.1)")
     p.add_argument("--no-open", action="store_true", help="print the URL only; do not open a browser")
+    p.add_argument(
+        "--audio",
+        metavar="FILE",
+        help="a recording (.wav, .flac, .ogg, .mp3, ...) to play in the page; the clip follows its time",
+    )
+    p.add_argument(
+        "--clip",
+        metavar="NAME",
+        help="the clip the --audio recording drives (default: speech, the clip facebones speak adds)",
+    )
 
 
 def main_view(args, stop: threading.Event | None = None) -> int:
     """``facebones view``: serve until Ctrl-C (or until ``stop`` is set). Returns 0.
 
-    ``args`` needs ``input``, and optionally ``port``, ``host``, ``no_open``.
+    ``args`` needs ``input``, and optionally ``port``, ``host``, ``no_open``, ``audio``, ``clip``.
     """
+    audio = getattr(args, "audio", None)
     server, url = serve(
         args.input,
         host=getattr(args, "host", "127.0.0.1"),
         port=getattr(args, "port", 0) or 0,
         open_browser=not getattr(args, "no_open", False),
+        audio=audio,
+        clip=getattr(args, "clip", None),
     )
-    sys.stdout.write(f"facebones view: {url}  (serving {args.input}; Ctrl-C to stop)\n")
+    with_audio = f" with {audio}" if audio else ""
+    sys.stdout.write(f"facebones view: {url}  (serving {args.input}{with_audio}; Ctrl-C to stop)\n")
     sys.stdout.flush()
     stop = stop or threading.Event()
     try:

@@ -452,3 +452,48 @@ def test_usd_format(heads, tmp_path):
     assert rows[0]["status"] == "done" and rows[0]["output"].endswith("suzanne.usda")
     back = facebones.read_rig(rows[0]["output"])
     assert len(back.joint_names) == rows[0]["bones"]
+
+
+SPEECH_AUDIO = REPO / "tests" / "data" / "speech" / "goforward.wav"
+SPEECH_TEXT = "go forward ten meters"
+
+
+def test_manifest_audio_lip_syncs_the_rig(tmp_path):
+    """A CSV row with ``audio`` and ``text`` rigs the head with visemes and appends the ``speech`` clip
+    (PocketSphinx's alignment of the recording) to its rig, recorded in the row; a row whose audio is
+    not a recording fails alone, naming the manifest line, the asset and the column; a rerun skips both."""
+    import soundfile as sf
+
+    import facebones
+    from facebones.formats.gltf import read_scene
+
+    head = tmp_path / "mask.obj"
+    shutil.copyfile(corpus_file("mediapipe-canonical/canonical_face_model.obj"), head)
+    shutil.copyfile(SPEECH_AUDIO, tmp_path / "line.wav")
+    (tmp_path / "noise.wav").write_bytes(np.random.default_rng(1).bytes(4000))
+    csv = tmp_path / "list.csv"
+    csv.write_text(
+        f"path,audio,text,clips\nmask.obj,line.wav,{SPEECH_TEXT},false\nmask.obj,noise.wav,,false\n"
+    )
+    out = tmp_path / "rigs"
+    rows = facebones.batch([csv], out, workers=2, runs=1, progress=False)
+    assert [r["status"] for r in rows] == ["done", "failed"], [r["error"] for r in rows]
+    ok, bad = rows
+    line, noise = (tmp_path / "line.wav").resolve(), (tmp_path / "noise.wav").resolve()
+    assert ok["options"]["visemes"] is True and ok["options"]["audio"] == str(line)
+    assert ok["option_files"]["audio"] == _sha(tmp_path / "line.wav")
+    sp = ok["speech"]
+    assert sp["clip"] == "speech" and sp["source"] == "aligned" and sp["words"] == SPEECH_TEXT.split()
+    doc = read_scene(ok["output"]).doc
+    assert [a["name"] for a in doc["animations"]] == ["speech"]  # clips=false: the lip-sync clip only
+    assert "visemes" in doc["scenes"][0]["extras"]["facebones"]
+    seconds = sf.info(str(SPEECH_AUDIO)).duration
+    assert abs(sp["duration_s"] - seconds) <= 1.0 / sp["fps"] + 1e-6, (sp["duration_s"], seconds)
+    assert sp["frames"] == round(sp["duration_s"] * sp["fps"]) + 1
+    where = f"{csv}:3: {head.resolve()}"
+    assert bad["error"].startswith(f"facebones: error: {where}: column audio: {noise}: "), bad["error"]
+    assert "not a readable audio file" in bad["error"] and bad["error_kind"] == "input"
+    assert bad["speech"] is None and not Path(bad["output"]).exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(["manifest.jsonl", Path(ok["output"]).name])
+    again = facebones.batch([csv], out, workers=2, runs=1, progress=False)
+    assert [r["status"] for r in again] == ["skipped", "skipped"] and again[0]["speech"] == sp

@@ -472,11 +472,12 @@ def _require_browser() -> None:
     )
 
 
-def _run_page_script(script: Path, source: str, glbs: list, timeout: int = 600):
-    """Write the page script ``source`` to ``script``, serve each GLB on loopback, run the script
-    under node with their URLs, and return its last line of output as JSON."""
+def _run_page_script(script: Path, source: str, glbs: list, timeout: int = 600, **serve_kw):
+    """Write the page script ``source`` to ``script``, serve each GLB on loopback (``serve_kw``: more
+    arguments of :func:`facebones.view.serve`), run the script under node with their URLs, and
+    return its last line of output as JSON."""
     script.write_text(source)
-    servers = [view.serve(p, open_browser=False) for p in glbs]
+    servers = [view.serve(p, open_browser=False, **serve_kw) for p in glbs]
     try:
         run = subprocess.run(
             ["node", str(script), *(url for _, url in servers)],
@@ -1214,3 +1215,254 @@ def test_body_clip_and_face_clip_play_together(char_play):
         if name != body:
             as_clip_says(only, cp.FACE_CLIP, name)
     assert res["afterReset"] == 0
+
+
+# ------------------------------------------------------------------ audio: the clip follows the recording
+
+SPEECH_AUDIO = REPO / "tests" / "data" / "speech" / "goforward.wav"
+SPEECH_TEXT = "go forward ten meters"
+#: Audio times the page is sought to (paused), inside the recording (2.79 s) and its speech.
+SEEK_TIMES = (0.45, 1.2, 0.8)
+#: Chromium plays media without a user gesture only with this flag (the tests have no gesture).
+AUTOPLAY_FLAG = "--autoplay-policy=no-user-gesture-required"
+
+
+@pytest.fixture(scope="module")
+def speech_glb(tmp_path_factory):
+    """The MediaPipe canonical mask rigged with visemes, lip-synced to goforward.wav (clip ``speech``)."""
+    import facebones
+
+    d = tmp_path_factory.mktemp("view_audio")
+    src = corpus_file("mediapipe-canonical/canonical_face_model.obj")
+    rig = facebones.rig(src, visemes=True, clips=False)
+    path = rig.save(d / "rig.glb")
+    facebones.speak(path, SPEECH_AUDIO, SPEECH_TEXT, out=path)
+    return Path(path)
+
+
+@pytest.fixture()
+def served_audio(speech_glb):
+    server, url = view.serve(speech_glb, open_browser=False, audio=SPEECH_AUDIO)
+    yield url
+    server.shutdown()
+    server.server_close()
+
+
+def test_audio_is_served_read_only_at_its_path(served_audio, served):
+    """The recording at /audio (whole, and one byte range as 206 for seeking), the page's settings at
+    /view.json; its own name, other paths under it and other methods are refused; a viewer without
+    --audio has no /audio."""
+    wav = SPEECH_AUDIO.read_bytes()
+    status, ctype, body = _get(served_audio + "audio")
+    assert (status, ctype, body) == (200, "audio/wav", wav)
+    req = urllib.request.Request(served_audio + "audio", headers={"Range": "bytes=100-199"})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        assert r.status == 206 and r.headers["Content-Range"] == f"bytes 100-199/{len(wav)}"
+        assert r.read() == wav[100:200]
+    req = urllib.request.Request(served_audio + "audio", headers={"Range": f"bytes={len(wav)}-"})
+    with pytest.raises(urllib.error.HTTPError) as e:
+        urllib.request.urlopen(req, timeout=30)
+    assert e.value.code == 416
+    status, ctype, body = _get(served_audio + "view.json")
+    assert status == 200 and json.loads(body) == {"audio": "/audio", "clip": "speech"}
+    for path in ("goforward.wav", "audio/x", "audio.wav", "tests/data/speech/goforward.wav"):
+        assert _get(served_audio + path)[0] == 404, path
+    port = int(served_audio.rsplit(":", 1)[1].strip("/"))
+    assert _status(_raw(port, f"PUT /audio HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode())) == 405
+    assert _status(_get_with_host(port, "evil.example")) == 403
+    assert _get(served + "audio")[0] == 404
+    assert json.loads(_get(served + "view.json")[2]) == {"audio": None, "clip": None}
+
+
+def test_bad_audio_is_one_error_line_exit_2(speech_glb, tmp_path):
+    cases = [
+        (["--audio", str(tmp_path / "missing.wav")], "missing.wav: no such file"),
+        (["--audio", str(speech_glb)], "not a recording the browser plays"),
+        (["--clip", "speech"], "--clip names the clip the recording drives"),
+    ]
+    for extra, message in cases:
+        res = subprocess.run(
+            [sys.executable, "-m", "facebones.cli", "view", str(speech_glb), "--no-open", *extra],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert res.returncode == 2, (extra, res.stdout, res.stderr)
+        assert res.stderr.count("\n") == 1 and res.stderr.startswith("facebones: error:"), res.stderr
+        assert message in res.stderr and not res.stdout
+
+
+# Opens the page of a lip-synced rig served with --audio and reports: the audio element; for each
+# seek time (audio paused) the audio's time, the clip's action time and the clip's nodes after two
+# animation frames; the same while the audio plays (read in one frame) and after pausing it; and the
+# nodes of the clip played and put at each time by setTime (the mixer's own pose at that time).
+AUDIO_CHECK = """
+import { createRequire } from 'node:module';
+const require = createRequire(process.env.FB_TOOLS + '/');
+const { chromium } = require('playwright-core');
+const FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
+               '--use-angle=swiftshader', '--no-first-run', '--disable-background-networking',
+               '__AUTOPLAY__'];
+const P = __PARAMS__;
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: FLAGS });
+let out = {};
+try {
+  const page = await browser.newPage({ viewport: { width: 480, height: 480 }, deviceScaleFactor: 1 });
+  const errors = [];
+  page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  await page.goto(process.argv[2], { waitUntil: 'load', timeout: 120000 });
+  const done = () => { const v = window.facebonesViewer; return v && (v.ready || v.failed); };
+  await page.waitForFunction(done, null, { timeout: 120000, polling: 100 });
+  const meta = () => document.getElementById('audio').readyState >= 1;
+  await page.waitForFunction(meta, null, { timeout: 60000, polling: 100 });
+  out = await page.evaluate(async (P) => {
+    const v = window.facebonesViewer;
+    const a = document.getElementById('audio');
+    const frames = (n) => new Promise((res) => {
+      const step = (k) => (k ? requestAnimationFrame(() => step(k - 1)) : res());
+      step(n);
+    });
+    const nodes = v.clipNodes(P.clip);
+    const states = () => Object.fromEntries(nodes.map((n) => [n, v.nodeState(n)]));
+    const r = { ready: v.ready, errors: v.errors, audio: v.audio && { src: v.audio.src, clip: v.audio.clip,
+                following: v.audio.following }, element: a.tagName, controls: a.controls,
+                sectionHidden: document.getElementById('audio-section').hidden, duration: a.duration,
+                seeks: [], setTime: [] };
+    const before = v.playTime(P.clip);
+    r.startTime = before;
+    for (const t of P.times) {
+      a.currentTime = t;
+      await frames(2);
+      r.seeks.push({ t, audio: a.currentTime, action: v.playTime(P.clip), paused: a.paused,
+                     states: states() });
+    }
+    // playing: the clip's time read in one animation frame with the audio's
+    let played = null;
+    try {
+      await a.play();
+      await new Promise((res) => setTimeout(res, 700));
+      played = await new Promise((res) => requestAnimationFrame(() => requestAnimationFrame(() =>
+        res({ audio: a.currentTime, action: v.playTime(P.clip), paused: a.paused }))));
+      a.pause();
+      await frames(2);
+      played.afterPause = { audio: a.currentTime, action: v.playTime(P.clip) };
+    } catch (err) {
+      played = { error: String(err) };
+    }
+    r.played = played;
+    r.followingBeforeStop = v.audio.following;
+    for (const t of P.times) {
+      v.play(P.clip, false);
+      v.setTime(t);
+      r.setTime.push({ t, states: states() });
+    }
+    r.followingAfterPlay = v.audio.following;
+    a.currentTime = 0.3;
+    await frames(2);
+    r.reengaged = { following: v.audio.following, action: v.playTime(P.clip), audio: a.currentTime };
+    return r;
+  }, P);
+  out.consoleErrors = errors;
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + '\\n');
+"""
+
+
+@pytest.fixture(scope="module")
+def audio_check(tmp_path_factory, speech_glb):
+    _require_browser()
+    tmp = tmp_path_factory.mktemp("viewer_audio")
+    params = {"clip": "speech", "times": list(SEEK_TIMES)}
+    source = AUDIO_CHECK.replace("__PARAMS__", json.dumps(params)).replace("__AUTOPLAY__", AUTOPLAY_FLAG)
+    return _run_page_script(tmp / "audio.mjs", source, [speech_glb], timeout=600, audio=SPEECH_AUDIO)
+
+
+def test_page_shows_the_audio_and_the_clip_follows_seeks(audio_check, speech_glb):
+    """The page has an <audio controls> element for /audio driving ``speech``; each time the paused
+    audio is sought to t, the clip's action time is t two frames later, and the clip's bones are where
+    the mixer puts them with the clip played at t (setTime)."""
+    import numpy as np
+
+    res = audio_check
+    assert res["ready"] and res["errors"] == [] and res["consoleErrors"] == [], res
+    assert res["element"] == "AUDIO" and res["controls"] is True and res["sectionHidden"] is False
+    assert res["audio"] == {"src": "/audio", "clip": "speech", "following": True}
+    import soundfile as sf
+
+    assert res["duration"] == pytest.approx(sf.info(str(SPEECH_AUDIO)).duration, abs=1e-3)
+    assert res["startTime"] == 0
+    moved = 0
+    for seek, ref in zip(res["seeks"], res["setTime"], strict=True):
+        assert seek["paused"] is True
+        assert seek["audio"] == pytest.approx(seek["t"], abs=1e-6)
+        assert seek["action"] == pytest.approx(seek["audio"], abs=1e-9), seek
+        for name, st in seek["states"].items():
+            np.testing.assert_allclose(st["quaternion"], ref["states"][name]["quaternion"], atol=PAGE_TOL)
+            np.testing.assert_allclose(st["position"], ref["states"][name]["position"], atol=PAGE_TOL)
+        first = res["seeks"][0]["states"]
+        moved += any(
+            not np.allclose(st["quaternion"], first[n]["quaternion"], atol=1e-4)
+            for n, st in seek["states"].items()
+        )
+    assert moved >= 1  # the seeks land on different mouth poses: the nodes follow, not only the time
+
+
+def test_the_clip_follows_the_playing_audio(audio_check):
+    """Playing (autoplay allowed by the flag): the audio advances and the clip's time read in the same
+    frame is within one clip frame of it; paused, the clip holds the audio's time exactly. Playing
+    another clip releases it; a seek takes it back."""
+    from facebones.constants import DEFAULT_SPEECH_FPS
+
+    res = audio_check
+    played = res["played"]
+    assert "error" not in played, played
+    assert played["paused"] is False and played["audio"] > max(SEEK_TIMES)  # it played on from the last seek
+    assert abs(played["action"] - played["audio"]) <= 1.0 / DEFAULT_SPEECH_FPS, played
+    assert played["afterPause"]["action"] == pytest.approx(played["afterPause"]["audio"], abs=1e-9)
+    assert res["followingBeforeStop"] is True and res["followingAfterPlay"] is False
+    assert res["reengaged"]["following"] is True
+    assert res["reengaged"]["action"] == pytest.approx(0.3, abs=1e-6)
+
+
+# Opens a page served with --audio and a --clip the rig lacks: the errors, the audio element's state.
+AUDIO_NO_CLIP_CHECK = """
+import { createRequire } from 'node:module';
+const require = createRequire(process.env.FB_TOOLS + '/');
+const { chromium } = require('playwright-core');
+const FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
+               '--use-angle=swiftshader', '--no-first-run', '--disable-background-networking'];
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: FLAGS });
+let out = {};
+try {
+  const page = await browser.newPage({ viewport: { width: 320, height: 320 }, deviceScaleFactor: 1 });
+  await page.goto(process.argv[2], { waitUntil: 'load', timeout: 120000 });
+  const done = () => { const v = window.facebonesViewer; return v && (v.ready || v.failed); };
+  await page.waitForFunction(done, null, { timeout: 120000, polling: 100 });
+  out = await page.evaluate(() => {
+    const v = window.facebonesViewer;
+    return { ready: v.ready, errors: v.errors, following: v.audio.following, playing: v.playing,
+             sectionHidden: document.getElementById('audio-section').hidden,
+             hint: document.getElementById('audio-hint').textContent };
+  });
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + '\\n');
+"""
+
+
+def test_a_clip_the_rig_lacks_is_reported_in_the_page(tmp_path, speech_glb):
+    """``--clip`` names the clip the audio drives; one the rig lacks is an error line in the page (the
+    audio still plays, nothing follows it)."""
+    _require_browser()
+    res = _run_page_script(
+        tmp_path / "no_clip.mjs", AUDIO_NO_CLIP_CHECK, [speech_glb], audio=SPEECH_AUDIO, clip="sing"
+    )
+    assert res["ready"] and res["following"] is False and res["playing"] is None
+    assert res["sectionHidden"] is False and res["hint"] == "no clip sing"
+    assert res["errors"] == [
+        'the rig has no clip named "sing" for the audio to drive; give --clip NAME (clips: speech)'
+    ]

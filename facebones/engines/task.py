@@ -41,6 +41,9 @@ RIG_OPTIONS = (
     "head_bone",
     "visemes",
 )
+#: Per-asset keys of a manifest that are not rig options: a recording (and its transcript) to lip-sync
+#: the rig to with :func:`facebones.lipsync.speak` after it is written (the rig gets viseme poses).
+SPEECH_OPTIONS = ("audio", "text")
 #: ``error_kind`` of a failed asset: ``input`` (the head or its options: failing again on the same
 #: bytes, so a rerun skips it), ``output`` (writing the rig), ``internal`` (a bug), ``lost`` (the
 #: worker died: killed, out of memory); all but ``input`` are retried by a rerun.
@@ -185,6 +188,7 @@ def _empty() -> dict[str, Any]:
         "face_found": None,
         "face_confidence": None,
         "warnings": [],
+        "speech": None,
     }
 
 
@@ -216,6 +220,48 @@ def _cell_error(job: dict, exc: Exception) -> str | None:
     return f"facebones: error: {origin}: {job['input']}: {what} {param} {exc.detail}"
 
 
+def speech_options(options: dict) -> dict:
+    """An asset's options as rigged: with ``audio`` or ``text`` (:data:`SPEECH_OPTIONS`), ``visemes``
+    is on (as ``facebones rig --visemes``), since :func:`facebones.lipsync.speak` needs the poses.
+
+    Examples
+    --------
+    >>> speech_options({"audio": "line.wav", "visemes": False, "bones": 12})
+    {'audio': 'line.wav', 'visemes': True, 'bones': 12}
+    >>> speech_options({"bones": 12})
+    {'bones': 12}
+    """
+    if options.get("audio") or options.get("text"):
+        return {**options, "visemes": True}
+    return options
+
+
+def _speech_error(job: dict, exc: Exception) -> str:
+    """The error line of a lip-sync that failed: the manifest's line, the asset, the column or key."""
+    origin = job.get("origin") or "manifest"
+    what = "column" if origin.rsplit(":", 1)[0].lower().endswith(".csv") else "key"
+    cell = "audio" if job["options"].get("audio") else "text"
+    return f"facebones: error: {origin}: {job['input']}: {what} {cell}: {exc}"
+
+
+def _speak(job: dict, rig_path: Path) -> dict:
+    """Lip-sync the written rig in place to the asset's ``audio`` / ``text``; the clip's summary."""
+    from ..errors import FacebonesError
+    from ..lipsync import speak
+
+    opts = job["options"]
+    if not isinstance(opts.get("audio"), (str, os.PathLike, type(None))):
+        raise FacebonesError(f"must be the path of a recording, got {opts['audio']!r}")
+    if rig_path.suffix.lower() != ".glb":
+        raise FacebonesError(f"lip-sync writes GLB rigs; rig it with format glb, not {rig_path.suffix[1:]}")
+    s = speak(rig_path, opts.get("audio"), opts.get("text"), out=rig_path)
+    rep = s.report
+    return {k: rep[k] for k in ("clip", "source", "frames", "duration_s", "fps")} | {
+        "words": list(dict.fromkeys(p["word"] for p in rep["phones"] if p["word"])),
+        "warnings": rep["warnings"],
+    }
+
+
 def face_confidence(rep: dict) -> float:
     """The mean confidence of the named landmarks in a rig report (0 when no face was found)."""
     lm = rep.get("landmarks") or {}
@@ -244,7 +290,9 @@ def run_asset(job: dict) -> dict:
         ``sha256`` (of the input's bytes), ``status`` (``done`` / ``failed``), ``error`` (the line
         ``facebones rig`` prints for the same failure), ``error_kind`` (:data:`ERROR_KINDS`),
         ``wall_s``, ``vertices``, ``bones`` (total), ``face_found``, ``face_confidence``
-        (:func:`face_confidence`) and ``warnings`` (the rig's warning lines). Never raises for a bad
+        (:func:`face_confidence`), ``warnings`` (the rig's warning lines) and ``speech`` (with audio
+        or text: the clip's ``clip`` name, ``source``, ``frames``, ``duration_s``, ``fps``, the
+        ``words`` aligned and the aligner's ``warnings``; else None). Never raises for a bad
         asset: a batch goes on.
     """
     from ..errors import FacebonesError, error_line
@@ -266,11 +314,14 @@ def run_asset(job: dict) -> dict:
 
         with warnings.catch_warnings():  # numpy's and the libraries' warnings never reach a terminal
             warnings.simplefilter("ignore")
-            r = rig(
-                job["input"], **{k: v for k, v in job["options"].items() if k in RIG_OPTIONS}, progress=None
-            )
+            opts = speech_options(job["options"])
+            r = rig(job["input"], **{k: v for k, v in opts.items() if k in RIG_OPTIONS}, progress=None)
             stage = "output"
-            r.save(Path(job.get("partial") or job["output"]))
+            saved = Path(job.get("partial") or job["output"])
+            r.save(saved)
+            if opts is not job["options"]:
+                stage = "speech"
+                res["speech"] = _speak(job, saved)
         rep = r.report()
         res.update(
             status="done",
@@ -280,7 +331,10 @@ def run_asset(job: dict) -> dict:
             face_confidence=face_confidence(rep),
         )
     except FacebonesError as exc:
-        res.update(error=_cell_error(job, exc) or error_line(exc), error_kind=stage)
+        if stage == "speech":  # the asset's recording or transcript: the same bytes fail again
+            res.update(error=_speech_error(job, exc), error_kind="input")
+        else:
+            res.update(error=_cell_error(job, exc) or error_line(exc), error_kind=stage)
     except Exception as exc:  # a bug on one head: recorded with its traceback, the batch goes on
         fault = (
             os_fault(exc, verb="cannot read" if stage == "input" else "cannot write")
@@ -288,7 +342,7 @@ def run_asset(job: dict) -> dict:
             else None
         )
         if fault is not None:  # a full disk, a quota, a read-only folder: the user's system, in words
-            res.update(error=error_line(fault), error_kind=stage)
+            res.update(error=error_line(fault), error_kind="input" if stage == "input" else "output")
         else:
             res.update(error=error_line(exc), error_kind="internal", traceback=traceback.format_exc())
     finally:

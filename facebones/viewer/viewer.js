@@ -22,7 +22,12 @@
 // limited (names of the bones with extras.limits), setLimits(on), limitsOn, boneStates() ->
 // {bone: {euler: [x, y, z] (Blender XYZ = three.js order 'ZYX'), position: [x, y, z]}},
 // poseSliders (the sliders made here: AU…_L / AU…_R halves, ARKit and viseme bone poses),
-// visemeSliders (those of the visemes)}.
+// visemeSliders (those of the visemes), audio ({src, clip, following} with --audio, else null)}.
+//
+// Audio (facebones view --audio FILE; /view.json names the URL and the clip, default speech): the
+// page shows an <audio controls> element and that clip follows it. Its action is played paused, so
+// the mixer never advances it, and every frame its time is set from audio.currentTime (clamped to
+// the clip): play, pause and seeking the audio move the face with the sound, one frame late at most.
 //
 // Limits (issue 13, schema in facebones/limits.py): every bone whose glTF node has extras.limits
 // (three.js: bone.userData.limits) is clamped after each mixer update: the Euler angles of its local
@@ -58,6 +63,7 @@ const api = {
   groups: {},
   playingGroups: {},
   playingLoop: false,
+  audio: null,
 };
 window.facebonesViewer = api;
 
@@ -135,7 +141,8 @@ function tick(now) {
   const dt = Math.min(Math.max((now - last) / 1000, 0), 0.1);
   last = now;
   const moving = controls ? controls.update() : false;
-  if (mixer && (isPlaying() || settle)) {
+  const heard = followAudio();
+  if (mixer && (isPlaying() || settle || heard)) {
     mixer.update(isPlaying() ? dt : 0);
     applyLimits();
     settle = false;
@@ -207,6 +214,58 @@ function apexOf(clip) {
     above = a;
   }
   return { time: best, peaks };
+}
+
+// ------------------------------------------------------------------ audio
+const audioEl = $('audio');
+let sync = null; // {name, entry, last}: the clip the audio drives and the audio time last applied
+
+function following() {
+  const g = sync && playingIn[sync.entry.group];
+  return !!g && g.synced && g.name === sync.name;
+}
+
+function engageAudio() {
+  // The clip follows the audio again (after another clip of its group, or reset, stopped it).
+  if (!sync || following()) return;
+  play(sync.name, false, true);
+  sync.last = null;
+}
+
+function followAudio() {
+  // Every frame: puts the following clip at the audio's time; true when that time changed.
+  if (!sync || !following()) return false;
+  const t = Math.min(Math.max(Number(audioEl.currentTime) || 0, 0), sync.entry.clip.duration);
+  if (t === sync.last) return false;
+  sync.entry.action.time = t;
+  sync.last = t;
+  return true;
+}
+
+function setupAudio(config) {
+  // With a recording: the <audio> element and the clip it drives (config.clip, default speech).
+  if (!config || !config.audio) return;
+  const name = String(config.clip);
+  api.audio = { src: config.audio, clip: name, get following() { return following(); } };
+  $('audio-section').hidden = false;
+  audioEl.addEventListener('error', () => {
+    const err = audioEl.error;
+    report(`the audio ${config.audio} cannot be played (${(err && err.message) || (err && err.code) || 'error'})`);
+  });
+  audioEl.src = config.audio;
+  const e = entries.get(name);
+  if (!e || e.made) {
+    $('audio-hint').textContent = `no clip ${name}`;
+    report(
+      `the rig has no clip named ${JSON.stringify(name)} for the audio to drive; give --clip NAME ` +
+        `(clips: ${api.clips.join(', ') || 'none'})`,
+    );
+    return;
+  }
+  sync = { name, entry: e, last: null };
+  $('audio-hint').textContent = `drives ${name}`;
+  for (const ev of ['play', 'seeking']) audioEl.addEventListener(ev, engageAudio);
+  engageAudio();
 }
 
 // ------------------------------------------------------------------ limits
@@ -309,7 +368,8 @@ function markPlaying() {
 }
 
 function isPlaying() {
-  return Object.values(playingIn).some(Boolean);
+  // A clip the mixer advances (the one following the audio is posed by followAudio instead).
+  return Object.values(playingIn).some((g) => g && !g.synced);
 }
 
 function stop(group) {
@@ -323,16 +383,18 @@ function stop(group) {
   markPlaying();
 }
 
-function play(name, loop = false) {
+function play(name, loop = false, synced = false) {
   // Plays a clip from its start, replacing the clip of its own group only: a body clip and a face
   // clip play together (each on its own action of the one mixer; they animate different nodes).
+  // synced: the action is paused at 0, its time set from the audio (followAudio).
   const e = entry(name);
   stop(e.group);
   e.action.reset();
   e.action.setLoop(loop ? THREE.LoopRepeat : THREE.LoopOnce, Infinity);
   e.action.clampWhenFinished = false;
   e.action.play();
-  playingIn[e.group] = { name, loop: !!loop };
+  e.action.paused = !!synced;
+  playingIn[e.group] = { name, loop: !!loop, synced: !!synced };
   const k = startOrder.indexOf(e.group);
   if (k >= 0) startOrder.splice(k, 1);
   startOrder.push(e.group);
@@ -930,6 +992,10 @@ $('frame').addEventListener('click', () => frameView());
 $('frame-face').addEventListener('click', frameFace);
 
 // ------------------------------------------------------------------ load
+// The page's settings (the recording and the clip it drives), then the rig.
+const config = await fetch('/view.json', { cache: 'no-store' })
+  .then((r) => (r.ok ? r.json() : null))
+  .catch(() => null);
 new GLTFLoader().load(
   '/rig.glb',
   (gltf) => {
@@ -973,6 +1039,7 @@ new GLTFLoader().load(
       buildClips(gltf.animations || []);
       buildPoseSliders(gltf.scene.userData);
       buildMorphs(meshes);
+      setupAudio(config);
       $('frame-face').hidden = faceBones.length === 0;
       const info = (gltf.scene.userData && gltf.scene.userData.facebones) || {};
       const groups = api.groups.body ? ` (${api.groups.body.length} body, ${api.groups.face.length} face)` : '';

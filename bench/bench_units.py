@@ -1,0 +1,530 @@
+"""Action units across three artists: each AU's amplitude and shape, ours against theirs.
+
+Run: .venv/bin/python bench/bench_units.py  (writes bench/RESULTS_units.md; about 1 min)
+
+Three artists' versions of the same units, each on its own head (the npz are on head.obj's
+vertices, ``neutral`` = head.obj; checked below):
+
+- ICT-FaceKit (``ict-facekit/blendshapes.npz``), each AU through ``au_to_arkit`` in
+  ``facebones/data/emfacs.json`` (the mapping the emotion references are built with);
+- Microsoft Rocketbox (``rocketbox-female-adult-01/facs.npz``), its own ``AU_nn_*`` shapes
+  (both sides); its ``arkit.npz`` through the same mapping is listed too, as the source of its
+  emotion references;
+- Ready Player Me (``rpm-template-xr/arkit.npz``) through the same mapping.
+
+For every AU and head: ours = the AU at intensity 1 posed on a rig of the neutral head
+(``units.pose_arrays``, skinned), theirs = the artist's shape; both with the whole head's rigid
+motion removed (Kabsch). Amplitude = ‖D‖ (all vertices, the norm the emotion bench's amplitude
+ratio uses) and the peak (99.5th percentile of the vertex displacements) as a share of the face
+height h (the rig's AU span). Gain g = ‖theirs‖ / ‖ours‖ with the units' gains off (the FACS base
+fields); leave-one-artist-out: the geometric mean of two artists' gains applied to the third.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
+
+from bench_emotions import cos, remove_rigid  # noqa: E402
+
+from facebones import arkit as K  # noqa: E402
+from facebones import units as U  # noqa: E402
+from facebones.io import load_mesh  # noqa: E402
+from facebones.pipeline import rig  # noqa: E402
+
+CORPUS = Path(os.environ.get("FACEBONES_CORPUS", HERE.parents[1] / "shared" / "corpus"))
+HEADS = {
+    "ict": ("ict-facekit/generic_neutral_mesh.obj", "ict-facekit/blendshapes.npz"),
+    "rocketbox": ("rocketbox-female-adult-01/head.obj", "rocketbox-female-adult-01/facs.npz"),
+    "rpm": ("rpm-template-xr/head.obj", "rpm-template-xr/arkit.npz"),
+}
+ARTISTS = tuple(HEADS)
+ROCKETBOX_ARKIT = "rocketbox-female-adult-01/arkit.npz"
+#: Rocketbox's FACS shape for each of our AUs (the bilateral one).
+ROCKETBOX_AU = {
+    "1": "AU_01_InnerBrowRaiser", "2": "AU_02_OuterBrowRaiser", "4": "AU_04_BrowLowerer",
+    "5": "AU_05_UpperLidRaiser", "6": "AU_06_CheekRaiser", "7": "AU_07_LidTightener",
+    "9": "AU_09_NoseWrinkler", "10": "AU_10_UpperLipRaiser", "12": "AU_12_LipCornerPuller",
+    "15": "AU_15_LipCornerDepressor", "16": "AU_16_LowerLipDepressor", "17": "AU_17_ChinRaiser",
+    "20": "AU_20_LipStretcher", "23": "AU_23_LipTightener", "24": "AU_24_LipPressor",
+    "25": "AU_25_LipsPart", "26": "AU_26_JawDrop", "45": "AU_45_Blink",
+}  # fmt: skip
+#: (head, AU) our rig cannot show there, so it gives no gain: RPM's lid bones barely move its lid
+#: skin (base AU5 and AU45 peaks a quarter of ICT's and Rocketbox's; the table shows them).
+RIG_CANNOT = {("rpm", "5"), ("rpm", "45")}
+PEAK_Q = 99.5  # percentile of the vertex displacements taken as the peak (one stray vertex is not it)
+
+
+def arkit_deltas(npz) -> dict:
+    """ARKit name → (n, 3) delta for an npz with ``names``/``deltas`` (ICT's ``_L``/``_R`` spelling
+    as ``Left``/``Right``; ICT also splits browInnerUp, which ARKit does not)."""
+
+    def name(n: str) -> str:
+        return n[:-2] + {"_L": "Left", "_R": "Right"}[n[-2:]] if n[-2:] in ("_L", "_R") else n
+
+    return {name(str(n)): np.asarray(d, float) for n, d in zip(npz["names"], npz["deltas"], strict=True)}
+
+
+def mapped(shapes: dict, recipe: dict) -> np.ndarray:
+    """An AU as the weighted sum of ARKit shapes (a name without a side takes both sides)."""
+    out = 0.0
+    for name, w in recipe.items():
+        hits = [n for n in (name, name + "Left", name + "Right") if n in shapes]
+        assert hits, f"no shape for {name}"
+        out = out + w * sum(shapes[n] for n in hits)
+    return out
+
+
+def artist_units(head: str) -> dict:
+    """AU → the artist's (n, 3) displacement on head.obj's vertices."""
+    npz = np.load(CORPUS / HEADS[head][1])
+    if head == "rocketbox":
+        names = [str(n) for n in npz["names"]]
+        return {au: np.asarray(npz["deltas"][names.index(s)], float) for au, s in ROCKETBOX_AU.items()}
+    shapes = arkit_deltas(npz)
+    recipes = U.load_recipes()["au_to_arkit"]
+    return {au: mapped(shapes, recipes[au]) for au in U.AUS}
+
+
+@contextmanager
+def convention(weights: dict, jaw_deg: float, lips_deg: float):
+    """The units' gains (``units.AU_GAIN``) and jaw angles set while inside."""
+    old = dict(U.AU_GAIN), U.JAW_DROP_DEG, U.LIPS_PART_DEG
+    U.AU_GAIN.clear()
+    U.AU_GAIN.update({au: float(weights.get(au, 1.0)) for au in old[0]})
+    U.JAW_DROP_DEG, U.LIPS_PART_DEG = jaw_deg, lips_deg
+    try:
+        yield
+    finally:
+        U.AU_GAIN.clear()
+        U.AU_GAIN.update(old[0])
+        U.JAW_DROP_DEG, U.LIPS_PART_DEG = old[1], old[2]
+
+
+def base():
+    """No gains: the FACS base fields and angles."""
+    return convention({}, U.JAW_DROP_FACS_DEG, U.LIPS_PART_FACS_DEG)
+
+
+def held_out(artist: str):
+    """The convention from the other two artists (``units.unit_gains``)."""
+    return convention(*U.unit_gains(tuple(a for a in U.ARTISTS if a != artist)))
+
+
+def effective(weights: dict, jaw_deg: float, lips_deg: float) -> dict:
+    """AU → the gain a convention gives each unit (the jaw's as its angle over FACS's)."""
+    out = dict(weights)
+    out["26"], out["25"] = jaw_deg / U.JAW_DROP_FACS_DEG, lips_deg / U.LIPS_PART_FACS_DEG
+    return out
+
+
+def our_units(r, aus=U.AUS) -> dict:
+    """AU → our skinned displacement (n, 3) at intensity 1, rigid motion removed."""
+    out = {}
+    for au in aus:
+        D = U.pose_displacement(r, *U.pose_arrays(r, {au: 1.0}))
+        out[au] = remove_rigid(r.V, D)
+    return out
+
+
+def peak(D: np.ndarray) -> float:
+    return float(np.percentile(np.linalg.norm(D, axis=1), PEAK_Q))
+
+
+def anchor_means(r, D: np.ndarray, au: str) -> list:
+    """For each anchor term of an AU: the artist's Gaussian-weighted mean displacement there
+    (head frame, x as lateral-positive on a mirrored anchor) as shares of h, on face vertices."""
+    anchors, h, sigma = U.face_anchors(r)
+    face = np.flatnonzero(r.facial_group >= 0)
+    P = r.frame.to_frame(r.V[face])
+    Dh = D[face] @ r.frame.R.T
+    out = []
+    for anchor, side, _amp, _d in U.AU_FIELDS[au]:
+        ax, ay = anchors[anchor]
+        acc, wsum = np.zeros(3), 0.0
+        for sgn in (1.0, -1.0) if side == "LR" else (0.0,):
+            g = np.exp(-((P[:, 0] - sgn * ax) ** 2 + (P[:, 1] - ay) ** 2) / (2 * sigma**2))
+            if sgn:
+                g = g * (np.sign(P[:, 0]) == sgn)
+            m = (g[:, None] * Dh).sum(0)
+            if sgn:
+                m[0] *= sgn
+            acc += m
+            wsum += g.sum()
+        out.append((anchor, acc / max(wsum, 1e-30) / h))
+    return out
+
+
+def measure() -> dict:
+    res = {}
+    for head, (obj, npz_path) in HEADS.items():
+        m = load_mesh(CORPUS / obj)
+        neutral = np.load(CORPUS / npz_path)["neutral"]
+        assert np.allclose(neutral, m.V, atol=1e-4), f"{npz_path} is not on {obj}'s vertices"
+        r = rig(m.V, m.parts, n_bones=20)
+        h = U.face_anchors(r)[1]
+        theirs = {au: remove_rigid(r.V, d) for au, d in artist_units(head).items()}
+        with base():
+            base_d = our_units(r)
+        now = our_units(r)
+        row = {}
+        for au in U.AUS:
+            row[au] = {
+                "theirs_norm": float(np.linalg.norm(theirs[au])),
+                "base_norm": float(np.linalg.norm(base_d[au])),
+                "now_norm": float(np.linalg.norm(now[au])),
+                "theirs_peak": peak(theirs[au]) / h,
+                "base_peak": peak(base_d[au]) / h,
+                "now_peak": peak(now[au]) / h,
+                "cos": cos(now[au], theirs[au]),
+                "anchors_theirs": [(a, v.tolist()) for a, v in anchor_means(r, theirs[au], au)],
+                "anchors_base": [(a, v.tolist()) for a, v in anchor_means(r, base_d[au], au)],
+            }
+        extra = {}
+        if head == "rocketbox":  # the emotion references' source on this head
+            shapes = arkit_deltas(np.load(CORPUS / ROCKETBOX_ARKIT))
+            rec = U.load_recipes()["au_to_arkit"]
+            for au in U.AUS:
+                t = remove_rigid(r.V, mapped(shapes, rec[au]))
+                extra[au] = {
+                    "norm": float(np.linalg.norm(t)),
+                    "gain": float(np.linalg.norm(t)) / max(row[au]["base_norm"], 1e-30),
+                    "cos": cos(now[au], t),
+                    "cos_facs": cos(t, theirs[au]),
+                }
+        res[head] = {"h": h, "units": row, "rocketbox_arkit": extra, "rig": r}
+    return res
+
+
+def geomean(x) -> float:
+    return float(np.exp(np.mean(np.log(np.asarray(x, float)))))
+
+
+def gain_table(res: dict) -> dict:
+    """AU → per-artist gain ‖theirs‖ / ‖ours with the gains off‖ (None where our rig cannot show it)."""
+    return {
+        au: tuple(
+            None
+            if (a, au) in RIG_CANNOT
+            else res[a]["units"][au]["theirs_norm"] / max(res[a]["units"][au]["base_norm"], 1e-30)
+            for a in ARTISTS
+        )
+        for au in U.AUS
+    }
+
+
+ARKIT_HEADS = {
+    "ict": ("ict-facekit/generic_neutral_mesh.obj", "ict-facekit/blendshapes.npz"),
+    "rocketbox": ("rocketbox-female-adult-01/head.obj", ROCKETBOX_ARKIT),
+    "rpm": ("rpm-template-xr/head.obj", "rpm-template-xr/arkit.npz"),
+}
+#: Shapes left out of the ARKit amplitudes: eye looks (ICT's move only its lids, ours turn the
+#: eyeballs) and tongueOut (ICT has none; we have no tongue bone).
+ARKIT_SKIP = tuple(n for n in K.ARKIT_NAMES if n.startswith("eyeLook")) + ("tongueOut",)
+#: Shapes whose lids the lid bones set as the AUs do (arkit.LID_AU): geometric, no gain.
+ARKIT_GEOMETRIC = tuple(n for n in K.ARKIT_NAMES if n.startswith(tuple(K.LID_AU)))
+
+
+@contextmanager
+def arkit_gain(g: dict):
+    old = dict(K.ARKIT_GAIN)
+    K.ARKIT_GAIN.clear()
+    K.ARKIT_GAIN.update(g)
+    try:
+        yield
+    finally:
+        K.ARKIT_GAIN.clear()
+        K.ARKIT_GAIN.update(old)
+
+
+def arkit_measure() -> dict:
+    """Shape → per-artist (‖theirs‖, ‖ours with no gain‖, ‖ours now‖, cosine now) on each head,
+    ours = the baked --arkit morph (clamped to the rig's limits, as the files carry them)."""
+    from facebones.limits import rig_limits
+
+    out = {}
+    for head, (obj, npz) in ARKIT_HEADS.items():
+        m = load_mesh(CORPUS / obj)
+        r = rig(m.V, m.parts, n_bones=20)
+        z = np.load(CORPUS / npz)
+        theirs: dict = {}
+        for n, d in zip(z["names"], z["deltas"], strict=True):  # ICT's browInnerUp_L/_R summed
+            a = K.arkit_name(str(n)) or K.arkit_name(str(n)[:-2])
+            theirs[a] = theirs.get(a, 0) + np.asarray(d, float)
+        lim = rig_limits(r)
+        with arkit_gain({}):
+            base_m = dict(K.arkit_morphs(r, K.arkit_poses(r), lim))
+        now_m = dict(K.arkit_morphs(r, K.arkit_poses(r), lim))
+        row = {}
+        for name in K.ARKIT_NAMES:
+            if name in ARKIT_SKIP or name not in theirs:
+                continue
+            t = remove_rigid(r.V, theirs[name])
+            b, n_ = remove_rigid(r.V, base_m[name]), remove_rigid(r.V, now_m[name])
+            row[name] = (
+                float(np.linalg.norm(t)),
+                float(np.linalg.norm(b)),
+                float(np.linalg.norm(n_)),
+                cos(n_, t),
+            )
+        out[head] = row
+    return out
+
+
+def arkit_section(A: dict) -> list:
+    names = [n for n in K.ARKIT_NAMES if all(n in A[h] for h in ARKIT_HEADS)]
+    lines = [
+        "\n## ARKit shapes (--arkit morphs): amplitude against the three artists\n",
+        "Ours = each baked morph (`arkit.arkit_morphs`, clamped to the rig's limits) on a rig of the "
+        "artist's neutral head; theirs = the artist's shape of that name (ICT `blendshapes.npz`, "
+        "Rocketbox and RPM `arkit.npz`). Ratio = ‖ours‖ / ‖theirs‖ (rigid motion removed). *base* = "
+        "no per-shape gain (the ICT template's own amplitude, transferred), *now* = with "
+        "`arkit.ARKIT_GAIN`. The template IS ICT, so ICT's column is development (capacity, not "
+        "transfer). Eye looks and tongueOut are left out. *LOO* = the ratio a per-shape gain set from the "
+        "other two artists (their geometric mean, 1 for the lid shapes) would give the third: the check "
+        "of such a convention before it is set (`arkit.ARKIT_GAIN` sets none: see its comment).\n",
+        "| shape | ict base | rocketbox base | rpm base | median base | LOO (gain of two → held out) "
+        "ict / rocketbox / rpm | gain | ict now | rocketbox now | rpm now | cos now ict / rocketbox / rpm |",
+        "|---" * 11 + "|",
+    ]
+    base_r, now_r, loo_r = [], [], []
+    for n in names:
+        rb = [A[h][n][1] / max(A[h][n][0], 1e-30) for h in ARKIT_HEADS]
+        rn = [A[h][n][2] / max(A[h][n][0], 1e-30) for h in ARKIT_HEADS]
+        loo = []
+        for i in range(3):
+            if n in ARKIT_GEOMETRIC:
+                g2 = 1.0
+            else:
+                g2 = U.artist_gain([1 / rb[j] for j in range(3) if j != i])
+            loo.append(g2 * rb[i])
+        base_r.append(rb)
+        now_r.append(rn)
+        loo_r.append(loo)
+        cs = " / ".join(f"{A[h][n][3]:.2f}" for h in ARKIT_HEADS)
+        lines.append(
+            f"| {n} | "
+            + " | ".join(f"{x:.2f}" for x in rb)
+            + f" | {U.artist_gain(rb):.2f} | "
+            + " / ".join(f"{x:.2f}" for x in loo)
+            + f" | {K.ARKIT_GAIN.get(n, 1.0):.2f} | "
+            + " | ".join(f"{x:.2f}" for x in rn)
+            + f" | {cs} |"
+        )
+    B, N, L = np.array(base_r), np.array(now_r), np.array(loo_r)
+
+    def within(X):
+        return int(((X >= 0.8) & (X <= 1.25)).sum())
+
+    lines.append(
+        f"\nRatios within 0.8–1.25 of {B.size}: base {within(B)}, now {within(N)}, held out (the gain from "
+        f"the other two artists) {within(L)}. Median ratio per head, base: "
+        + ", ".join(f"{h} {np.median(B[:, i]):.2f}" for i, h in enumerate(ARKIT_HEADS))
+        + "; now: "
+        + ", ".join(f"{h} {np.median(N[:, i]):.2f}" for i, h in enumerate(ARKIT_HEADS))
+        + "; held out: "
+        + ", ".join(f"{h} {np.median(L[:, i]):.2f}" for i, h in enumerate(ARKIT_HEADS))
+        + ". Whole-set motion (Σ‖ours‖² / Σ‖theirs‖², square root), base: "
+        + ", ".join(
+            f"{h} {np.sqrt(sum(A[h][n][1] ** 2 for n in names) / sum(A[h][n][0] ** 2 for n in names)):.2f}"
+            for h in ARKIT_HEADS
+        )
+        + "; now: "
+        + ", ".join(
+            f"{h} {np.sqrt(sum(A[h][n][2] ** 2 for n in names) / sum(A[h][n][0] ** 2 for n in names)):.2f}"
+            for h in ARKIT_HEADS
+        )
+        + ".\n"
+    )
+    gains = {n: [round(1 / x, 4) for x in rb] for n, rb in zip(names, base_r, strict=True)}
+    lines.append(
+        "Per-artist gains (1 / base ratio; ict, rocketbox, rpm):\n\n```\n" + json.dumps(gains) + "\n```\n"
+    )
+    return lines
+
+
+READING = """
+### Reading
+
+- **Amplitude.** With the FACS base fields our units were fainter than all three artists' for most
+  units: the base peak was below every artist's for AU1, AU2, AU4, AU5, AU6, AU17, AU23 and AU24, by
+  1.5–7.6× (peak table; RPM's AU5 left out). The units now take the median of the three artists'
+  gains (`units.AU_GAIN`, each value's provenance in `units.ARTIST_GAINS`), except where geometry or
+  the stress bench bounds them: AU7 and AU45 (the lower lid already reaches the blink's meeting
+  line), AU17 and AU23 (at 1.5× the lips cross on ICT), AU12 at 1.25, AU10 at 1, AU24 at 1.5 (flips
+  in random mixes on ICT and Lee Perry-Smith at the median; AU10 alone above 1 on RPM). The lid
+  bones take AU5's gain only.
+- **The artists disagree.** One artist's unit against the convention of the other two lands within
+  0.8–1.25 for about a third of the units (table above): Rocketbox's own FACS shapes are 2.5–4×
+  fainter than ICT's and RPM's in the lower face (AU10 0.17, AU12 0.40 of our base, against 1.4–1.8)
+  and 2–4× stronger at the brows (AU4 4.4), RPM's brows and AU24 are the largest. So no single
+  amplitude convention reproduces each artist within 0.8–1.25; the median is the one least far from
+  all three. The held-out emotion ratios (RESULTS_emotions.md) inherit this.
+- **Shape.** The cosines of ours to each artist's unit are highest on ICT (the units were developed
+  there) and lowest on Rocketbox; the mouth units on Rocketbox (AU16 0.11, AU23 −0.14, AU24 0.04,
+  AU25 0.13, AU26 0.35) are low even for the jaw drop, where Rocketbox's FACS and ARKit shapes agree
+  (0.99): our rig's jaw on that head moves unlike its artist's (no teeth; a rig matter, not a unit).
+- **AU23 and AU17 (lips).** Every artist moves both lips the same way in AU23 (up, or forward for
+  Rocketbox), none brings the upper lip down as our field does (anchor table, upper lip:
+  ICT +0.0015 h, Rocketbox +0.0005 h, RPM +0.0045 h, ours −0.0011 h); in AU17 all three raise the lower
+  lip 0.016–0.023 h and the upper only 0.002–0.006 h (Gaussian means at the lips' mid-line, half our
+  σ), i.e. the lips press into each other. Ours keep the lips sealed, so these two stay at the FACS
+  base amplitude.
+- **AU4, the brow lowerer (issue 9's browDown question).** FACS 2002 (AU4): the corrugator and
+  depressor supercilii lower the brow and draw the brows together; the inner portion always lowers,
+  the central and outer portions only at times. Two of the three artists show that variant: the
+  artist's own FACS-named unit (Rocketbox AU_04) lowers the inner brow twice the outer (outer/inner
+  0.50) and pulls it medially as much as down (1.09), and RPM's browDown is nearly all inner (0.07,
+  medial 0.42). ICT's browDown lowers the outer end as much or more (1.24) and Rocketbox's ARKit
+  browDown both evenly with no medial pull (1.07, 0.00): the ARKit shape name covers both variants.
+  The data support the FACS variant we use (inner lowered more, drawn medially); our posed field is
+  nearly even on ICT (0.88) because the two anchors' fields overlap, and its medial pull (0.48 of
+  the descent) is below the FACS-named unit's 1.09.
+"""
+
+
+def main():
+    res = measure()
+    G = gain_table(res)
+    lines = [
+        "# Action units across three artists\n",
+        "`.venv/bin/python bench/bench_units.py` (the method is in its docstring). ICT and RPM are "
+        "ARKit shapes combined by `au_to_arkit` (emfacs.json); Rocketbox is its own FACS shapes "
+        "(`facs.npz`). Our units are posed on a rig of each head's neutral mesh (20 facial bones); the "
+        "rig reads no shape. h = the rig's AU span (physiognomic face height): ICT "
+        + ", ".join(f"{a} {res[a]['h']:.4g}" for a in ARTISTS)
+        + " (each head's own units).\n",
+        "## Amplitude: peak displacement / h (99.5th percentile), theirs and ours\n",
+        "*base* = our FACS base fields (gains off), *now* = with `units.AU_GAIN`. Gain = ‖theirs‖ / "
+        "‖base‖ (whole-head norm, rigid motion removed).\n",
+        "| AU | " + " | ".join(f"{a} theirs | {a} base | {a} now | {a} gain" for a in ARTISTS) + " |",
+        "|---" * (1 + 4 * len(ARTISTS)) + "|",
+    ]
+    for au in U.AUS:
+        cells = []
+        for i, a in enumerate(ARTISTS):
+            u = res[a]["units"][au]
+            cells += [f"{u['theirs_peak']:.4f}", f"{u['base_peak']:.4f}", f"{u['now_peak']:.4f}"]
+            cells.append("—" if G[au][i] is None else f"{G[au][i]:.2f}")
+        lines.append(f"| {au} | " + " | ".join(cells) + " |")
+    now = effective(U.AU_GAIN, U.JAW_DROP_DEG, U.LIPS_PART_DEG)
+    loo = {a: effective(*U.unit_gains(tuple(b for b in ARTISTS if b != a))) for a in ARTISTS}
+    lines += [
+        "\n## Leave one artist out\n",
+        "The convention from two artists (`units.unit_gains` of the other two: their geometric mean; "
+        "1 for the geometric units 7 and 45, at most `units.STRESS_CAP`) applied to the third: "
+        "ratio = that gain / the third's "
+        "gain (1 = the held-out artist's amplitude). *units.py* = the gain in force (median of the "
+        "three); *spread* = max/min of the artists' gains. — = our rig cannot show the unit there "
+        f"({', '.join(f'{a} AU{u}' for a, u in sorted(RIG_CANNOT))}).\n",
+        "| AU | "
+        + " | ".join(f"held out {a}: others' gain → ratio" for a in ARTISTS)
+        + " | spread | units.py |",
+        "|---" * (3 + len(ARTISTS)) + "|",
+    ]
+    loo_ratios = []
+    for au in U.AUS:
+        g = G[au]
+        cells = []
+        for i, a in enumerate(ARTISTS):
+            gl = loo[a][au]
+            if g[i] is None:
+                cells.append(f"{gl:.2f} → —")
+                continue
+            cells.append(f"{gl:.2f} → {gl / g[i]:.2f}")
+            loo_ratios.append((au, i, gl / g[i]))
+        gs = [x for x in g if x is not None]
+        lines.append(f"| {au} | " + " | ".join(cells) + f" | {max(gs) / min(gs):.2f} | {now[au]:.2f} |")
+    inside = sum(0.8 <= x <= 1.25 for _, _, x in loo_ratios)
+    free = [x for au, _, x in loo_ratios if au not in U.GEOMETRIC_AUS]
+    lines.append(
+        f"\nLeave-one-out ratios within 0.8–1.25: {inside} of {len(loo_ratios)} "
+        f"({sum(0.8 <= x <= 1.25 for x in free)} of {len(free)} without the geometric units); median "
+        f"|log ratio| {np.median([abs(np.log(x)) for x in free]):.2f}. With no gains (the FACS base) the "
+        f"same ratios would be 1 / gain: within 0.8–1.25 for "
+        f"{sum(0.8 <= 1 / x <= 1.25 for g in G.values() for x in g if x is not None)} of "
+        f"{sum(x is not None for g in G.values() for x in g)}.\n"
+    )
+    lines += [
+        "\n## Shape: cosine of ours (now) to theirs (all vertices, rigid motion removed)\n",
+        "*rocketbox arkit* = Rocketbox's ARKit shapes through `au_to_arkit` (the source of its emotion "
+        "references), against ours and against its own FACS shape, and its gain (not used in the "
+        "convention: the FACS shapes are the artist's units).\n",
+        "| AU | "
+        + " | ".join(ARTISTS)
+        + " | rocketbox arkit (mapped) | rocketbox arkit vs facs | rocketbox arkit gain |",
+        "|---" * (5 + len(ARTISTS)) + "|",
+    ]
+    for au in U.AUS:
+        cells = [f"{res[a]['units'][au]['cos']:.2f}" for a in ARTISTS]
+        ex = res["rocketbox"]["rocketbox_arkit"][au]
+        lines.append(
+            f"| {au} | "
+            + " | ".join(cells)
+            + f" | {ex['cos']:.2f} | {ex['cos_facs']:.2f} | {ex['gain']:.2f} |"
+        )
+    lines += [
+        "\n## Where each unit moves: the artist's mean displacement at our anchors\n",
+        "Gaussian-weighted (our σ) mean displacement of the face vertices around each anchor term, "
+        "as shares of h: (lateral, up, forward); a mirrored anchor is averaged over both sides with x "
+        "lateral-positive. *base* = our FACS base field posed on the same head.\n",
+        "| AU | anchor | " + " | ".join(ARTISTS) + " | base (on ict) |",
+        "|---" * (3 + len(ARTISTS)) + "|",
+    ]
+
+    def fmt(v):
+        return "(" + ", ".join(f"{x:+.4f}" for x in v) + ")"
+
+    for au in U.AUS:
+        for k, (anchor, _) in enumerate(res["ict"]["units"][au]["anchors_theirs"]):
+            cells = [fmt(res[a]["units"][au]["anchors_theirs"][k][1]) for a in ARTISTS]
+            lines.append(
+                f"| {au} | {anchor} | "
+                + " | ".join(cells)
+                + f" | {fmt(res['ict']['units'][au]['anchors_base'][k][1])} |"
+            )
+    # AU4, the brow lowerer: inner against outer and the medial pull (issue 9's browDown question)
+    lines.append("\n## AU4 (brow lowerer): which variant the data supports\n")
+    lines.append("| head | inner down / h | outer down / h | outer / inner | inner medial / down | source |")
+    lines.append("|---|---|---|---|---|---|")
+    for a in ARTISTS:
+        an = dict(res[a]["units"]["4"]["anchors_theirs"])
+        i, o = np.asarray(an["brow_inner"]), np.asarray(an["brow_outer"])
+        src = "facs.npz AU_04" if a == "rocketbox" else "browDown (ARKit)"
+        lines.append(f"| {a} | {-i[1]:.4f} | {-o[1]:.4f} | {o[1] / i[1]:.2f} | {-i[0] / -i[1]:.2f} | {src} |")
+    rb = np.load(CORPUS / ROCKETBOX_ARKIT)
+    shapes = arkit_deltas(rb)
+    r = res["rocketbox"]["rig"]
+    an = dict(anchor_means(r, remove_rigid(r.V, mapped(shapes, {"browDown": 1.0})), "4"))
+    i, o = np.asarray(an["brow_inner"]), np.asarray(an["brow_outer"])
+    lines.append(
+        f"| rocketbox | {-i[1]:.4f} | {-o[1]:.4f} | {o[1] / i[1]:.2f} | {-i[0] / -i[1]:.2f} "
+        "| arkit.npz browDown |"
+    )
+    an = dict(res["ict"]["units"]["4"]["anchors_base"])
+    i, o = np.asarray(an["brow_inner"]), np.asarray(an["brow_outer"])
+    lines.append(
+        f"| ours (base, on ict) | {-i[1]:.4f} | {-o[1]:.4f} | {o[1] / i[1]:.2f} | {-i[0] / -i[1]:.2f} "
+        "| units.py |"
+    )
+    lines.append(READING)
+    out = {au: [None if x is None else round(x, 4) for x in g] for au, g in G.items()}
+    lines.append("\nPer-artist gains (ict, rocketbox, rpm), for `units.ARTIST_GAINS`:\n")
+    lines.append("```\n" + json.dumps(out) + "\n```\n")
+    lines += arkit_section(arkit_measure())
+    text = "\n".join(lines) + "\n"
+    (HERE / "RESULTS_units.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
