@@ -25,21 +25,28 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from facebones.character import find_head
 from facebones.face import find_frame
-from facebones.face.frame import sample_surface, symmetry_normal
+from facebones.face.frame import FRAME_WARN, sample_surface, symmetry_normal
+from facebones.formats.gltf import read_scene
 from facebones.io import load_mesh
 from facebones.pipeline import rig
+from facebones.topology import weld, welded_faces
 
 HERE = Path(__file__).resolve().parent
 CORPUS = Path(os.environ.get("FACEBONES_CORPUS", HERE.parents[1] / "shared" / "corpus"))
 OUT = HERE / "RESULTS_face.md"
 SCALES = (0.01, 1.0, 100.0)
 THRESH_DEG = 10.0
+DONE_DEG = 25.0  # "frame right": within this of the truth
 N_LANDMARK_ROT = 5
 N_RIG_REPEATS = 3
 
 Y, Z, MZ = (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0)
-# (label, file, up, forward) in the file's coordinates; None: computed (the robot, see robot_truth)
+# (label, file[#variant], up, forward) in the file's coordinates; None: computed (the robot, see
+# robot_truth). Variants (see load_head): "#head" the head region of a character, "#cluster-N" a low-poly
+# stand-in by vertex clustering (cell = bounding-box diagonal / N), "#eyes-closed" the mask with its
+# eyelids shut.
 HEADS = [
     ("ICT FaceKit", "ict-facekit/generic_neutral_mesh.obj", Y, Z),
     ("MediaPipe mask", "mediapipe-canonical/canonical_face_model.obj", Y, Z),
@@ -48,7 +55,20 @@ HEADS = [
     ("robot head", "robot-expressive-head/robot_head_neutral.obj", None, None),
     ("Suzanne", "suzanne/suzanne.obj", Y, Z),  # the low-poly file faces +Z (checked by rendering)
     ("SuzanneHi", "suzanne/suzanneHi.obj", Y, MZ),
+    ("fox head region", "quaternius-fox/Fox.glb#head", Y, Z),  # corpus README: +Y up, head toward +Z
+    ("Rocketbox head", "rocketbox-female-adult-01/head.obj", Y, Z),
+    ("Ready Player Me head", "rpm-template-xr/head.obj", Y, Z),
+    ("Lee Perry-Smith, 410 vertices (made)", "lee-perry-smith/LeePerrySmith.obj#cluster-20", Y, Z),
+    ("Lee Perry-Smith, 154 vertices (made)", "lee-perry-smith/LeePerrySmith.obj#cluster-12", Y, Z),
+    ("MediaPipe mask, eyes closed (made)", "mediapipe-canonical/canonical_face_model.obj#eyes-closed", Y, Z),
 ]
+# MediaPipe canonical mesh eyelids: (upper, lower) landmark pairs across each eye's opening, from the
+# published 468-point topology (right eye upper 246 161 160 159 158 157 173 over lower 7 163 144 145 153
+# 154 155; left eye likewise, mirrored).
+EYELID_PAIRS = (
+    (246, 7), (161, 163), (160, 144), (159, 145), (158, 153), (157, 154), (173, 155),
+    (466, 249), (388, 390), (387, 373), (386, 374), (385, 380), (384, 381), (398, 382),
+)  # fmt: skip
 
 MASK_IDX = {
     "eye_outer_R": 33, "eye_inner_R": 133, "eye_inner_L": 362, "eye_outer_L": 263,
@@ -82,6 +102,31 @@ def robot_truth(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rot.apply([0.0, 1.0, 0.0]), rot.apply([0.0, 0.0, 1.0])
 
 
+def load_head(rel: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (n, 3) and triangles (m, 3) of a bench head (``file#variant``, see HEADS)."""
+    path, _, variant = rel.partition("#")
+    if variant == "head":  # the head region find_head returns for a character, its parts concatenated
+        info = find_head(read_scene(CORPUS / path))
+        Vs = [np.asarray(p["V"], float) for p in info.rigged]
+        offs = np.cumsum([0] + [len(v) for v in Vs[:-1]])
+        F = np.concatenate([np.asarray(p["F"]) + o for p, o in zip(info.rigged, offs, strict=True)])
+        return np.concatenate(Vs), F
+    m = load_mesh(CORPUS / path)
+    V, F = np.asarray(m.V, float), np.asarray(m.F)
+    if variant.startswith("cluster-"):  # vertex clustering (Rossignac & Borrel 1993): a vertex per cell
+        rep, U = weld(V, float(np.linalg.norm(np.ptp(V, 0))) / int(variant.split("-")[1]))
+        Fw = welded_faces(F, rep)
+        used = np.unique(Fw)
+        remap = np.full(len(U), -1)
+        remap[used] = np.arange(len(used))
+        return U[used], remap[Fw]
+    if variant == "eyes-closed":
+        V = V.copy()
+        for a, b in EYELID_PAIRS:
+            V[a] = V[b] = 0.5 * (V[a] + V[b])
+    return V, F
+
+
 def cases(n_rot: int):
     """(label, rotation matrix, scale): the head as given, then rot 1..N."""
     yield "given", np.eye(3), 1.0
@@ -93,8 +138,7 @@ def cases(n_rot: int):
 def frame_bench(n_rot: int):
     tables, summary, over = [], [], []
     for label, rel, up, fw in HEADS:
-        m = load_mesh(CORPUS / rel)
-        V0, F = np.asarray(m.V, float), np.asarray(m.F)
+        V0, F = load_head(rel)
         if up is None:
             up_t, fw_t = robot_truth(V0, F)
             note = (
@@ -104,7 +148,7 @@ def frame_bench(n_rot: int):
         else:
             up_t, fw_t = np.array(up), np.array(fw)
             note = f"Truth: up {list(up)}, forward {list(fw)}."
-        rows, errs, times, srcs = [], [], [], Counter()
+        rows, errs, times, srcs, warned = [], [], [], Counter(), []
         for case, Rm, s in cases(n_rot):
             V = (V0 @ Rm.T) * s
             t = time.perf_counter()
@@ -114,12 +158,17 @@ def frame_bench(n_rot: int):
             err = max(angle(R[1], Rm @ up_t), angle(R[2], Rm @ fw_t))
             src = face.frame.info.get("frame_from", "?")
             det = "—" if face.detection is None else f"{face.detection.score:.2f}"
-            rows.append(f"| {case} | {err:.1f} | {src} | {face.frame.confidence:.2f} | {det} | {dt:.2f} |")
+            warn = face.frame.confidence < FRAME_WARN
+            rows.append(
+                f"| {case} | {err:.1f} | {src} | {face.frame.confidence:.2f}{' (warns)' if warn else ''} "
+                f"| {det} | {dt:.2f} |"
+            )
             errs.append(err)
+            warned.append(warn)
             times.append(dt)
             srcs[src] += 1
             if err > THRESH_DEG:
-                over.append((label, case, err, src))
+                over.append((label, case, err, src, warn))
             print(f"{label:24s} {case:14s} err {err:6.1f}  {src:38s} conf {face.frame.confidence:.2f}  "
                   f"{dt:.2f} s", flush=True)  # fmt: skip
         tables.append(
@@ -128,10 +177,12 @@ def frame_bench(n_rot: int):
             "|---|---:|---|---:|---:|---:|\n" + "\n".join(rows) + "\n"
         )
         within = sum(e <= THRESH_DEG for e in errs)
+        done = sum(e <= DONE_DEG for e in errs)
+        silent = sum(e > DONE_DEG and not w for e, w in zip(errs, warned, strict=True))
         src_txt = ", ".join(f"{k} {v}" for k, v in srcs.most_common())
         summary.append(
-            f"| {label} | {len(errs)} | {within}/{len(errs)} | {max(errs):.1f} | "
-            f"{statistics.median(times):.2f} | {src_txt} |"
+            f"| {label} | {len(errs)} | {within}/{len(errs)} | {done}/{len(errs)} | {max(errs):.1f} | "
+            f"{sum(warned)} | {silent} | {statistics.median(times):.2f} | {src_txt} |"
         )
     return tables, summary, over
 
@@ -210,7 +261,14 @@ def main() -> None:
     minutes = (time.perf_counter() - t0) / 60
 
     cmd = ".venv/bin/python bench/bench_face.py" + "".join(f" {a}" for a in sys.argv[1:])
-    over_txt = "\n".join(f"- {h}, {c}: {e:.1f}° (source: {s})" for h, c, e, s in over) if over else "- none"
+    over_txt = (
+        "\n".join(
+            f"- {h}, {c}: {e:.1f}° (source: {s}{'; the rig warns' if w else '; NO warning'})"
+            for h, c, e, s, w in over
+        )
+        if over
+        else "- none"
+    )
     text = "\n".join(
         [
             "# Face understanding: head frame and landmarks",
@@ -219,18 +277,32 @@ def main() -> None:
             f"{platform.python_version()}, {datetime.date.today().isoformat()}; total {minutes:.1f} min "
             "(shared machine: times are indicative).",
             "",
-            "**Development-set figures: these heads were used while building the face stage.**",
+            "**Development-set figures: every head here was looked at while building the face stage** "
+            "(the creature rules — neck cut, muzzle, brain case — were derived from anatomy and checked on "
+            "the fox head region, the robot head and both Suzannes; the neck-cut measurements were also "
+            "looked at on ICT, Lee Perry-Smith, Rocketbox and Ready Player Me; the made heads were run while "
+            "the rules were written, no constant was set from them). No held-out head by another author "
+            "is in the corpus.",
+            "",
+            "Made heads: *N vertices* = Lee Perry-Smith by vertex clustering (cell = bounding-box diagonal "
+            "/ 20 and / 12); *eyes closed* = the MediaPipe mask with each upper-eyelid vertex and its "
+            "lower-eyelid partner moved to their midpoint. Fox head region = "
+            "`find_head(read_scene('quaternius-fox/Fox.glb')).rigged`, parts concatenated.",
             "",
             f"`find_frame(V, F)` on each corpus head as given and under {args.rotations} seeded random "
             "rotations (`Rotation.random(random_state=i)`, i = 1..N) with scales cycling ×0.01, ×1, ×100. "
             "Frame error = max(angle(y, true up), angle(z, true forward)) in degrees. Time = `find_frame` "
             "wall time (perf_counter, one run; the first case of the first head also loads the detector "
-            "models). Source = `frame.info['frame_from']`.",
+            "models). Source = `frame.info['frame_from']`. A frame with confidence under "
+            f"`FRAME_WARN` = {FRAME_WARN:g} makes the rig warn (and name --up/--forward); the done bar of "
+            f"the creature frame is {DONE_DEG:g}°, so the summary counts cases over it that do not warn.",
             "",
             "## Summary",
             "",
-            f"| head | cases | within {THRESH_DEG:g}° | max error (°) | median time (s) | sources |",
-            "|---|---:|---:|---:|---:|---|",
+            f"| head | cases | within {THRESH_DEG:g}° | within {DONE_DEG:g}° | max error (°) | "
+            f"warns (confidence < {FRAME_WARN:g}) | over {DONE_DEG:g}° without a warning | "
+            "median time (s) | sources |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---|",
             *summary,
             "",
             f"Cases over {THRESH_DEG:g}°:",

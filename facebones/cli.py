@@ -240,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="INPUT",
         help="mesh files, folders (searched recursively) or manifests (.csv / .jsonl with a path column and "
         "optional per-asset rig options: bones, density, seed, runs, up, forward, landmarks, expressions, "
-        "clips, arkit)",
+        "clips, arkit, visemes; audio and text: a lip-sync clip from the recording)",
     )
     b.add_argument("-o", "--output-dir", required=True, metavar="OUT_DIR", help="output folder (created)")
     b.add_argument("--engine", choices=ENGINES, default="local", help="local process pool (default) or Ray")

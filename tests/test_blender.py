@@ -1106,3 +1106,134 @@ def test_addon_refuses_a_character_and_says_to_use_the_cli(tmp_path):
         assert "\n" not in msg
     assert "RobotArmature" in d["skinned"]["error"] and "RobotArmature" in d["under_bone"]["error"]
     assert d["objects_added"] == 0 and d["groups_added"] == 0
+
+
+# ------------------------------------------------------------------ lip-sync from audio (issue 22)
+SPEECH_AUDIO = REPO / "tests" / "data" / "speech" / "goforward.wav"
+SPEECH_TEXT = "go forward ten meters"
+CHECK_ADDON_LIPSYNC = textwrap.dedent(
+    """
+    from bpy_extras import anim_utils
+
+    zip_path, obj_path, audio, text = sys.argv[1:5]
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.preferences.addon_install(filepath=zip_path)
+    bpy.ops.preferences.addon_enable(module="facebones_rig")
+    scene = bpy.context.scene
+    scene.render.fps, scene.render.fps_base = 24, 1.0  # not facebones' 30: the clip follows the scene
+    bpy.ops.wm.obj_import(filepath=obj_path)
+    obj = bpy.context.active_object
+    out = {"rig": sorted(bpy.ops.facebones.rig_face()), "fps": scene.render.fps / scene.render.fps_base}
+    arm = obj.parent
+    glb = arm.get("facebones_rig_glb")
+    out["glb"] = glb
+    out["glb_exists"] = bool(glb) and __import__("os").path.isfile(glb)
+    out["viseme_controls"] = [n for n in arm.get("facebones_controls", []) if n.startswith("viseme_")]
+
+    def state():
+        se = scene.sequence_editor
+        strips = [] if se is None else list(se.strips)
+        return {
+            "objects": len(bpy.data.objects),
+            "actions": sorted(a.name for a in bpy.data.actions),
+            "armatures": len(bpy.data.armatures),
+            "meshes": len(bpy.data.meshes),
+            "strips": [
+                {"type": s.type, "file": bpy.path.abspath(s.sound.filepath), "start": s.frame_start,
+                 "channel": s.channel, "end": s.frame_final_end}
+                for s in strips
+            ],
+            "active": getattr(arm.animation_data and arm.animation_data.action, "name", None),
+            "frame_end": scene.frame_end,
+        }
+
+    def lip_sync(**kw):
+        try:
+            return {"result": sorted(bpy.ops.facebones.lip_sync(**kw))}
+        except RuntimeError as exc:
+            return {"error": str(exc).strip()}
+
+    bpy.context.view_layer.objects.active = obj  # the rigged mesh selected: its armature takes the clip
+    out["before"] = state()
+    R = rest_world(obj)
+    out["size"] = float(np.linalg.norm(np.ptp(R, 0)))
+    out["lip_sync"] = lip_sync(filepath=audio, text=text)
+    out["after"] = state()
+    ad = arm.animation_data
+    act = ad.action
+    if act is not None:
+        slot = ad.action_slot
+        bag = anim_utils.action_get_channelbag_for_slot(act, slot)
+        frames = sorted({kp.co.x for fc in bag.fcurves for kp in fc.keyframe_points})
+        out["keys"] = {"first": frames[0], "last": frames[-1], "count": len(frames),
+                       "steps": sorted({round(b - a, 6) for a, b in zip(frames, frames[1:])}),
+                       "bones": sorted({fc.data_path.split('"')[1] for fc in bag.fcurves})}
+        moves = []
+        for f in range(int(frames[0]), int(frames[-1]) + 1, 2):
+            scene.frame_set(f)
+            moves.append(float(np.abs(evaluated_world(obj) - R).max()))
+        out["moves"] = moves
+        scene.frame_set(int(frames[0]))
+    out["armature_bones"] = sorted(b.name for b in arm.data.bones)
+    n_before = state()
+    out["bad"] = lip_sync(filepath="/nonexistent/speech.wav", text=text)
+    out["after_bad"] = state()
+    out["unchanged_by_bad"] = out["after_bad"] == n_before
+    emit(out)
+    """
+)
+
+
+@needs_blender
+def test_addon_lip_sync_adds_an_action_and_a_sound_strip(tmp_path):
+    """Rig face (the MediaPipe mask) keeps the rig's GLB (with visemes); Lip-sync from audio on the rigged
+    mesh, with PocketSphinx's goforward.wav and its transcript, adds one action ``speech`` on the
+    armature (active, keyed on the rig's bones at every frame of the scene's 24 fps, from the scene's
+    first frame over the recording's 2.79 s, the lips moving), one sound strip of that file at frame 1
+    and a scene end at the clip's end, and nothing else (the import's armature, mesh and clips are
+    gone). A missing recording is one facebones error line and adds nothing."""
+    import soundfile
+
+    from facebones.visemes import VISEMES
+
+    zip_path = tmp_path / "facebones_blender_addon.zip"
+    subprocess.run(["bash", str(REPO / "scripts" / "build_addon.sh"), str(zip_path)], check=True, cwd=REPO)
+    head = corpus_file("mediapipe-canonical/canonical_face_model.obj")
+    env = {"BLENDER_USER_RESOURCES": str(tmp_path / "blender_user"), "FACEBONES_PYTHON": sys.executable}
+    (d,) = run_blender(
+        CHECK_ADDON_LIPSYNC, str(zip_path), str(head), str(SPEECH_AUDIO), SPEECH_TEXT, env=env, timeout=600
+    )
+    info = soundfile.info(str(SPEECH_AUDIO))
+    duration = info.frames / info.samplerate
+    assert abs(duration - 2.79) < 0.01
+    assert d["rig"] == ["FINISHED"] and d["glb_exists"]
+    assert set(d["viseme_controls"]) == set(VISEMES) - {"viseme_sil"}  # rigged --visemes (sil: the rest)
+    assert d["lip_sync"] == {"result": ["FINISHED"]}, d["lip_sync"]
+    before, after = d["before"], d["after"]
+    assert set(after["actions"]) - set(before["actions"]) == {"speech"}
+    assert set(before["actions"]) <= set(after["actions"])
+    assert after["active"] == "speech"
+    assert (after["objects"], after["armatures"], after["meshes"]) == (
+        before["objects"],
+        before["armatures"],
+        before["meshes"],
+    )
+    fps = d["fps"]
+    keys = d["keys"]
+    assert keys["first"] == 1.0  # the scene's first frame, where the sound starts
+    assert keys["steps"] == [1.0]  # a key on every frame at the scene's rate
+    span_s = (keys["last"] - keys["first"]) / fps
+    assert abs(span_s - duration) <= 1.5 / fps, (span_s, duration)
+    assert set(keys["bones"]) <= set(d["armature_bones"]) and len(keys["bones"]) > 3
+    assert max(d["moves"]) > 0.01 * d["size"]  # the mouth moves ...
+    assert min(d["moves"]) < 0.1 * max(d["moves"])  # ... and rests (silence before the first word)
+    (strip,) = after["strips"]
+    assert strip["type"] == "SOUND" and os.path.samefile(strip["file"], SPEECH_AUDIO)
+    assert strip["start"] == 1 and abs((strip["end"] - strip["start"]) / fps - duration) <= 1.0 / fps
+    assert after["frame_end"] == int(np.ceil(max(keys["last"], strip["end"] - 1)))
+    assert not before["strips"]
+
+    bad = d["bad"].get("error", "")
+    assert bad.startswith("Error: facebones: error:") and "/nonexistent/speech.wav" in bad, d["bad"]
+    assert "\n" not in bad
+    assert d["unchanged_by_bad"], (d["after"], d["after_bad"])

@@ -22,6 +22,11 @@ the frame is detected:
    tip where the profile stays forward (the bridge) is up. Otherwise the positive input axis
    (files are rarely upside down) unless an open neck boundary says otherwise. (The nose cue
    misreads Suzanne's brow as a nose, so closed heads do not use it.)
+4. **A creature's head cut from its body** (an open neck loop across the symmetry plane) whose far
+   end from the neck is narrow is read by anatomy instead (:func:`_muzzle_frame`): forward = neck →
+   muzzle tip, up = the side of that line holding the brain case and ears. A human head's far end
+   from the neck is its cranium, a dome, and keeps the rules above. A fox's head read by 2-3 is
+   backwards (its neck cut is behind, not below, and its snout is the roughest view from behind).
 
 ``--up`` / ``--forward`` override any of it. Timings (ICT head, 26.7k vertices): 4k surface
 samples, 3 axis candidates + 24 refinements, ≈ 40 ms.
@@ -35,7 +40,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import FacebonesError
-from ..topology import boundary_edges
+from ..topology import boundary_edges, weld, welded_faces
 
 AXES = {"x": 0, "y": 1, "z": 2}
 N_SAMPLES = 4000
@@ -55,8 +60,30 @@ CONVENTION_CONFIDENCE = 0.45
 #: The format's axis must keep this much length in the symmetry plane (else its head lies on its side:
 #: the convention says nothing and the geometric frame stays).
 CONVENTION_MIN = 0.5
+#: A confident muzzle cue confirms the format's axes when they are the nearest of the four in-plane
+#: directions to it (within 45°); the file's exact axes are then kept.
+CONFIRM_DEG = 45.0
 OPEN_SHELL = 0.25  # |mean normal| along the depth axis above which the mesh is a one-sided shell (mask)
 BUST_RATIO = 1.6  # shoulders at least this much wider than the head
+#: A neck cut (the open loop where a head region was cut from its body) is at least this long, as a share
+#: of the head's bounding-box diagonal: a neck's girth is about two thirds of the head's (anthropometry:
+#: ~37 cm against ~57 cm), and a head's girth is about 1.6 diagonals, so a neck is ≈ 1 diagonal; 0.4
+#: leaves room for thin necks and for heads cut with their shoulders (a larger diagonal).
+NECK_LOOP_MIN = 0.4
+#: ... and is cut across the symmetry plane: its centroid lies within this share of the width of it
+#: (eye holes and nostrils come in mirrored pairs off the plane).
+NECK_ON_PLANE = 0.1
+MID_BAND = 0.05  # samples within this share of the width of the symmetry plane are the mid-plane profile
+#: The far end from the neck is a muzzle (snout) when the head, this share of the neck–tip length behind
+#: the tip, is narrower than ``MUZZLE_NARROW`` of its greatest width. Geometry: a dome (a cranium) of
+#: radius r is 2·sqrt(2h·r − h²) wide at depth h, so 15% of a head length (≈ 2r) behind its apex it is
+#: ≈ 0.7 of its width; a snout is a protrusion narrower than half the skull.
+MUZZLE_BACK = 0.15
+MUZZLE_NARROW = 0.45
+#: Up from the brain case: the surface's mean offset from the neck–muzzle line, as a share of that
+#: line's length, at which the up cue has full confidence (sampling noise of the mean is ≈ 0.1% of the
+#: size at ``N_ROUGH_SAMPLES``; a tenth of the length is far above it).
+CRANIUM_FULL = 0.1
 SYMMETRY_REFINE_DEG = (8.0, 4.0, 2.0, 1.0, 0.5)
 SYMMETRY_COARSE = 90  # coarse candidate normals over the half sphere (~12° apart)
 SYMMETRY_COARSE_SAMPLES = 800  # samples scoring the coarse candidates
@@ -360,6 +387,91 @@ def _nose_bridge_side(P: np.ndarray, up: np.ndarray, fw: np.ndarray, x: np.ndarr
     return 1 if above > below else -1
 
 
+def _neck_cut(V: np.ndarray, F: np.ndarray, x: np.ndarray, centre: np.ndarray, scale: float):
+    """Centroid (3,) of the neck cut: the open boundary loop where a head region meets its body.
+
+    The boundary loops of the welded surface that are at least ``NECK_LOOP_MIN`` · ``scale`` long and
+    cross the symmetry plane (centroid within ``NECK_ON_PLANE`` of the width from it) are candidates; a
+    mouth bag or an eye-socket rim lies inside the head, a neck cut at its end, so the candidate
+    farthest from ``centre`` (the surface centroid) is the neck. None when there is no such loop
+    (closed heads, masks cut around the face).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rep, U = weld(V, 1e-5 * scale)
+    b = boundary_edges(welded_faces(F, rep))
+    if len(b) == 0:
+        return None
+    n = len(U)
+    _, lab = connected_components(coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n)), False)
+    width = np.ptp(U @ x)
+    best, best_d = None, -1.0
+    for loop in np.unique(lab[b[:, 0]]):
+        e = b[lab[b[:, 0]] == loop]
+        L = np.linalg.norm(U[e[:, 0]] - U[e[:, 1]], axis=1)
+        if L.sum() < NECK_LOOP_MIN * scale:
+            continue
+        c = (0.5 * (U[e[:, 0]] + U[e[:, 1]]) * L[:, None]).sum(0) / L.sum()
+        if abs((c - centre) @ x) > NECK_ON_PLANE * width:
+            continue
+        d = float(np.linalg.norm(c - centre))
+        if d > best_d:
+            best, best_d = c, d
+    return best
+
+
+def _muzzle_frame(V, F, Ps, x, scale, info) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Forward and up of a creature's head from its neck cut and muzzle; None when they do not apply.
+
+    Anatomy of a head cut from a body: the neck is where it joins the body; the point of the
+    mid-plane profile farthest from the neck is the end of the head, which is either a cranium (a
+    dome: a human-like head, whose cues are read elsewhere) or a muzzle (a snout, narrow: see
+    ``MUZZLE_NARROW``). For a muzzle, forward = the direction neck → muzzle tip (the muzzle points
+    where the head looks); up = the side of that line holding more of the surface (the brain case,
+    eyes and ears sit above the muzzle line, the lower jaw below is slight).
+
+    Returns
+    -------
+    forward, up : (3,) float
+        Unit, in the symmetry plane.
+    confidence : float
+        The lesser of the muzzle's narrowness margin (full when ``DOME_MARGIN`` under
+        ``MUZZLE_NARROW``) and the brain case's offset (full at ``CRANIUM_FULL``), times
+        ``GEOMETRY_CONFIDENCE``.
+    """
+    centre = Ps.mean(0)
+    neck = _neck_cut(V, F, x, centre, scale)
+    if neck is None:
+        return None
+    w = (Ps - centre) @ x
+    mid = np.abs(w) < MID_BAND * np.ptp(w)
+    if mid.sum() < 20:
+        return None
+    far = np.linalg.norm(Ps - neck, axis=1)
+    far[~mid] = -1.0
+    tip = Ps[int(np.argmax(far))]
+    d = tip - neck
+    d -= (d @ x) * x
+    length = float(np.linalg.norm(d))
+    if length <= 0:
+        return None
+    d /= length
+    along = (tip - Ps) @ d
+    near_tip = (along >= 0) & (along <= MUZZLE_BACK * length)
+    ratio = float(np.ptp(w[near_tip]) / max(np.ptp(w), 1e-30)) if near_tip.sum() > 5 else 1.0
+    info["muzzle_width_ratio"] = round(ratio, 4)
+    if ratio >= MUZZLE_NARROW:
+        return None  # a dome at the far end: a cranium, not a muzzle
+    perp = np.cross(x, d)  # in-plane, perpendicular to the muzzle line
+    offset = float(((Ps - neck) @ perp).mean())
+    up = perp if offset > 0 else -perp
+    info["cranium_offset"] = round(abs(offset) / length, 4)
+    conf_f = float(np.clip((MUZZLE_NARROW - ratio) / DOME_MARGIN, 0.0, 1.0))  # the crown test's margin
+    conf_u = float(np.clip(abs(offset) / (CRANIUM_FULL * length), 0.0, 1.0))
+    return d, up, GEOMETRY_CONFIDENCE * min(conf_f, conf_u)
+
+
 def _in_plane_options(x: np.ndarray, V: np.ndarray, F: np.ndarray) -> tuple[list, dict]:
     """The four in-plane candidate directions (±e1, ±e2) and how they were chosen.
 
@@ -390,6 +502,20 @@ def _geometric_frame(
     V, F, P, Ps, x, options, up_v, fw_v, aligned, info
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Forward and up among the in-plane options from geometric cues, and a confidence in [0, 1]."""
+    if up_v is None and fw_v is None and np.linalg.norm(_mean_normal(V, F)) <= OPEN_SHELL:  # not a mask
+        scale = float(np.linalg.norm(np.ptp(V, 0)))
+        creature = _muzzle_frame(V, F, Ps, x, scale, info)
+        if creature is not None:
+            fw_v, up_v, conf = creature
+            if aligned:  # an authored file: its axes, when the muzzle line lies near them
+                near = max(options, key=lambda o: float(o @ fw_v))
+                if near @ fw_v > np.cos(np.radians(GRID_SNAP_DEG)):
+                    fw_v = near
+                    up_v = up_v - (up_v @ fw_v) * fw_v
+                    up_v /= np.linalg.norm(up_v)
+            info["forward_from"] = "muzzle (the mid-plane's far end from the neck cut)"
+            info["up_from"] = "brain case above the neck–muzzle line"
+            return fw_v, up_v, conf
     if up_v is not None:
         options = [d for d in options if abs(d @ up_v) < 0.5] or options
     conf_f = 1.0
@@ -480,13 +606,16 @@ def frame_and_detection(
        (:func:`symmetry_normal`).
     2. Four in-plane candidates: the input axes when the plane lies on one (authored files),
        else the surface's :func:`modelling_grid`. Geometric cues pick forward and up among them
-       (open-shell normals or depth-map roughness; crown, nose bridge or neck boundary).
+       (open-shell normals or depth-map roughness; crown, nose bridge or neck boundary); a head cut
+       at the neck whose far end is a muzzle takes the creature frame of :func:`_muzzle_frame`.
     3. Where the head is human-like, a face detector on rendered views (:mod:`facebones.face.detect`)
        overrides them: up and forward of the canonical face fitted to the detected landmarks,
        made perpendicular to x. Views are tried from the geometric guess on.
     4. Where no face is detected and the file format fixes its axes (``convention``: glTF's +Y up,
-       +Z forward), up and forward are the format's, made perpendicular to x: a creature's muzzle,
-       ears and neck are no cue the geometric rules of a human head read reliably.
+       +Z forward), up and forward are the format's, made perpendicular to x. Where the muzzle cue
+       decided the frame with confidence ``FRAME_WARN`` or more, the format's axes are kept only when
+       they agree with it (``CONFIRM_DEG``): a cue measured on this mesh turns with it, a format's
+       axes do not.
 
     Parameters
     ----------
@@ -589,10 +718,18 @@ def frame_and_detection(
             f = f - (f @ x) * x
             u = u - (u @ x) * x
             if min(np.linalg.norm(f), np.linalg.norm(u)) > CONVENTION_MIN:
-                fw_v, up_v = f / np.linalg.norm(f), u / np.linalg.norm(u)
-                info["frame_from"] = f"the file's axes (up {convention[0]}, forward {convention[1]})"
-                info["up_from"] = info["forward_from"] = "the file format's convention"
-                confidence = max(CONVENTION_CONFIDENCE, min(confidence, FRAME_WARN))
+                f, u = f / np.linalg.norm(f), u / np.linalg.norm(u)
+                axes = f"the file's axes (up {convention[0]}, forward {convention[1]})"
+                muzzle = info.get("forward_from", "").startswith("muzzle") and confidence >= FRAME_WARN
+                if muzzle and min(f @ fw_v, u @ up_v) > np.cos(np.radians(CONFIRM_DEG)):
+                    # the mesh's own cue picks the format's axes among the four in-plane directions
+                    fw_v, up_v = f, u
+                    info["frame_from"] = f"{axes}, confirmed by the muzzle cue"
+                elif not muzzle:  # a confident muzzle cue of this mesh beats a format's rule
+                    fw_v, up_v = f, u
+                    info["frame_from"] = axes
+                    info["up_from"] = info["forward_from"] = "the file format's convention"
+                    confidence = max(CONVENTION_CONFIDENCE, min(confidence, FRAME_WARN))
     up_v = up_v - (up_v @ fw_v) * fw_v
     up_v /= np.linalg.norm(up_v)
     x = np.cross(up_v, fw_v)

@@ -11,7 +11,13 @@ is vertex i), an Armature modifier and the armature as parent. Its world placeme
 The armature also gets the rig's controls and limits (``controls.py``): one custom property per
 single-peak clip (emotions, blink, jaw_open, AU01 … AU45, mirrored AU…_L / AU…_R halves) and per ARKit
 shape, each driving Action constraints baked from the clip's apex, and Limit Rotation / Limit Location
-constraints from the joints' ``extras.limits``.
+constraints from the joints' ``extras.limits``. The rig is made with ``--visemes`` and its GLB kept
+for the session (a copy in ``bpy.app.tempdir``, its path in ``arm["facebones_rig_glb"]``).
+
+"Lip-sync from audio" (with a rigged head or its armature active): ``facebones speak`` on the kept GLB
+with a recording (WAV, FLAC, OGG) and an optional transcript; the ``speech`` clip comes back through
+the glTF importer as a new action, made the armature's active action, with a sound strip of the
+recording in the sequencer, both from the scene's first frame.
 
 Installs as a Blender 4.2+ extension (``blender_manifest.toml``) or as a legacy add-on (``bl_info``).
 """
@@ -28,6 +34,7 @@ bl_info = {
 
 import os  # noqa: E402
 import re  # noqa: E402
+import shutil  # noqa: E402
 import tempfile  # noqa: E402
 
 import bpy  # noqa: E402
@@ -45,6 +52,8 @@ ORIENTATION_ITEMS = (
     ("SCENE", "Scene axes", "The head stands in the scene the Blender way: Z up, facing -Y"),
 )
 RIG_TAG = "facebones_rig"  # custom property on the armatures this add-on made
+GLB_KEY = RIG_TAG + "_glb"  # armature property: path of the rig's GLB, kept for lip-sync
+AUDIO_GLOB = "*.wav;*.flac;*.ogg"  # what facebones speak reads (soundfile)
 
 
 def _prefs(context):
@@ -76,6 +85,36 @@ class FacebonesSettings(bpy.types.PropertyGroup):
     bones: bpy.props.IntProperty(
         name="Bones", description="Number of facial bones; 0: from the density", default=0, min=0, max=200
     )
+    audio: bpy.props.StringProperty(
+        name="Audio",
+        description="The recording to lip-sync (WAV, FLAC or OGG)",
+        subtype="FILE_PATH",
+        default="",
+    )
+    text: bpy.props.StringProperty(
+        name="Transcript",
+        description="What is said (English), aligned to the audio; empty: phones recognised from the audio",
+        default="",
+    )
+
+
+_KEPT_DIR: list[str] = []
+
+
+def _kept_dir() -> str:
+    """This session's folder for the rig GLBs (inside Blender's session temp folder, removed when
+    Blender quits)."""
+    if not _KEPT_DIR or not os.path.isdir(_KEPT_DIR[0]):
+        _KEPT_DIR[:] = [tempfile.mkdtemp(prefix="facebones_rigs_", dir=bpy.app.tempdir or None)]
+    return _KEPT_DIR[0]
+
+
+def _keep_glb(glb: str) -> str:
+    """Copy the rig's GLB to :func:`_kept_dir` (lip-sync runs ``facebones speak`` on it); its path."""
+    fd, path = tempfile.mkstemp(suffix=".glb", prefix="rig_", dir=_kept_dir())
+    os.close(fd)
+    shutil.copyfile(glb, path)
+    return path
 
 
 def _mesh_arrays(me):
@@ -159,6 +198,9 @@ def _drop_armature(old):
     if old.children:
         return
     actions = [bpy.data.actions.get(n) for n in old.get(RIG_TAG + "_actions", [])]
+    kept = old.get(GLB_KEY)
+    if kept and os.path.dirname(kept) == _kept_dir() and os.path.isfile(kept):
+        os.remove(kept)
     data = old.data
     bpy.data.objects.remove(old, do_unlink=True)
     if data.users == 0:
@@ -219,6 +261,7 @@ def rig_object(
             # controls (a property per AU / emotion / ARKit shape driving Action constraints) and the
             # joint limits (Limit Rotation / Location constraints), from the GLB (controls.py)
             controls.setup(arm, glb)
+            kept = _keep_glb(glb)
         except Exception:
             _remove_new(before_objects, before_data)
             raise
@@ -235,6 +278,7 @@ def rig_object(
     arm[RIG_TAG + "_seed"] = int(seed)
     arm[RIG_TAG + "_orientation"] = orientation
     arm[RIG_TAG + "_bones"] = int(bones)
+    arm[GLB_KEY] = kept
     new_actions = [a for a in bpy.data.actions if a not in before_data["actions"]]
     arm[RIG_TAG + "_actions"] = [a.name for a in new_actions]
     # The importer leaves the first clip active (and every clip in a muted NLA track): clear it and
@@ -370,6 +414,173 @@ class FACEBONES_OT_rig_face(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _strips(scene):
+    """The sequencer's top-level strips (``strips`` since Blender 5.0, ``sequences`` before)."""
+    se = scene.sequence_editor or scene.sequence_editor_create()
+    return se.strips if hasattr(se, "strips") else se.sequences
+
+
+def lip_sync(context, arm, audio: str, text: str = "", python: str = ""):
+    """A lip-sync clip from ``audio`` on ``arm`` (a facebones armature); returns (action, sound strip).
+
+    ``facebones speak`` appends the clip (sampled at the scene's frame rate) to the rig's kept GLB;
+    Blender's glTF importer reads it back as Rig face reads the clips (its bones are the rig's, same
+    names, same rest), the clip's action moves to ``arm`` and becomes its active action, and everything
+    else the import made is deleted. The recording goes in the sequencer as a sound strip starting
+    where the clip does (the scene's first frame), and the scene ends with the clip. Raises
+    core.RigError (and adds nothing) on bad input.
+    """
+    glb = arm.get(GLB_KEY)
+    if not glb or not os.path.isfile(glb):
+        raise core.RigError(
+            f"facebones: error: {arm.name} has no rig file for lip-sync (it is kept for the Blender session "
+            "only); select the head and press Rig face again (the same seed gives the same rig)"
+        )
+    audio = os.path.abspath(bpy.path.abspath(audio)) if audio else ""
+    if not audio:
+        raise core.RigError("facebones: error: no recording given; choose a WAV, FLAC or OGG file")
+    cmd = core.facebones_command(python)
+    scene = context.scene
+    fps = scene.render.fps / scene.render.fps_base
+    active, selected = context.view_layer.objects.active, list(context.selected_objects)
+
+    def restore_selection():  # the importer selects what it adds, and makes it active
+        for o in context.selected_objects:
+            o.select_set(False)
+        for o in selected:
+            o.select_set(True)
+        context.view_layer.objects.active = active
+
+    with tempfile.TemporaryDirectory(prefix="facebones_") as tmp:
+        out = os.path.join(tmp, "speech.glb")
+        core.run_speak(cmd, glb, audio, out, text, fps=fps)
+        clip = core.read_clip_names(out)[-1]  # speak appends its clip last
+        t0 = core.clip_start(out, clip)
+        before_objects = set(bpy.data.objects)
+        kinds = ("meshes", "materials", "armatures", "actions", "images", "textures")
+        before_data = {k: set(getattr(bpy.data, k)) for k in kinds}
+        act = None
+        try:
+            res = bpy.ops.import_scene.gltf(filepath=out, disable_bone_shape=True)
+            if "FINISHED" not in res:
+                raise core.RigError("facebones: error: Blender's glTF importer could not read the lip-sync")
+            hits = [
+                a
+                for a in bpy.data.actions
+                if a not in before_data["actions"] and re.sub(r"\.\d{3}$", "", a.name) == clip
+            ]
+            if len(hits) != 1:
+                raise core.RigError(f"facebones: error: the lip-sync imported {len(hits)} {clip!r} actions")
+            act = hits[0]
+            ad = arm.animation_data or arm.animation_data_create()
+            ad.action = act
+            if hasattr(ad, "action_slot") and len(act.slots):
+                ad.action_slot = act.slots[0]  # the importer's slot, named after its own armature
+        except Exception:
+            if act is not None and arm.animation_data is not None and arm.animation_data.action == act:
+                arm.animation_data.action = None
+            _remove_new(before_objects, before_data)
+            restore_selection()
+            raise
+    _remove_new(before_objects, before_data)  # the imported armature, mesh and the other clips
+    restore_selection()
+
+    # the recording's time 0 (the importer's frame 0: frame = t · fps) on the scene's first frame,
+    # where the sound starts
+    start = scene.frame_start
+    lo, hi = act.frame_range
+    shift = start - (lo - t0 * fps)
+    if abs(shift) > 1e-6:
+        for fc in _fcurves(act):
+            for kp in fc.keyframe_points:
+                kp.co.x += shift
+                kp.handle_left.x += shift
+                kp.handle_right.x += shift
+            fc.update()
+    strips = _strips(scene)
+    channel = max((s.channel for s in strips), default=0) + 1
+    strip = strips.new_sound(name=os.path.basename(audio), filepath=audio, channel=channel, frame_start=start)
+    end = max(hi + shift, strip.frame_final_end - 1)
+    scene.frame_end = max(int(np.ceil(end - 1e-6)), start)
+    arm[RIG_TAG + "_actions"] = [*arm.get(RIG_TAG + "_actions", []), act.name]
+    return act, strip
+
+
+def _fcurves(act):
+    """Every F-curve of an action (layered actions since Blender 4.4: the channelbags of its strips)."""
+    layers = getattr(act, "layers", None)
+    if layers is None or not len(layers):
+        return list(act.fcurves)
+    return [fc for ly in layers for st in ly.strips for bag in st.channelbags for fc in bag.fcurves]
+
+
+class FACEBONES_OT_lip_sync(bpy.types.Operator):
+    """Lip-sync the rig to a recording: a new action on the armature and a sound strip (facebones speak)"""
+
+    bl_idname = "facebones.lip_sync"
+    bl_label = "Lip-sync from audio"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filepath: bpy.props.StringProperty(
+        name="Audio", description="The recording (WAV, FLAC or OGG)", subtype="FILE_PATH", default=""
+    )
+    filter_glob: bpy.props.StringProperty(default=AUDIO_GLOB, options={"HIDDEN"})
+    text: bpy.props.StringProperty(
+        name="Transcript",
+        description="What is said (English), aligned to the audio; empty: phones recognised from the audio",
+        default="",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return context.mode == "OBJECT"
+
+    def invoke(self, context, event):
+        settings = getattr(context.scene, "facebones", None)
+        if not self.filepath and settings is not None and settings.audio:
+            self.filepath = settings.audio
+        if not self.filepath:
+            context.window_manager.fileselect_add(self)
+            return {"RUNNING_MODAL"}
+        return self.execute(context)
+
+    def execute(self, context):
+        settings = getattr(context.scene, "facebones", None)
+        if settings is not None:  # the panel's fields unless the caller gave its own
+            if not self.properties.is_property_set("filepath") and not self.filepath:
+                self.filepath = settings.audio
+            if not self.properties.is_property_set("text"):
+                self.text = settings.text
+        arm = _rig_armature(context.active_object)
+        if arm is None:
+            msg = "facebones: error: select a head rigged by Rig face (or its armature) first"
+            self.report({"ERROR"}, msg)
+            return {"CANCELLED"}
+        prefs = _prefs(context)
+        try:
+            act, strip = lip_sync(context, arm, self.filepath, self.text, prefs.python if prefs else "")
+        except core.RigError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        except Exception as exc:  # never leave the user with a traceback only
+            self.report({"ERROR"}, f"facebones: error: internal error ({type(exc).__name__}: {exc})")
+            return {"CANCELLED"}
+        lo, hi = act.frame_range
+        msg = f"facebones: {act.name} on {arm.name}, frames {lo:g}-{hi:g}, sound {strip.name}"
+        self.report({"INFO"}, msg)
+        return {"FINISHED"}
+
+
+def _rig_armature(obj):
+    """The facebones armature of ``obj`` (itself, or the armature a rigged mesh follows), else None."""
+    if obj is None:
+        return None
+    for cand in (obj, obj.parent):
+        if cand is not None and cand.type == "ARMATURE" and cand.get(RIG_TAG):
+            return cand
+    return None
+
+
 class FACEBONES_PT_panel(bpy.types.Panel):
     bl_label = "facebones"
     bl_idname = "FACEBONES_PT_panel"
@@ -396,6 +607,15 @@ class FACEBONES_PT_panel(bpy.types.Panel):
             layout.label(text="Select the head mesh", icon="INFO")
         if obj is not None and (obj.type == "ARMATURE" or _character_armature(obj) is not None):
             layout.label(text="Characters: rig the .glb with the CLI", icon="INFO")
+        if _rig_armature(obj) is not None:
+            box = layout.box()
+            box.prop(settings, "audio")
+            box.prop(settings, "text")
+            row = box.row()
+            row.enabled = bool(settings.audio)
+            op = row.operator(FACEBONES_OT_lip_sync.bl_idname, icon="SPEAKER")
+            op.filepath = settings.audio
+            op.text = settings.text
 
 
 def _controls_armature(obj):
@@ -436,6 +656,7 @@ CLASSES = (
     FacebonesPreferences,
     FacebonesSettings,
     FACEBONES_OT_rig_face,
+    FACEBONES_OT_lip_sync,
     FACEBONES_PT_panel,
     FACEBONES_PT_controls,
 )

@@ -98,6 +98,28 @@ def error_line(stderr: str, stdout: str = "") -> str:
     return ("facebones: error: " + lines[-1]) if lines else "facebones: error: the rig failed with no message"
 
 
+def _run_cli(cmd: list[str], args: list[str], what: str) -> None:
+    """Run ``cmd + args`` (a facebones command) in a clean environment; raise :class:`RigError` with
+    facebones' own one-line error when it fails. ``what`` names the step in time-out messages."""
+    try:
+        proc = subprocess.run(
+            [*cmd, *args],
+            capture_output=True,
+            text=True,
+            timeout=RIG_TIMEOUT_S,
+            env=_clean_env(),
+            stdin=subprocess.DEVNULL,
+        )
+    except subprocess.TimeoutExpired:
+        raise RigError(f"facebones: error: {what} did not finish within {RIG_TIMEOUT_S} s") from None
+    except OSError as exc:
+        raise RigError(f"facebones: error: cannot run {cmd[0]} ({exc.strerror}); {NEEDS_FACEBONES}") from None
+    if proc.returncode != 0:
+        if "No module named facebones" in proc.stderr:
+            raise RigError(f"facebones: error: {cmd[0]} has no facebones package; {NEEDS_FACEBONES}")
+        raise RigError(error_line(proc.stderr, proc.stdout))
+
+
 def run_rig(
     cmd: list[str],
     obj_path: str,
@@ -108,38 +130,45 @@ def run_rig(
     bones: int = 0,
     where: str | None = None,
 ) -> None:
-    """Run ``facebones rig OBJ -o GLB``; raise :class:`RigError` with facebones' own error line.
+    """Run ``facebones rig OBJ -o GLB --visemes``; raise :class:`RigError` with facebones' own error line.
 
     ``axes`` = (up, forward) such as ("y", "z") overrides facebones' orientation detection;
     ``bones`` > 0 asks for that many facial bones instead of ``density``; ``where`` (the object's
-    name) replaces the temporary OBJ's path in messages.
+    name) replaces the temporary OBJ's path in messages. The rig carries the 15 viseme poses
+    (``--visemes``), which :func:`run_speak` needs.
     """
     size = ["--bones", str(int(bones))] if bones and bones > 0 else ["--density", density]
-    args = [*cmd, "rig", obj_path, "-o", glb_path, "--quiet", *size, "--seed", str(int(seed))]
+    args = ["rig", obj_path, "-o", glb_path, "--quiet", "--visemes", *size, "--seed", str(int(seed))]
     if axes:
         args += ["--up", axes[0], "--forward", axes[1]]
     try:
-        proc = subprocess.run(
-            args,
-            capture_output=True,
-            text=True,
-            timeout=RIG_TIMEOUT_S,
-            env=_clean_env(),
-            stdin=subprocess.DEVNULL,
-        )
-    except subprocess.TimeoutExpired:
-        raise RigError(f"facebones: error: the rig did not finish within {RIG_TIMEOUT_S} s") from None
-    except OSError as exc:
-        raise RigError(f"facebones: error: cannot run {cmd[0]} ({exc.strerror}); {NEEDS_FACEBONES}") from None
-    if proc.returncode != 0:
-        msg = error_line(proc.stderr, proc.stdout)
-        if "No module named facebones" in proc.stderr:
-            msg = f"facebones: error: {cmd[0]} has no facebones package; {NEEDS_FACEBONES}"
+        _run_cli(cmd, args, "the rig")
+    except RigError as exc:
+        msg = str(exc)
         if where:
             msg = msg.replace(obj_path, where).replace("use --bones", "set Bones")
-        raise RigError(msg)
+        raise RigError(msg) from None
     if not os.path.isfile(glb_path):
         raise RigError("facebones: error: the rig wrote no GLB")
+
+
+def run_speak(
+    cmd: list[str], glb_path: str, audio_path: str, out_path: str, text: str | None = None, fps=None
+) -> None:
+    """Run ``facebones speak GLB AUDIO -o OUT [--text TEXT] [--fps FPS]``: the rig with a lip-sync
+    clip (``speech``) appended. Raises :class:`RigError` with facebones' own error line (a missing
+    or unreadable recording, a rig without visemes).
+
+    ``fps`` samples the clip at the scene's frame rate, so every key lands on a frame.
+    """
+    args = ["speak", glb_path, audio_path, "-o", out_path, "--quiet"]
+    if text and text.strip():
+        args += ["--text", text.strip()]
+    if fps:
+        args += ["--fps", f"{float(fps):.9g}"]
+    _run_cli(cmd, args, "the lip-sync")
+    if not os.path.isfile(out_path):
+        raise RigError("facebones: error: the lip-sync wrote no GLB")
 
 
 _DTYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
@@ -202,6 +231,15 @@ def read_clip_names(glb_path: str) -> list[str]:
     """Names of the GLB's animations (the clips)."""
     doc, _ = _read_glb(glb_path)
     return [a.get("name", f"animation{i}") for i, a in enumerate(doc.get("animations") or [])]
+
+
+def clip_start(glb_path: str, name: str) -> float:
+    """Time (s) of the first key of animation ``name`` in a GLB (0 for facebones' clips)."""
+    doc, blob = _read_glb(glb_path)
+    for anim in doc.get("animations") or []:
+        if anim.get("name") == name and anim.get("samplers"):
+            return float(min(_accessor(doc, blob, smp["input"]).min() for smp in anim["samplers"]))
+    raise RigError(f"facebones: error: {glb_path} has no clip {name!r}")
 
 
 # ----------------------------------------------------------------------------- controls and limits
