@@ -150,7 +150,8 @@ def bench(key: str, file: str, out_dir: Path) -> dict:
         row["new_errors"] = sum(new.values())
     except Exception as exc:  # noqa: BLE001  (no node: the table says so)
         row["new_errors"] = f"validator unavailable ({type(exc).__name__})"
-    row["head_cosine"] = _head_cosines(CORPUS / key, b, out_dir) if ch["face_rig"] == "added" else None
+    rigged = ch["face_rig"] in ("added", "driven")
+    row["head_cosine"] = _head_cosines(CORPUS / key, b, out_dir) if rigged else None
     return row
 
 
@@ -213,10 +214,6 @@ def main() -> None:
     print("\n".join(lines), file=sys.stderr)
 
 
-if __name__ == "__main__":
-    main()
-
-
 def timing_30k(out_dir: Path) -> dict:
     """Wall of a ~30k-vertex character: RPM with copies of its skinned body and outfit meshes drawn
     again (the work outside the head region is per vertex, the face rig's is on the head region)."""
@@ -246,3 +243,7 @@ def timing_30k(out_dir: Path) -> dict:
     t = time.perf_counter()
     facebones.rig(src).save(out_dir / "rpm30k_rig.glb")
     return {"vertices": total(), "wall_s": round(time.perf_counter() - t, 2)}
+
+
+if __name__ == "__main__":
+    main()

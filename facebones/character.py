@@ -792,35 +792,43 @@ def _top(J: np.ndarray, W: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _face_clips(scene: Scene, face_rig, cmap: dict, fj: list, fpar, fpos, W1) -> list:
-    """The face rig's clips as the character's animations, on the face bones only."""
+    """The face rig's clips as the character's animations, on the face bones only.
+
+    Each key's motion of face joint j is its world change ``Δ_j = G_j · G⁰_j⁻¹`` (forward kinematics
+    of the face rig, its body joints held at rest); character node c = cmap(j) gets the world
+    ``W'_c = Δ_j · W_c`` and the local ``W'_parent(c)⁻¹ · W'_c``. A new bone (placed at the joint)
+    so plays the joint exactly, and a reused bone (the character's own jaw or eyes, wherever they
+    sit) moves by the joint's motion from its own rest, never to the joint's place.
+    """
+    from .kinematics import pose_globals, rest_offsets
+
     par = scene.parents()
     taken = {a.get("name") for a in scene.doc.get("animations") or []}
     out = []
-    lin = {c: W1[c][:3, :3] for c in cmap.values()}  # a reused bone keeps its rest orientation and scale
+    b = len(fj)
+    fpar = np.asarray(fpar)
+    rest_tr = rest_offsets(np.asarray(fpos, np.float64), fpar)
+    G0_inv = np.linalg.inv(pose_globals(fpar, fpos, np.tile([0.0, 0, 0, 1], (b, 1)), rest_tr))
+    face_of = {c: j for j, c in cmap.items() if fj[j] not in BODY_JOINTS}
     for clip in face_rig.clips:
         T = len(clip.times)
-        tracks = {}
-        for k, j in enumerate(clip.joints):
-            j = int(j)
-            if fj[j] in BODY_JOINTS or j not in cmap:
-                continue
-            c = cmap[j]
-            pj = int(fpar[j])
-            Tp = np.eye(4)
-            Tp[:3, 3] = fpos[pj]
-            Cj = np.eye(4)
-            Cj[:3, :3] = lin[c]
-            A = np.linalg.inv(W1[par[c]]) @ Tp
-            R = clip.rotations[:, k] if clip.rotations is not None else np.tile([0, 0, 0, 1.0], (T, 1))
-            tr = (
-                clip.translations[:, k]
-                if clip.translations is not None
-                else np.tile(fpos[j] - fpos[pj], (T, 1))
-            )
-            M = np.tile(np.eye(4), (T, 1, 1))
-            M[:, :3, :3] = Rotation.from_quat(R).as_matrix()
-            M[:, :3, 3] = tr
-            tracks[c] = A @ M @ Cj
+        moving = [int(j) for j in clip.joints if fj[int(j)] not in BODY_JOINTS and int(j) in cmap]
+        tracks = {cmap[j]: np.zeros((T, 4, 4)) for j in moving}
+        for t in range(T):
+            rot, tr = np.tile([0.0, 0, 0, 1], (b, 1)), rest_tr.copy()
+            for k, j in enumerate(clip.joints):
+                if fj[int(j)] in BODY_JOINTS:
+                    continue
+                if clip.rotations is not None:
+                    rot[j] = clip.rotations[t, k]
+                if clip.translations is not None:
+                    tr[j] = clip.translations[t, k]
+            delta = pose_globals(fpar, fpos, rot, tr) @ G0_inv
+            for j in moving:
+                c = cmap[j]
+                up = par[c]
+                Wp = delta[face_of[up]] @ W1[up] if up in face_of else W1[up]
+                tracks[c][t] = np.linalg.inv(Wp) @ delta[j] @ W1[c]
         name = _add_animation(scene, _free_name(taken, clip.name), clip.times, tracks)
         if name is not None:
             out.append(name)

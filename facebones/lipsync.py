@@ -92,9 +92,9 @@ def speak(
     >>> s.clip.name, s.report["source"], s.report["frames"] > 5
     ('speech', 'text', True)
     """
-    from .export import append_clips, split_glb
+    from .export import append_clips
     from .io import check_writable, refuse_overwrite, write_bytes
-    from .replay import _skin_joints, capture_clip
+    from .replay import _skin_joints, capture_clip, free_clip_name, read_posed_rig
     from .speech import speech_curves
     from .speech.livelink import write_weights
 
@@ -113,24 +113,8 @@ def speak(
     for p in (out, weights_out):
         if p is not None:
             check_writable(p)
-    data = rig_path.read_bytes()
-    try:
-        doc, _ = split_glb(data)
-    except FacebonesError as exc:
-        raise FacebonesError(f"{rig_path}: {exc}; give a GLB written by facebones rig --visemes") from None
-    meta = ((doc.get("scenes") or [{}])[0].get("extras") or {}).get("facebones") or {}
-    if "visemes" not in meta:
-        raise FacebonesError(
-            f"{rig_path}: the rig has no viseme poses; rig the head again with facebones rig --visemes"
-        )
-    name = DEFAULT_SPEECH_CLIP if clip is None else str(clip)
-    if not name.strip():
-        raise FacebonesError("--clip must be a non-empty name")
-    if not force and any(a.get("name") == name for a in doc.get("animations") or []):
-        raise FacebonesError(
-            f"--clip {name}: {rig_path} already has a clip {name!r}; choose another --clip, or --force "
-            "to replace it"
-        )
+    data, doc, meta = read_posed_rig(rig_path, "visemes", "viseme poses")
+    name = free_clip_name(doc, DEFAULT_SPEECH_CLIP if clip is None else clip, rig_path, force)
     names, rest_local, limits = _skin_joints(doc, rig_path)
     poses = ArkitPoses.from_json(meta["visemes"], names)
     curves = speech_curves(audio, text, fps=fps, idle=idle, text_source=text_source)

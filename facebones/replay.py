@@ -164,7 +164,7 @@ def retarget(
     """
     from .capture import read_capture, resample
     from .capture import smooth as smooth_weights
-    from .export import append_clips, split_glb
+    from .export import append_clips
     from .io import check_writable, refuse_overwrite, write_bytes
 
     if fps is not None and (isinstance(fps, bool) or not np.isfinite(fps) or fps <= 0):
@@ -178,16 +178,7 @@ def retarget(
         raise FacebonesError(f"{rig_path}: no such file")
     refuse_overwrite({"-o": out_path}, {"RIG": rig_path, "CAPTURE": capture_path}, allow=(("-o", "RIG"),))
     check_writable(out_path)
-    data = rig_path.read_bytes()
-    try:
-        doc, _ = split_glb(data)
-    except FacebonesError as exc:
-        raise FacebonesError(f"{rig_path}: {exc}; give a GLB written by facebones rig --arkit") from None
-    meta = ((doc.get("scenes") or [{}])[0].get("extras") or {}).get("facebones") or {}
-    if "arkit" not in meta:
-        raise FacebonesError(
-            f"{rig_path}: the rig has no ARKit poses; rig the head again with facebones rig --arkit"
-        )
+    data, doc, meta = read_posed_rig(rig_path, "arkit", "ARKit poses")
     names, rest_local, limits = _skin_joints(doc, rig_path)
     poses = ArkitPoses.from_json(meta["arkit"], names)
     cap = read_capture(capture_path)
@@ -198,14 +189,7 @@ def retarget(
     weights = smooth_weights(cap.weights, cap.times, float(smooth)) if smooth else cap.weights
     fr = meta.get("frame") or {}
     frame = np.array([fr["x_width"], fr["y_up"], fr["z_forward"]], float) if fr else None
-    name = clip or Path(capture_path).stem
-    if not name.strip():
-        raise FacebonesError("--clip must be a non-empty name")
-    if not force and any(a.get("name") == name for a in doc.get("animations") or []):
-        raise FacebonesError(
-            f"--clip {name}: {rig_path} already has a clip {name!r}; choose another --clip, or --force "
-            "to replace it"
-        )
+    name = free_clip_name(doc, clip or Path(capture_path).stem, rig_path, force)
     use_head = head and cap.head is not None and frame is not None
     c = capture_clip(
         poses,
@@ -231,6 +215,36 @@ def retarget(
         "missing_shapes": [n for n in ARKIT_NAMES if n not in cap.present],
     }
     return Retargeted(c, report)
+
+
+def read_posed_rig(rig_path: Path, key: str, what: str) -> tuple[bytes, dict, dict]:
+    """A rig GLB's bytes, JSON and ``facebones`` extras, which must hold ``key`` (the poses a replay
+    composes: ``arkit`` from ``rig --arkit``, ``visemes`` from ``rig --visemes``)."""
+    from .export import split_glb
+
+    data = rig_path.read_bytes()
+    try:
+        doc, _ = split_glb(data)
+    except FacebonesError as exc:
+        raise FacebonesError(f"{rig_path}: {exc}; give a GLB written by facebones rig --{key}") from None
+    meta = ((doc.get("scenes") or [{}])[0].get("extras") or {}).get("facebones") or {}
+    if key not in meta:
+        raise FacebonesError(
+            f"{rig_path}: the rig has no {what}; rig the head again with facebones rig --{key}"
+        )
+    return data, doc, meta
+
+
+def free_clip_name(doc: dict, name: str, rig_path, force: bool) -> str:
+    """``name`` checked: not empty, and not a clip the rig has unless ``force`` (it is replaced)."""
+    if not str(name).strip():
+        raise FacebonesError("--clip must be a non-empty name")
+    if not force and any(a.get("name") == name for a in doc.get("animations") or []):
+        raise FacebonesError(
+            f"--clip {name}: {rig_path} already has a clip {name!r}; choose another --clip, or --force "
+            "to replace it"
+        )
+    return str(name)
 
 
 def _skin_joints(doc: dict, where) -> tuple[list, np.ndarray, list]:
