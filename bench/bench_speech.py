@@ -3,7 +3,7 @@
 Run: .venv/bin/python bench/bench_speech.py  (writes the "## Speech timing" section of
 bench/RESULTS_speech.md, keeping any other section of that file)
 
-The recordings are tests/data/speech (copies of /work/shared/speech: CMU PocketSphinx test data,
+The recordings are tests/data/speech (copies of ../shared/speech: CMU PocketSphinx test data,
 16 kHz, with transcripts, no phone alignments made by people). Every figure here is on that
 development set; there is no human alignment to score the phone timing against, so the timing
 figures are proxies (agreement of two methods, stability under resampling and noise).
