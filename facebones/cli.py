@@ -8,11 +8,21 @@ written to a temporary file and renamed, so a failed run leaves nothing behind.
 
 from __future__ import annotations
 
+import signal
+import sys
+
+if __name__ == "__main__":  # python -m facebones.cli: Ctrl-C while the modules load is a clean stop too
+
+    def _interrupted_early(signum, frame):
+        sys.stderr.write("facebones: interrupted\n")
+        raise SystemExit(130)
+
+    signal.signal(signal.SIGINT, _interrupted_early)
+
 import argparse
 import json
 import logging
 import math
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -724,13 +734,16 @@ def _stop_on_sigterm():
 
 
 def main(argv=None) -> int:
+    if signal.getsignal(signal.SIGINT) is globals().get("_interrupted_early"):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     previous = _stop_on_sigterm()
     try:
         return _main(argv)
+    except KeyboardInterrupt:  # before the command started (building the parser): nothing to clean
+        print("facebones: interrupted", file=sys.stderr)
+        return 130
     finally:
         if previous is not None:
-            import signal
-
             signal.signal(signal.SIGTERM, previous)
 
 
