@@ -591,14 +591,7 @@ def drive_own_bones(scene: Scene, info: HeadInfo, face_rig) -> dict:
     keys, spans = [], []
     for clip in face_rig.clips:
         for t in range(len(clip.times)):
-            rot, tr = np.tile([0.0, 0, 0, 1], (len(names), 1)), rest_tr.copy()
-            for k, j in enumerate(clip.joints):
-                if names[j] in BODY_JOINTS:
-                    continue
-                if clip.rotations is not None:
-                    rot[j] = clip.rotations[t, k]
-                if clip.translations is not None:
-                    tr[j] = clip.translations[t, k]
+            rot, tr = _face_pose(clip, t, names, rest_tr)
             keys.append(pose_displacement(face_rig, rot, tr, rows))
         spans.append(len(keys))
     out = {
@@ -815,14 +808,7 @@ def _face_clips(scene: Scene, face_rig, cmap: dict, fj: list, fpar, fpos, W1) ->
         moving = [int(j) for j in clip.joints if fj[int(j)] not in BODY_JOINTS and int(j) in cmap]
         tracks = {cmap[j]: np.zeros((T, 4, 4)) for j in moving}
         for t in range(T):
-            rot, tr = np.tile([0.0, 0, 0, 1], (b, 1)), rest_tr.copy()
-            for k, j in enumerate(clip.joints):
-                if fj[int(j)] in BODY_JOINTS:
-                    continue
-                if clip.rotations is not None:
-                    rot[j] = clip.rotations[t, k]
-                if clip.translations is not None:
-                    tr[j] = clip.translations[t, k]
+            rot, tr = _face_pose(clip, t, fj, rest_tr)
             delta = pose_globals(fpar, fpos, rot, tr) @ G0_inv
             for j in moving:
                 c = cmap[j]
@@ -833,6 +819,20 @@ def _face_clips(scene: Scene, face_rig, cmap: dict, fj: list, fpar, fpos, W1) ->
         if name is not None:
             out.append(name)
     return out
+
+
+def _face_pose(clip, t: int, names: list, rest_tr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The face rig's full local pose (rotations (b, 4), translations (b, 3)) at key ``t`` of ``clip``,
+    its body joints (:data:`BODY_JOINTS`) held at rest: the body's own animations move those."""
+    rot, tr = np.tile([0.0, 0, 0, 1], (len(names), 1)), rest_tr.copy()
+    for k, j in enumerate(clip.joints):
+        if names[j] in BODY_JOINTS:
+            continue
+        if clip.rotations is not None:
+            rot[j] = clip.rotations[t, k]
+        if clip.translations is not None:
+            tr[j] = clip.translations[t, k]
+    return rot, tr
 
 
 def _free_name(taken: set, name: str) -> str:

@@ -720,7 +720,6 @@ def _stop_on_sigterm():
     """SIGTERM stops a command as Ctrl-C does (KeyboardInterrupt: temporary files removed, exit 130),
     unless the process was started with it ignored; a batch installs its own handler while it runs.
     Returns the handler to restore (None: unchanged)."""
-    import signal
 
     def interrupt(signum, frame):
         raise KeyboardInterrupt
