@@ -155,14 +155,13 @@ def dense_seeds(X: np.ndarray, k: int, rng: np.random.Generator, density: np.nda
     -------
     (k, d) float
     """
-    p = density / density.sum()
-    first = rng.choice(len(X), p=p)
+    first = race_draw(density, rng.exponential(size=len(X)))
+    first = first if first >= 0 else int(rng.integers(len(X)))
     idx = [first]
     d2 = ((X - X[first]) ** 2).sum(1)
     for _ in range(1, k):
-        score = density * d2
-        s = score.sum()
-        nxt = rng.choice(len(X), p=score / s) if s > 0 else rng.integers(len(X))
+        nxt = race_draw(density * d2, rng.exponential(size=len(X)))
+        nxt = nxt if nxt >= 0 else int(rng.integers(len(X)))
         idx.append(nxt)
         d2 = np.minimum(d2, ((X - X[nxt]) ** 2).sum(1))
     return X[np.asarray(idx)].copy()
@@ -324,9 +323,9 @@ def mirror_seeds(
     """Initial centres of :class:`SymmetricFaceKMeans` on the folded points Xf (x ≥ 0).
 
     The same draw as :func:`dense_seeds` (first ∝ density, then ∝ density × squared distance to the
-    seeds so far): first the ``n_mid`` mid-line seeds among the points of the strip x < ``half``
-    (all points when the strip is empty), projected to x = 0, then the ``n_pair`` pair seeds among
-    all folded points.
+    seeds so far), each by an exponential race (:func:`race_draw`) over the points in the order given:
+    first the ``n_mid`` mid-line seeds among the points of the strip x < ``half`` (all points when the
+    strip is empty), projected to x = 0, then the ``n_pair`` pair seeds among all folded points.
 
     Returns
     -------
@@ -335,18 +334,16 @@ def mirror_seeds(
     """
     seeds = []
     d2 = np.full(len(Xf), np.inf)
-    strip = np.flatnonzero(Xf[:, 0] < half)
-    if len(strip) == 0:
-        strip = np.arange(len(Xf))
+    strip = Xf[:, 0] < half
+    if not strip.any():
+        strip = np.ones(len(Xf), bool)
     for j in range(n_mid + n_pair):
-        pool = strip if j < n_mid else np.arange(len(Xf))
-        score = density[pool] * (d2[pool] if seeds else 1.0)
-        s = float(score.sum())
-        i = (
-            pool[rng.choice(len(pool), p=score / s)]
-            if s > 0 and np.isfinite(s)
-            else pool[rng.integers(len(pool))]
-        )
+        pool = strip if j < n_mid else np.ones(len(Xf), bool)
+        score = np.where(pool, density * (d2 if seeds else 1.0), 0.0)
+        e = rng.exponential(size=len(Xf))  # one per point, so that the pool's edge moves no other's
+        i = race_draw(score, e) if np.isfinite(score).all() else -1
+        if i < 0:
+            i = int(np.flatnonzero(pool)[rng.integers(int(pool.sum()))])
         c = Xf[i].copy()
         if j < n_mid:
             c[0] = 0.0
@@ -424,16 +421,14 @@ class SymmetricFaceKMeans(FaceKMeans):
     def fit(self, X: np.ndarray, sample_weight: np.ndarray | None = None) -> SymmetricFaceKMeans:
         """Fit on head-frame points X (n, 3); ``sample_weight`` (n,) ≥ 0 as in :meth:`FaceKMeans.fit`."""
         X, sample_weight = self._check(X, sample_weight)
-        # a canonical point order (by the folded coordinates, then the weight): the runs' draws do not
-        # depend on the input's order, so a mirrored input (its points in another order) gets the same
-        # folded centres, and the rig comes out mirrored
-        Xf0 = _fold(X)
-        perm = np.lexsort(
-            (np.zeros(len(X)) if sample_weight is None else sample_weight, Xf0[:, 2], Xf0[:, 1], Xf0[:, 0])
-        )
+        # a canonical point order (:func:`canonical_order`): the runs' draws (:func:`mirror_seeds`) do
+        # not depend on the input's order, so a mirrored input (its points in another order) gets the
+        # same folded centres and the rig comes out mirrored; nor on the frame's small errors, so a
+        # head turned and scaled (its frame a tenth of a degree off the original's) gets the same seeds
+        k = self.n_clusters
+        perm = canonical_order(X, sample_weight)
         X = X[perm]
         sample_weight = None if sample_weight is None else sample_weight[perm]
-        k = self.n_clusters
         n_mid = mid_line_count(X, k, sample_weight) if self.n_mid is None else self.n_mid
         if not isinstance(n_mid, (int, np.integer)) or not 0 <= n_mid <= k or (k - n_mid) % 2:
             raise FacebonesError(
@@ -478,6 +473,92 @@ class SymmetricFaceKMeans(FaceKMeans):
         self.n_mid_ = int(n_mid)
         self.pairs_ = pairs
         return self
+
+
+#: Radii of :func:`canonical_order` are compared at this share of the points' extent: a point's rank
+#: does not turn on float rounding (1e-16 relative) of a turned or scaled copy, while two surface points
+#: this close in radius are, short of mirror twins (the same folded point), the same point.
+ORDER_QUANTUM = 1e-9
+
+
+def canonical_order(X: np.ndarray, sample_weight: np.ndarray | None = None) -> np.ndarray:
+    """An order of points that a rigid motion, a scaling, a mirroring or a reordering leaves alone.
+
+    By the distance to the points' centroid (at ``ORDER_QUANTUM`` of the extent), ties (mirror twins,
+    points on a sphere) by the folded coordinates (x → |x|), then the weight. A sort by coordinates
+    changes under any turn of the frame: a tenth of a degree reorders points of nearly equal x from
+    the chin to the brow; a radius does not change under a motion.
+
+    Parameters
+    ----------
+    X : (n, 3) float
+        Points (head frame).
+    sample_weight : (n,) float, optional
+
+    Returns
+    -------
+    (n,) int
+        A permutation of ``range(n)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.array([[0.0, 0, 0], [3, 0, 0], [-1, 0, 0], [0, 0.5, 0]])
+    >>> Y = X[::-1] * [-1, 1, 1]  # mirrored, in another order: the same points in the same order
+    >>> o, o2 = canonical_order(X), canonical_order(Y)
+    >>> o.tolist(), bool((X[o] == Y[o2] * [-1, 1, 1]).all())
+    ([0, 3, 2, 1], True)
+    """
+    X = np.asarray(X, float)
+    if len(X) == 0:
+        return np.zeros(0, np.int64)
+    r = np.linalg.norm(X - X.mean(0), axis=1)
+    ext = float(np.ptp(X, axis=0).max()) or 1.0
+    q = np.round(r / (ORDER_QUANTUM * ext))
+    Xf = _fold(X)
+    w = np.zeros(len(X)) if sample_weight is None else sample_weight
+    return np.lexsort((w, Xf[:, 2], Xf[:, 1], Xf[:, 0], q))
+
+
+def race_draw(score: np.ndarray, e: np.ndarray) -> int:
+    """One index drawn with probability ∝ ``score``, by an exponential race.
+
+    Point i's time is e_i / s_i with e_i ~ Exp(1), one per point; the first to finish wins. The
+    minimum of independent Exp(s_i) is the i-th with probability s_i / Σ s (Efraimidis & Spirakis
+    2006, weighted random sampling), the distribution ``Generator.choice(p=score / Σ score)`` draws
+    from by inverting the cumulative score. The inverse's pick moves whenever any score before it in
+    the order changes, a little change of every score moving most draws; the race's winner changes
+    only when its margin over the next finisher is smaller than the change (the log-time gap of the
+    first two of many is about Exp(1): a one per cent change of the scores moves about one draw in a
+    hundred).
+
+    Parameters
+    ----------
+    score : (n,) float
+        Non-negative scores (0: never drawn).
+    e : (n,) float
+        Exp(1) draws, one per point (``rng.exponential(size=n)``).
+
+    Returns
+    -------
+    int
+        The index drawn; −1 when no score is positive.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> s = np.array([1.0, 0.0, 3.0])
+    >>> draws = [race_draw(s, rng.exponential(size=3)) for _ in range(4000)]
+    >>> abs(draws.count(2) / 4000 - 0.75) < 0.03, draws.count(1)  # 3 / (1 + 0 + 3); never the 0
+    (True, 0)
+    """
+    ok = score > 0
+    if not ok.any():
+        return -1
+    t = np.full(len(score), np.inf)
+    t[ok] = e[ok] / score[ok]
+    return int(np.argmin(t))
 
 
 def _fold(X: np.ndarray) -> np.ndarray:

@@ -17,6 +17,18 @@ from scipy.sparse.csgraph import connected_components
 
 EYE_RADIUS = (0.012, 0.12)  # eyeball radius as a share of the head size (bbox diagonal)
 EYE_FIT_RMS = 0.06  # sphere-fit RMS residual over radius below which a part is a ball
+#: A vertex lies on a ball's sphere when its distance to it is within this share of the radius (two
+#: RMS limits: the tessellation of a low-poly eyeball, 8-16 segments, leaves about that much).
+EYE_ON_SPHERE = 2 * EYE_FIT_RMS
+#: The cornea's apex stands about 0.25 of the globe's radius proud of the sclera's sphere (Gullstrand's
+#: schematic eye: 7.8 mm corneal radius on a 12 mm globe, apex 2.5-3 mm forward): an eyeball part's
+#: vertices off its sphere lie inside it (an iris recess, a disc closing a hemisphere) or at most this
+#: far outside.
+CORNEA_BULGE = 0.25
+#: The vertices on the sphere span at least about a hemisphere: a cap whose rim lies this far (degrees)
+#: from its axis (a hemisphere's at 90°; 15° spare for a coarse rim). A hair card or a lip bent on a
+#: circle is a narrower cap.
+EYE_CAP_DEG = 75.0
 #: Parts drawn as see-through overlays by their authors (ICT's eye occlusion and tear line, corneas).
 OVERLAY_HINTS = ("occlusion", "lacrimal", "tearline", "tear_line", "cornea", "eyeblend", "eye_blend")
 #: Parts a face detector should not see either: hair-like cards in front of the eyes.
@@ -24,6 +36,11 @@ HIDDEN_FROM_DETECTOR = OVERLAY_HINTS + ("lash", "brow_card", "hair")
 BROW_ABOVE = (1.0, 3.0)  # a brow part's centre sits this many eyeball radii above the eye centre
 BROW_ELONGATION = 2.0  # ... and is this many times longer (along x) than wide
 SKIN_AREA_SHARE = 0.08  # a component with at least this share of the largest one's area is skin
+#: Teeth, gums and tongue lie inside the head: most of their vertices are enclosed by the skin
+#: (:func:`_inside_skin`). A part lying on the skin's outside (a beard, a moustache: a skin accessory
+#: that follows the skin beneath it) has most of its vertices outside; the majority decides.
+MOUTH_ENCLOSED = 0.5
+ENCLOSED_SAMPLES = 200  # vertices of a part tested for enclosure (a stride through denser parts)
 
 
 def detector_faces(parts: list) -> np.ndarray:
@@ -121,6 +138,76 @@ def fit_sphere(P: np.ndarray) -> tuple[np.ndarray, float, float]:
     return c, r, rms
 
 
+def fit_ball(P: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, float, bool]:
+    """Sphere of an eyeball that is not a whole sphere: a globe with a cornea bulge, or a front
+    hemisphere closed by a flat disc (as low-poly game eyes are).
+
+    The centre and radius come from the vertex normals, which on a sphere point along
+    p − c: least squares over p_i = c + s n_i (linear in c and s, r = |s|), repeated on the vertices
+    within ``EYE_ON_SPHERE`` · r of the sphere (the disc's and the cornea's vertices drop out), then
+    an algebraic :func:`fit_sphere` on those. A ball when these vertices fit within ``EYE_FIT_RMS``,
+    are at least half of the part, span a cap of ``EYE_CAP_DEG`` (about a hemisphere), and every other
+    vertex lies inside the sphere or at most ``CORNEA_BULGE`` · r outside it.
+
+    Parameters
+    ----------
+    P : (k, 3) float
+        The part's vertices.
+    N : (k, 3) float
+        Their unit normals (either orientation, the same over the part).
+
+    Returns
+    -------
+    c : (3,) centre, r : radius, ok : is it an eyeball's shape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t, p = np.meshgrid(np.linspace(0, np.pi / 2, 8), np.linspace(0, 2 * np.pi, 16, endpoint=False))
+    >>> d = np.c_[(np.sin(t) * np.cos(p)).ravel(), (np.sin(t) * np.sin(p)).ravel(), np.cos(t).ravel()]
+    >>> disc = np.c_[0.5 * np.cos(p[:, 0]), 0.5 * np.sin(p[:, 0]), np.zeros(16)]
+    >>> P = np.r_[d, disc, [[0.0, 0.0, 0.0]]]
+    >>> N = np.r_[d, np.tile([0.0, 0.0, -1.0], (17, 1))]
+    >>> c, r, ok = fit_ball(P, N)
+    >>> bool(np.allclose(c, 0.0, atol=1e-9)), round(r, 6), ok
+    (True, 1.0, True)
+    """
+    P, N = np.asarray(P, float), np.asarray(N, float)
+    keep = np.linalg.norm(N, axis=1) > 0.5
+    c, r = P.mean(0), 0.0
+    for _ in range(4):
+        if keep.sum() < 4:
+            return c, r, False
+        A = np.zeros((3 * int(keep.sum()), 4))
+        A[:, :3] = np.tile(np.eye(3), (int(keep.sum()), 1))
+        A[:, 3] = N[keep].ravel()
+        sol, *_ = np.linalg.lstsq(A, P[keep].ravel(), rcond=None)
+        c, r = sol[:3], abs(float(sol[3]))
+        if r <= 0:
+            return c, r, False
+        new = (np.linalg.norm(P - c[None] - sol[3] * N, axis=1) <= EYE_ON_SPHERE * r) & keep
+        if (new == keep).all():
+            break
+        keep = new
+    if keep.sum() < 4:
+        return c, r, False
+    c, r, rms = fit_sphere(P[keep])
+    if r <= 0:
+        return c, r, False
+    d = np.linalg.norm(P - c, axis=1)
+    on = np.abs(d - r) <= EYE_ON_SPHERE * r
+    u = (P[on] - c) / np.maximum(d[on, None], 1e-300)
+    m = u.mean(0)
+    axis = m / max(float(np.linalg.norm(m)), 1e-300)
+    ok = (
+        rms <= EYE_FIT_RMS * r
+        and on.mean() >= 0.5
+        and float((u @ axis).min()) <= np.cos(np.radians(EYE_CAP_DEG))
+        and bool((d[~on] <= (1 + CORNEA_BULGE) * r).all())
+    )
+    return c, r, bool(ok)
+
+
 @dataclass(frozen=True)
 class Parts:
     """Roles of the welded components of a head.
@@ -136,7 +223,8 @@ class Parts:
     comp : (u,) int
         Component of each welded vertex.
     role : (u,) int
-        ``SKIN``, ``EYE_L``, ``EYE_R``, ``MOUTH`` (teeth, gums, tongue) or ``OTHER`` (follows the skin).
+        ``SKIN``, ``EYE_L``, ``EYE_R``, ``MOUTH`` (teeth, gums, tongue) or ``OTHER`` (follows the skin:
+        also a part lying on the outside of the skin around the mouth, a beard or moustache).
     eye_centres : dict
         ``{"L": (3,), "R": (3,)}`` sphere centres (frame coordinates) of the eyeballs found.
     eye_radii : dict
@@ -194,16 +282,25 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
     big = int(np.argmax(comp_area)) if ncomp else 0
     skin = comp_area >= SKIN_AREA_SHARE * comp_area[big]
     centre = 0.5 * (U.min(0) + U.max(0))
-    # eyeballs: near-spheres of eye size in the upper front half, on either side
+    normals = None
+    # eyeballs: near-spheres (or globes with a cornea, hemispheres) of eye size in the upper front
+    # half, on either side
     balls = []
     for c in np.flatnonzero(comp_n >= 12):
         if c == big:
             continue
         pts = U[members(c)]
         cc, r, rms = fit_sphere(pts)
+        ok = rms <= EYE_FIT_RMS * r
+        if not ok:
+            if normals is None:
+                from .raster import vertex_normals_area
+
+                normals = vertex_normals_area(U, Fw)
+            cc, r, ok = fit_ball(pts, normals[members(c)])
         if (
             EYE_RADIUS[0] * size <= r <= EYE_RADIUS[1] * size
-            and rms <= EYE_FIT_RMS * r
+            and ok
             and abs(cc[0] - centre[0]) > 0.5 * r
             and cc[2] > centre[2]
             and np.linalg.norm(pts.mean(0) - cc) < 1.2 * r
@@ -237,11 +334,15 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
         if c != big and _mouth_place(m, eye_y, centre, size):
             cand.append(c)
             means.append(m)
-    inside = _inside_skin(np.reshape(means, (-1, 3)), U[members(big)])
+    S_big = U[members(big)]
+    inside = _inside_skin(np.reshape(means, (-1, 3)), S_big)
     for c, ok in zip(cand, inside, strict=True):
-        if ok:
+        if not ok:
+            continue
+        skin[c] = False
+        # inside the head: teeth, gums, tongue; on the skin's outside: a skin accessory (OTHER)
+        if _enclosed_share(U[members(c)], S_big) >= MOUTH_ENCLOSED:
             role[members(c)] = MOUTH
-            skin[c] = False
     for c in np.flatnonzero(skin):
         role[members(c)] = SKIN
     brows = _brow_parts(U, comp, role, eyes, radii, centre, members)
@@ -254,6 +355,13 @@ def _members(comp: np.ndarray, comp_n: np.ndarray):
     order = np.argsort(comp, kind="stable")
     start = np.concatenate([[0], np.cumsum(comp_n)])
     return lambda c: order[start[c] : start[c + 1]]
+
+
+def _enclosed_share(X: np.ndarray, S: np.ndarray) -> float:
+    """Share of a part's vertices X (k, 3) enclosed by the skin S (:func:`_inside_skin`), on at most
+    ``ENCLOSED_SAMPLES`` of them."""
+    X = X[:: max(1, len(X) // ENCLOSED_SAMPLES)]
+    return float(_inside_skin(X, S).mean()) if len(X) else 0.0
 
 
 def _mouth_place(m: np.ndarray, eye_y: float, centre: np.ndarray, size: float) -> bool:

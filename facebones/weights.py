@@ -344,7 +344,8 @@ def skin_weights(pa, groups, feats, sk, facial_order: np.ndarray, C: np.ndarray,
 def _seed_patch(
     labels_face: np.ndarray, face_idx: np.ndarray, centre: np.ndarray, U: np.ndarray, Fw, j: int, outer=None
 ):
-    """Vertices of k-means group j that are surface-connected to the one nearest its centroid."""
+    """Vertices of k-means group j that are surface-connected to the one nearest its centroid (and, for
+    a mid-line bone, to that vertex's mirror twin)."""
     from .topology import components
 
     members = face_idx[labels_face == j]
@@ -360,7 +361,14 @@ def _seed_patch(
     # chin and the mouth socket may be nearer a vertex inside the mouth)
     pool = members[outer[members]] if outer is not None and outer[members].any() else members
     nearest = pool[int(np.argmin(((U[pool] - centre) ** 2).sum(1)))]
-    return members[comp[members] == comp[nearest]]
+    keep = [comp[nearest]]
+    if centre[0] == 0.0:
+        # a mid-line bone (its centre on the symmetry plane) whose group falls apart in a left and a
+        # right piece: both pieces, as the mirror-symmetric k-means made them (the nearest of two
+        # mirror twins is decided by the vertex order or by the frame's rounding, not by the face)
+        twin = pool[int(np.argmin(((U[pool] - U[nearest] * [-1.0, 1.0, 1.0]) ** 2).sum(1)))]
+        keep.append(comp[twin])
+    return members[np.isin(comp[members], keep)]
 
 
 def _skin_near(U: np.ndarray, skin: np.ndarray, mouth: np.ndarray, upper: np.ndarray, dist: float):

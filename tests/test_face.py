@@ -553,3 +553,92 @@ def test_one_merged_mouth_piece_is_split_between_its_rows():
     up, y = _split_mouth_parts(U, comp, np.arange(len(U)))
     assert up[:460].all() and not up[460:].any()
     assert -0.02 <= y <= 0.02
+
+
+def test_fit_ball_accepts_a_closed_hemisphere_and_a_cornea_rejects_a_card():
+    """A low-poly game eye (front hemisphere closed by a disc) and a globe with a cornea bulge are
+    eyeballs; a shallow cap (a curved card) is not, however well it lies on its sphere."""
+    from facebones.topology import fit_ball, fit_sphere
+
+    t, p = np.meshgrid(np.linspace(0, np.pi / 2, 8), np.linspace(0, 2 * np.pi, 16, endpoint=False))
+    d = np.c_[(np.sin(t) * np.cos(p)).ravel(), (np.sin(t) * np.sin(p)).ravel(), np.cos(t).ravel()]
+    ring = np.c_[0.6 * np.cos(p[:, 0]), 0.6 * np.sin(p[:, 0]), np.zeros(16)]
+    P = 0.02 * np.r_[d, ring] + [0.03, 0.03, 0.07]
+    N = np.r_[d, np.tile([0.0, 0.0, -1.0], (16, 1))]
+    assert fit_sphere(P)[2] > 0.06 * fit_sphere(P)[1]  # the plain fit rejects it
+    c, r, ok = fit_ball(P, N)
+    assert ok and np.allclose(c, [0.03, 0.03, 0.07], atol=1e-6) and abs(r - 0.02) < 1e-6
+    # a whole globe with a cornea: front vertices within 25° of +z pushed out by up to 0.2 r
+    t2, p2 = np.meshgrid(np.linspace(0, np.pi, 14), np.linspace(0, 2 * np.pi, 20, endpoint=False))
+    g = np.c_[(np.sin(t2) * np.cos(p2)).ravel(), (np.sin(t2) * np.sin(p2)).ravel(), np.cos(t2).ravel()]
+    bulge = 1 + 0.2 * np.clip((g[:, 2] - np.cos(np.radians(25))) / (1 - np.cos(np.radians(25))), 0, 1)
+    c, r, ok = fit_ball(g * bulge[:, None], g)
+    # the cornea's foot (within EYE_ON_SPHERE of the sphere) stays in the fit: a few % of r off
+    assert ok and np.linalg.norm(c) < 0.05 and abs(r - 1) < 0.05
+    # a shallow cap (40° half-angle) lies on its sphere but is not a ball
+    cap = d[np.arccos(np.clip(d[:, 2], -1, 1)) < np.radians(40)]
+    assert not fit_ball(cap, cap)[2]
+
+
+def _face_stage(rel: str):
+    """Frame, parts and features of a corpus head (the pipeline's own stage calls)."""
+    from facebones import topology as tp
+    from facebones.constants import WELD_TOL
+    from facebones.face import body_cut, locate_face
+    from facebones.grouping import group_head
+    from facebones.pipeline import validate_mesh
+
+    m = load_mesh(corpus_file(rel))
+    V, F = validate_mesh(m.V, m.parts, rel)
+    face = find_frame(V, F, draw=tp.detector_faces(m.parts))
+    fr = face.frame
+    pa = tp.classify_parts(fr.to_frame(V), F, fr.size, WELD_TOL * fr.size)
+    groups = group_head(pa.U, pa.skin, fr.kind, body_cut(face, pa.U[pa.skin]))
+    return m, pa, locate_face(face, pa, groups, m.parts, len(V), {})
+
+
+def test_rpm_hemisphere_eyes_are_eyes_and_its_beard_follows_the_skin():
+    """Ready Player Me's eyes are front hemispheres closed by a disc: both are eyeballs with lids; its
+    beard lies on the skin's outside (not a mouth part); its teeth split into both jaws."""
+    from facebones import topology as tp
+
+    m, pa, face = _face_stage("rpm-template-xr/head.obj")
+    roles = {n: set(pa.role[pa.rep[np.unique(np.asarray(f).ravel())]].tolist()) for n, f in m.parts}
+    assert roles["eye_L"] == {tp.EYE_L} and roles["eye_R"] == {tp.EYE_R}
+    assert roles["beard"] == {tp.OTHER} and roles["teeth"] == {tp.MOUTH}
+    f = face.features
+    assert set(f.lids) == {"L", "R"} and set(f.info["lid_kinds"].values()) == {"eyeball"}
+    up = f.mouth_upper[f.mouth_parts]
+    assert 0 < up.sum() < len(up)  # both rows: the upper to the head, the lower to the jaw
+
+
+# where the lip profiles meet in each head's mid-plane section (looked at: the section of the skin with
+# x = 0, head frame, in the head's own units; ±2 mm of a 70 mm nose-to-chin span)
+SLIT_TRUTH = {
+    "rocketbox-female-adult-01/head.obj": (0.0, 0.002),
+    "lee-perry-smith/LeePerrySmith.obj": (0.44, 0.055),
+    "rpm-template-xr/head.obj": (-0.039, 0.002),
+}
+
+
+@pytest.mark.parametrize("rel", sorted(SLIT_TRUTH))
+def test_mouth_line_at_the_lips_on_closed_mouths(rel):
+    truth, tol = SLIT_TRUTH[rel]
+    _, _, face = _face_stage(rel)
+    f = face.features
+    assert face.detection is not None
+    assert abs(f.y_mouth - truth) < tol, (f.y_mouth, f.info["mouth_from"])
+
+
+@pytest.mark.parametrize("deg, axis", [(0.1, (0, 1, 0)), (0.2, (1, 1, 1))])
+def test_a_frame_a_fraction_of_a_degree_off_places_the_same_bones(deg, axis):
+    """The mask's frame turned by a tenth of a degree (what a turned copy's detected frame is off by):
+    the same bones at the same places (within the mouth line's own shift), not another k-means
+    solution (a point order by coordinates reshuffled every seed draw: other bones, 0.1-0.5 of the
+    size away)."""
+    m = load_mesh(corpus_file(HEADS["mask"][0]))
+    a = rig(m.V, m.parts, detector=False)
+    t = Rotation.from_rotvec(np.radians(deg) * np.asarray(axis, float) / np.linalg.norm(axis))
+    b = rig(m.V, m.parts, detector=False, up=t.apply(a.frame.R[1]), forward=t.apply(a.frame.R[2]))
+    assert b.skeleton.names == a.skeleton.names
+    assert np.linalg.norm(b.joint_positions - a.joint_positions, axis=1).max() < 0.01 * a.frame.size

@@ -39,6 +39,7 @@ from .landmarks import (
     mouth_slit,
     nose_tip,
     outer_skin,
+    slit_from_lips,
 )
 
 __all__ = ["Face", "FaceFeatures", "Landmark", "find_frame", "locate_face", "FRAME_WARN", "LANDMARK_KEYS"]
@@ -287,9 +288,15 @@ def locate_face(
     else:
         y_mouth = float(nose[1] - MOUTH_FROM_NOSE * (nose[1] - y_bottom))
         info["mouth_from"] = MOUTH_BY_PROPORTION
-    # outer skin only (no mouth interior); near where the teeth meet when there are mouth parts
-    y_slit = mouth_slit(U[fit_idx], nose, y_bottom, width, near=teeth_y)
-    if y_slit is not None:
+    P468 = None if face.detection is None else fr.to_frame(face.detection.points)
+    # the lip profile's dip at the detector's inner lips where it found the face (teeth meet a few mm
+    # off the lips, a closed scan's profile dips deepest under the lower lip); else the profile on the
+    # outer skin only (no mouth interior), near where the teeth meet when there are mouth parts
+    at_lips = slit_from_lips(P468, U[fit_idx], nose, y_bottom, width)
+    y_slit = mouth_slit(U[fit_idx], nose, y_bottom, width, near=teeth_y) if at_lips is None else None
+    if at_lips is not None:
+        y_mouth, info["mouth_from"] = at_lips
+    elif y_slit is not None:
         y_mouth = y_slit
         info["mouth_from"] = "lip profile (slit)"
     if "mouth" in given:
@@ -349,7 +356,6 @@ def locate_face(
     h_au = h_face
     if chin is not None and y_eye - to_f(chin)[1] > 0:
         h_au = FACE_HEIGHT_PER_EYE_CHIN * float(y_eye - to_f(chin)[1])
-    P468 = None if face.detection is None else fr.to_frame(face.detection.points)
     fallback = anchor_points(feats.ex, feats.y_eye, feats.y_mouth, float(nose[1]), h_au)
     anchors, anchor_src = measured_anchors(P468, fallback)
     if pa.brows and anchor_src["brow_inner"] != "detector":  # separate brow parts: their two ends
@@ -520,7 +526,8 @@ def _split_mouth_parts(U: np.ndarray, comp: np.ndarray, mouth: np.ndarray) -> tu
     upper teeth, which overlap the lower ones in height, to the jaw. A piece that spans both
     groups and holds more than ``SPAN_SHARE`` of the mouth's vertices (gums and tongue in one
     mesh; both rows of teeth merged, as a decimation leaves them) is split vertex by vertex,
-    each vertex taking the side of the nearest vertex of the single-side pieces; fragments of
+    each vertex taking the side of the nearest vertex of the single-side pieces (whole to its own
+    group when that group has no single-side piece); fragments of
     fewer than ``MIN_PIECE`` vertices (a decimation's collapsed bits) do the same. With no
     single-side piece, or one piece only, each piece is split at its own heights
     (:func:`..grouping.two_means_split`).
@@ -545,7 +552,12 @@ def _split_mouth_parts(U: np.ndarray, comp: np.ndarray, mouth: np.ndarray) -> tu
         if len(solid):
             for c in solid_ids:
                 upper[mouth[comp[mouth] == c]] = side[c]
-            mixed = mouth[~np.isin(comp[mouth], solid_ids)]
+            # a spanning piece whose side has no single-side piece (both rows of a low-poly mouth
+            # each span the other's crowns) goes whole to its side: no neighbour could carry it there
+            lonely = [c for c in ids if c not in solid_ids and side[c] not in {side[s] for s in solid_ids}]
+            for c in lonely:
+                upper[mouth[comp[mouth] == c]] = side[c]
+            mixed = mouth[~np.isin(comp[mouth], solid_ids + lonely)]
             if len(mixed):
                 _, nn = cKDTree(U[solid]).query(U[mixed])
                 upper[mixed] = upper[solid[nn]]

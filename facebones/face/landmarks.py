@@ -193,6 +193,53 @@ def mouth_slit(
     return y if abs(y - near) <= SLIT_TEETH_TOL * D else None  # farther: not the slit
 
 
+#: MediaPipe face-mesh indices on the mid-line: 13 and 14, the inner edges of the upper and the lower
+#: lip (where the lips meet).
+INNER_LIPS = (13, 14)
+
+
+def slit_from_lips(P468: np.ndarray, X: np.ndarray, nose: np.ndarray, y_chin: float, width: float):
+    """Mouth slit height from the lip profile, the dip the detector's inner lips point at; None without
+    them.
+
+    The slit (stomion) is where the mid-plane profile dips between the lips: the geometry says how
+    high. The detector's inner lip edges (``INNER_LIPS``) say which dip: the one nearest their mean
+    (:func:`mouth_slit` with ``near``, within ``SLIT_TEETH_TOL`` of nose-to-chin), not a deeper groove
+    under the lower lip. Without such a dip, their mean. The landmarks' own heights are not used
+    further: they move with the rendered view (on the MediaPipe mask, 13 and 14 each moved by 0.36%
+    of nose-to-chin between the mask and a turned copy, whose frame came out 0.13° off), and on ICT
+    they sit 1-2 mm above its slit; the profile's dip is a property of the mesh.
+
+    Parameters
+    ----------
+    P468 : (468, 3) float or None
+        The detector's landmarks in the head frame (NaN rows where a ray missed the surface).
+    X, nose, y_chin, width
+        As for :func:`mouth_slit`.
+
+    Returns
+    -------
+    (y, source) or None
+        The slit height and ``"lip profile at the detector's lips"`` or ``"detector (inner lips)"``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.full((468, 3), np.nan)
+    >>> P[[13, 14]] = [[0, 0.1, 1], [0, -0.1, 1]]
+    >>> slit_from_lips(P, np.zeros((0, 3)), np.array([0.0, 1.0, 1.0]), -1.0, 1.0)
+    (0.0, 'detector (inner lips)')
+    """
+    if P468 is None or not np.isfinite(P468[list(INNER_LIPS)]).all():
+        return None
+    y_a, y_b = (float(P468[i, 1]) for i in INNER_LIPS)
+    y_det = 0.5 * (y_a + y_b)
+    y = mouth_slit(X, nose, y_chin, width, near=y_det) if len(X) else None
+    if y is None:
+        return float(y_det), "detector (inner lips)"
+    return float(y), "lip profile at the detector's lips"
+
+
 SLIT_SAMPLES = 12  # strips of the slit estimate from the mid-line out to a mouth corner
 SLIT_WINDOW = 0.1  # the slit is searched this share of nose-to-chin around its inner neighbour
 SLIT_BIN = 0.02  # profile bin height, share of nose to chin
