@@ -1,7 +1,9 @@
 """Speech timing: how fast recordings become viseme curves, and what can be measured of their timing.
 
 Run: .venv/bin/python bench/bench_speech.py  (writes the "## Speech timing" section of
-bench/RESULTS_speech.md, keeping any other section of that file)
+bench/RESULTS_speech.md, keeping any other section of that file);
+.venv/bin/python bench/bench_speech.py --sheets  (the speech contact sheets bench/speech_sheet_*.png and
+the "## Speech sheets" section)
 
 The recordings are tests/data/speech (copies of ../shared/speech: CMU PocketSphinx test data,
 16 kHz, with transcripts, no phone alignments made by people). Every figure here is on that
@@ -33,7 +35,8 @@ REPEATS = 5
 sys.path.insert(0, str(REPO))
 from facebones.speech import speech_curves  # noqa: E402
 from facebones.speech.audio import as_audio, energy_envelope, read_audio  # noqa: E402
-from facebones.speech.phones import align, recognise  # noqa: E402
+from facebones.speech.chunks import CHUNK_MAX_S, cut_times  # noqa: E402
+from facebones.speech.phones import _align_words, align, recognise, words_of  # noqa: E402
 from facebones.speech.timeline import (  # noqa: E402
     OPEN_VOWELS,
     blend,
@@ -56,6 +59,23 @@ def wall(cmd: list[str]) -> tuple[float, float]:
     return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
+def peak_mb(code: str) -> tuple[float, float, float]:
+    """Wall s, CPU s (the process and its workers) and peak memory (MB: the largest resident set of
+    the process and of its worker processes) of ``code`` in a fresh process."""
+    probe = (
+        "; import resource as _r, sys as _s; "
+        "_s.stderr.write('PEAK %f\\n' % max(_r.getrusage(_r.RUSAGE_SELF).ru_maxrss, "
+        "_r.getrusage(_r.RUSAGE_CHILDREN).ru_maxrss))"
+    )
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    out = subprocess.run([PY, "-c", code + probe], check=True, capture_output=True, text=True)
+    dt = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    peak = float(re.findall(r"PEAK ([0-9.]+)", out.stderr)[-1]) / 1024.0
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), peak
+
+
 def median_wall(code: str, repeats: int = REPEATS) -> tuple[float, float]:
     runs = [wall([PY, "-c", code]) for _ in range(repeats)]
     return statistics.median(w for w, _ in runs), statistics.median(c for _, c in runs)
@@ -66,6 +86,18 @@ def timed(fn, *args, **kwargs) -> tuple[float, float]:
     t, c = time.perf_counter(), time.process_time()
     fn(*args, **kwargs)
     return time.perf_counter() - t, time.process_time() - c
+
+
+def best_timed(fn, *args, repeats: int = 3, **kwargs) -> tuple[float, float]:
+    """The fastest of ``repeats`` calls in this process: wall seconds, and CPU seconds of this process
+    and of the worker processes it started and ended during the call."""
+    runs = []
+    for _ in range(repeats):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        w, c = timed(fn, *args, **kwargs)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        runs.append((w, c + (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)))
+    return min(runs)
 
 
 def fmt(wc: tuple[float, float]) -> str:
@@ -158,9 +190,17 @@ def main() -> None:
     # ---- 60 s
     x, text = long_recording()
     audio = as_audio(x, 16000, source="60 s")
-    speech_curves(text="warm up")  # the decoders are made once per process
-    t_align = timed(align, audio, text)
+    speech_curves(text="warm up")
+    cuts = cut_times(audio)
+    t_align = best_timed(align, audio, text)
     phones = align(audio, text)
+    t_align1 = best_timed(align, audio, text, workers=1)
+    ws = words_of(text)
+    from facebones.speech.phones import _dictionary
+
+    entries = {w: _dictionary().lines(w) for w in ws}
+    t_whole = best_timed(_align_words, audio.samples, ws, entries)
+    whole = _align_words(audio.samples, ws, entries)
 
     def curves_only():
         times = frame_times(audio.duration, 30)
@@ -171,52 +211,98 @@ def main() -> None:
         head_curve(times, level, 30)
 
     t_curves = timed(curves_only)
-    t_aligned = timed(speech_curves, audio, text=text, fps=30, idle=True)
-    recognise(audio)
-    t_rec = timed(recognise, audio)
-    t_recognised = timed(speech_curves, audio, fps=30, idle=True)
+    t_aligned = best_timed(speech_curves, audio, text=text, fps=30, idle=True)
+    t_rec = best_timed(recognise, audio)
+    t_recognised = best_timed(speech_curves, audio, fps=30, idle=True)
     t_text = timed(speech_curves, text=text, fps=30, idle=True)
+    # the chunked alignment against the same recording aligned as one utterance: each spoken phone
+    # matched to the uncut phone of the same name and word that overlaps it most
+    same_seq = [(p.phone, p.word) for p in phones] == [(p.phone, p.word) for p in whole]
+    moved, n_spoken = [], 0
+    for pa in phones:
+        if pa.phone == "SIL":
+            continue
+        n_spoken += 1
+        best = max(
+            (pb for pb in whole if pb.phone == pa.phone and pb.word == pa.word),
+            key=lambda pb: min(pa.end, pb.end) - max(pa.start, pb.start),
+            default=None,
+        )
+        if best is not None and min(pa.end, best.end) > max(pa.start, best.start):
+            moved += [abs(pa.start - best.start), abs(pa.end - best.end)]
+    matched = len(moved) / 2 / max(n_spoken, 1)
+    moved = np.array(moved)
     import soundfile as sf
 
     tmp = HERE / ".bench_speech_60s.wav"
     sf.write(tmp, x, 16000)
     call = f"from facebones.speech import speech_curves; speech_curves({str(tmp)!r}"
     try:
-        cold_a = median_wall(call + f", text={text!r})", 3)
+        runs_a = [wall([PY, "-c", call + f", text={text!r})"]) for _ in range(REPEATS)]
+        cold_a = statistics.median(w for w, _ in runs_a), statistics.median(c for _, c in runs_a)
+        best_a = min(w for w, _ in runs_a)
         cold_r = median_wall(call + ")", 3)
+        mem1 = peak_mb(call + f", text={text!r})")
         # three times as long: how the alignment's cost grows
         sf.write(tmp, np.concatenate([x] * 3), 16000)
-        long3 = wall([PY, "-c", call + f", text={' '.join([text] * 3)!r})"])
-        rss3 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+        long3 = peak_mb(call + f", text={' '.join([text] * 3)!r})")
     finally:
         tmp.unlink()
     n_words = len(text.split())
+    edges = [0.0, *cuts, audio.duration]
+    lens = np.diff(edges)
     lines += [
         f"### A 60 s recording ({n_words} words: the recordings one after another, whole, then silence)",
         "",
+        f"Cut at pauses into {len(lens)} chunks of {lens.min():.1f}-{lens.max():.1f} s (at most "
+        f"{CHUNK_MAX_S:g} s; cuts at {', '.join(f'{c:.2f}' for c in cuts)} s), aligned in "
+        f"{min(len(lens), cores)} worker processes (load average {os.getloadavg()[0]:.1f} after these "
+        "measurements).",
+        "",
         "| what | wall s | CPU s |",
         "|---|---|---|",
-        f"| forced alignment alone (two PocketSphinx passes) | {fmt(t_align)} |",
-        f"| `speech_curves(audio, text, fps=30, idle=True)`, warm process | {fmt(t_aligned)} |",
-        f"| phone recognition alone (allphone) | {fmt(t_rec)} |",
-        f"| `speech_curves(audio, fps=30, idle=True)`, warm process | {fmt(t_recognised)} |",
+        f"| forced alignment, chunks on {cores} cores (fastest of 3; CPU with the workers') "
+        f"| {fmt(t_align)} |",
+        f"| forced alignment, chunks one after another in this process (fastest of 3) | {fmt(t_align1)} |",
+        f"| forced alignment as one utterance (no cuts: what it was before; fastest of 3) | {fmt(t_whole)} |",
+        f"| `speech_curves(audio, text, fps=30, idle=True)`, warm (fastest of 3) | {fmt(t_aligned)} |",
+        f"| phone recognition alone (allphone, chunks on {cores} cores; fastest of 3, CPU with the workers') "
+        f"| {fmt(t_rec)} |",
+        f"| `speech_curves(audio, fps=30, idle=True)`, warm (fastest of 3) | {fmt(t_recognised)} |",
         f"| `speech_curves(text=..., fps=30, idle=True)` (Klatt timing, no audio) | {fmt(t_text)} |",
-        f"| fresh process: read the WAV, align, curves (median of 3) | {fmt(cold_a)} |",
+        f"| **fresh process: read the WAV, align, curves** (median of {REPEATS}; CPU with the workers'; "
+        f"the fastest run: {best_a:.2f} s wall) | **{cold_a[0]:.2f}** | {cold_a[1]:.2f} |",
         f"| fresh process: read the WAV, recognise, curves (median of 3) | {fmt(cold_r)} |",
-        f"| fresh process, **180 s** (the same three times): read, align, curves | {fmt(long3)} |",
         "",
-        f"Beyond PocketSphinx the curves (levels, visemes, jaw, blinks, head at 30 fps) take "
-        f"{t_curves[1]:.2f} s CPU ({t_curves[0]:.2f} s wall). PocketSphinx runs on one core "
-        "(its Python binding holds the GIL), so on an idle machine wall ≈ CPU; on this shared machine "
-        "wall is larger. Target: a 60 s recording becomes a clip in ≤ 5 s on 2 cores (the rig clip is "
-        "built by the caller and is not in these figures).",
+        "Length and memory (fresh process; CPU and peak resident memory include the worker processes):",
         "",
-        f"Alignment is one PocketSphinx utterance, and its cost grows a little faster than the length: 180 s "
-        f"take {long3[1] / max(cold_a[1], 1e-9):.1f}× the CPU of 60 s, with a peak memory of {rss3:.0f} MB "
-        "(the largest child process of this run). The test material repeats (the same 6 recordings over and "
-        "over), which keeps more alignment hypotheses alive than a text that does not; still, recordings of "
-        "many minutes will be slow and large — cutting them at pauses and aligning piece by piece is not "
-        "done yet.",
+        "| recording | wall s | CPU s | peak MB |",
+        "|---|---|---|---|",
+        f"| 60 s: read, align, curves | {mem1[0]:.2f} | {mem1[1]:.2f} | {mem1[2]:.0f} |",
+        f"| 180 s (the same three times) | {long3[0]:.2f} | {long3[1]:.2f} | {long3[2]:.0f} |",
+        "",
+        f"180 s take {long3[1] / max(mem1[1], 1e-9):.1f}× the CPU of 60 s and "
+        f"{long3[2] / max(mem1[2], 1e-9):.2f}× the peak memory (before the cuts, one utterance: 3.4× and "
+        "635 MB). Beyond PocketSphinx the curves (levels, visemes, jaw, blinks, head at 30 fps) take "
+        f"{t_curves[1]:.2f} s CPU ({t_curves[0]:.2f} s wall). Target: a 60 s recording becomes a clip in "
+        "≤ 5 s on 2 cores (the rig clip is built by the caller and is not in these figures). The words are "
+        "shared out chunk by chunk with a word pass that may stop after any word (frame-downsampled ×2), "
+        "then each chunk is aligned as a recording of its own; so the CPU is about "
+        f"{t_align1[1] / max(t_whole[1], 1e-9):.2f}× that of one utterance, spread over the cores. The "
+        "word passes run one after another in the main process while the workers align the chunks already "
+        "placed; what cannot overlap is the reading, those word passes and the last chunk's alignment. On "
+        "this shared machine (the load averages above, with 2 cores) each process gets well under a core, "
+        "so the walls are above CPU / 2 and the parallel run is no faster than the serial one when the "
+        "other jobs hold the cores; the CPU columns are the figures that do not depend on the load.",
+        "",
+        "Cut against uncut, this recording: the phone and word sequence is "
+        + ("the same" if same_seq else "not the same")
+        + f"; {100 * matched:.1f} % of the spoken phones overlap an uncut phone of the same name and word, "
+        f"and over those the boundaries move by a median {1000 * float(np.median(moved)):.0f} ms (mean "
+        f"{1000 * float(np.mean(moved)):.1f}, {100 * float(np.mean(moved > 5e-4)):.0f} % move at all, 95th "
+        f"percentile {1000 * float(np.percentile(moved, 95)):.0f} ms): each chunk's cepstral mean and noise "
+        "estimate are its own. Recordings of at most 15 s (all the test recordings) are not cut and align "
+        "exactly as before.",
         "",
     ]
 
@@ -320,7 +406,9 @@ def main() -> None:
         "open-vowel correlation is low on these recordings partly because their open vowels are mostly the "
         "reduced AH of 'of' and 'clubs', shorter and weaker than the mid vowels of 'ten', 'seven', 'eight'. "
         "Without a transcript, allphone recognition misses the word-final bilabials here (clubs → K OW D S), "
-        "hence 0 closures: give the transcript when there is one.",
+        f"hence {closure_r[0]} of {closure_r[1]} closures: give the transcript when there is one. Each "
+        "recording is recognised by a new decoder (a reused one carries its noise estimate from one "
+        "utterance to the next, so the same audio was recognised differently after other recordings).",
         "",
         "Choices (also at the top of `facebones/speech/__init__.py`): PocketSphinx 5 (BSD-2-Clause) and the "
         "US English model in its wheel (acoustic model `en-us`, `cmudict-en-us.dict`, `en-us-phone.lm.bin`); "
@@ -330,18 +418,136 @@ def main() -> None:
         "loudness.",
         "",
     ]
-    section = "\n".join(lines)
+    write_section("## Speech timing", "\n".join(lines))
+
+
+def write_section(title: str, section: str) -> None:
+    """Replace the section ``title`` of RESULTS_speech.md (up to the next ``## ``) with ``section``,
+    or put it before ``## Visemes`` (another bench's section), keeping every other section."""
     old = OUT.read_text() if OUT.exists() else "# Speech\n\n"
-    if "## Speech timing" in old:
-        head, _, rest = old.partition("## Speech timing")
-        nxt = re.search(r"^## ", rest[1:], flags=re.M)
-        tail = rest[1 + nxt.start() :] if nxt else ""
+    if title + "\n" in old:
+        head, _, rest = old.partition(title + "\n")
+        nxt = re.search(r"^## ", rest, flags=re.M)
+        tail = rest[nxt.start() :] if nxt else ""
         new = head + section + ("\n" + tail if tail else "")
+    elif "\n## Visemes" in old:
+        head, _, rest = old.partition("\n## Visemes")
+        new = head.rstrip() + "\n\n" + section + "\n## Visemes" + rest
     else:
         new = old.rstrip() + "\n\n" + section
     OUT.write_text(new)
     print(section)
 
 
+#: The spoken line of the sheets: a recording whose words hold the shapes a newcomer should read —
+#: M (meters: lips shut), F (forward: lower lip to the upper teeth), O (go: rounded), E (ten: spread).
+SHEET_AUDIO = DATA / "goforward.wav"
+SHEET_TEXT = "go forward ten meters"
+SHEET_SIZE = 160
+
+
+def mouth_shape(V, R, k) -> tuple[float, float, float]:
+    """Mouth width (corner to corner), gap between the lip middles and their mean forward position of
+    vertices ``V`` in the head frame ``R``; ``k`` the vertex indices of the mouth landmarks."""
+    Q = np.asarray(V) @ R.T
+    w = abs(Q[k["mouth_L"], 0] - Q[k["mouth_R"], 0])
+    return w, Q[k["lip_upper"], 1] - Q[k["lip_lower"], 1], 0.5 * (Q[k["lip_upper"], 2] + Q[k["lip_lower"], 2])
+
+
+def sheets() -> None:
+    """Speech contact sheets of the spoken line on the demo head (ICT) and Rocketbox's head.obj, and
+    the mouth's shape measured at each phone's middle (bench/speech_sheet_*.png)."""
+    import tempfile
+
+    from facebones.gltf_read import read_for_render
+    from facebones.lipsync import clip_phones
+    from facebones.render import pose_at, speech_sheet
+
+    corpus = Path(os.environ.get("FACEBONES_CORPUS", REPO.parent / "shared" / "corpus"))
+    fb = [str(Path(PY).parent / "facebones")]
+    tmp = Path(tempfile.mkdtemp(prefix="bench-speech-sheets-"))
+    heads = {
+        "ict": (
+            fb + ["demo", "-o", str(tmp / "demo"), "--visemes", "--quiet"],
+            tmp / "demo" / "demo_head.glb",
+        ),
+        "rocketbox": (
+            fb
+            + ["rig", str(corpus / "rocketbox-female-adult-01" / "head.obj"), "-o", str(tmp / "rb.glb")]
+            + ["--visemes", "--quiet"],
+            tmp / "rb.glb",
+        ),
+    }
+    lines = [
+        "## Speech sheets",
+        "",
+        f'`.venv/bin/python bench/bench_speech.py --sheets`: the line "{SHEET_TEXT}" '
+        f"({SHEET_AUDIO.relative_to(REPO)}, aligned to its transcript) on two rigs, each made with "
+        "`--visemes`, then, per head:",
+        "",
+        "```",
+        f'facebones speak RIG.glb {SHEET_AUDIO.relative_to(REPO)} --text "{SHEET_TEXT}" -o SPOKEN.glb',
+        f"facebones render SPOKEN.glb --speech-sheet bench/speech_sheet_HEAD.png --size {SHEET_SIZE}",
+        "facebones render SPOKEN.glb --gif SPOKEN.gif --clip speech   # framed on the face",
+        "```",
+        "",
+        "One cell per phone, at the time within it where its viseme's weight peaks, labelled with the word, "
+        "the phone, its Oculus viseme(s) and that time; front view framed on the mouth (nose tip to below "
+        "the chin). The rigs: `facebones demo "
+        "--visemes` (the ICT head) and `facebones rig rocketbox-female-adult-01/head.obj --visemes`. The "
+        "mouth measured on the posed vertices at each cell (the rest vertices nearest the rig's `mouth_L`, "
+        "`mouth_R`, `lip_upper`, `lip_lower` landmarks, head frame): corner-to-corner width against rest, "
+        "the gap between the lip middles and their forward protrusion, both against rest in shares of the "
+        "rest mouth width. A rounded O narrows the mouth and pushes the lips forward; a spread E widens it; "
+        "M shuts the lips; F pulls the lower lip back and up to the upper teeth.",
+        "",
+    ]
+    for head, (cmd, rig) in heads.items():
+        subprocess.run(cmd, check=True, capture_output=True)
+        spoken = tmp / f"{head}_spoken.glb"
+        png = HERE / f"speech_sheet_{head}.png"
+        subprocess.run(
+            fb + ["speak", str(rig), str(SHEET_AUDIO), "--text", SHEET_TEXT, "-o", str(spoken)],
+            check=True,
+            capture_output=True,
+        )
+        subprocess.run(
+            fb + ["render", str(spoken), "--speech-sheet", str(png), "--size", str(SHEET_SIZE)],
+            check=True,
+            capture_output=True,
+        )
+        g = read_for_render(spoken)
+        meta = g["extras"]["facebones"]
+        fr = meta["frame"]
+        R = np.array([fr["x_width"], fr["y_up"], fr["z_forward"]])
+        rest = np.asarray(g["V"])
+        pts = meta["landmarks"]["points"]
+        k = {
+            n: int(np.argmin(np.linalg.norm(rest - pts[n], axis=1)))
+            for n in ("mouth_L", "mouth_R", "lip_upper", "lip_lower")
+        }
+
+        w0, g0, z0 = mouth_shape(rest, R, k)
+        lines += [
+            f"### {head}: bench/speech_sheet_{head}.png",
+            "",
+            "| word | phone | viseme | cell time s | width vs rest | lip gap vs rest | protrusion vs rest |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        from facebones.speech.timeline import PHONE_VISEMES
+
+        phones = clip_phones(spoken, "speech")
+        _, cells = speech_sheet(g, "speech", phones, cell=(40, 60))  # the sheet's cell times
+        for p, c in zip([p for p in phones if p.phone != "SIL"], cells, strict=True):
+            w, gp, z = mouth_shape(pose_at(g, "speech", c["time"]), R, k)
+            vis = "+".join(PHONE_VISEMES[p.phone]) or "-"
+            lines.append(
+                f"| {p.word} | {p.phone} | {vis} | {c['time']:.2f} | {100 * (w / w0 - 1):+.0f} % "
+                f"| {100 * (gp - g0) / w0:+.1f} % | {100 * (z - z0) / w0:+.1f} % |"
+            )
+        lines.append("")
+    write_section("## Speech sheets", "\n".join(lines))
+
+
 if __name__ == "__main__":
-    main()
+    sheets() if "--sheets" in sys.argv[1:] else main()

@@ -48,6 +48,9 @@ log = logging.getLogger("facebones")
 
 #: ``render --size`` bounds: below 32 px a face is a few pixels; above 4096 a sheet of 60 cells is GBs.
 MIN_RENDER_SIZE, MAX_RENDER_SIZE = 32, 4096
+#: ``render --size`` when not given: pixels per view and per sheet cell; a speech sheet's cell width
+#: (a line of 16 phones is two rows of 8 cells, 1600 px wide).
+DEFAULT_RENDER_SIZE, SPEECH_SHEET_CELL = 320, 200
 
 
 class _Parser(argparse.ArgumentParser):
@@ -167,13 +170,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="an animation (.gif, or .mp4 with imageio-ffmpeg); a rig without the clip: the rest pose "
         "turning",
     )
-    rp.add_argument("--clip", help="clip for --gif (default showcase)")
+    rp.add_argument(
+        "--speech-sheet",
+        metavar="OUT.png",
+        help="a speech clip (facebones speak) at the middle of each phone, labelled with the word and the "
+        "phone, framed on the mouth (--clip, default speech)",
+    )
+    rp.add_argument("--clip", help="clip for --gif (default showcase) and --speech-sheet (default speech)")
     rp.add_argument("--fps", type=float, default=15.0)
     rp.add_argument(
         "--size",
         type=int,
-        default=320,
-        help="pixels per view for --gif, per cell for --sheet and --aus (default 320)",
+        default=None,
+        help="pixels per view for --gif, per cell for --sheet and --aus (default 320), per cell width for "
+        "--speech-sheet (default 200)",
     )
     rp.add_argument(
         "--bones", metavar="OUT.png", help="depth groups coloured and bones drawn, front and side"
@@ -468,8 +478,13 @@ def _cmd_render(args) -> int:
 
     outputs = {"--sheet": args.sheet, "--aus": args.aus, "--arkit": args.arkit, "--gif": args.gif}
     outputs["--bones"] = args.bones
+    outputs["--speech-sheet"] = args.speech_sheet
     if not any(outputs.values()):
-        raise FacebonesError("render needs at least one of --sheet, --aus, --arkit, --gif, --bones")
+        raise FacebonesError(
+            "render needs at least one of --sheet, --aus, --arkit, --gif, --bones, --speech-sheet"
+        )
+    speech_cell = SPEECH_SHEET_CELL if args.size is None else args.size
+    args.size = DEFAULT_RENDER_SIZE if args.size is None else args.size
     if not MIN_RENDER_SIZE <= args.size <= MAX_RENDER_SIZE:
         raise FacebonesError(
             f"--size must be from {MIN_RENDER_SIZE} to {MAX_RENDER_SIZE} pixels, got {args.size}"
@@ -548,11 +563,29 @@ def _cmd_render(args) -> int:
     if aus is not None:
         rd.save_png(aus, args.aus)
         print(f"wrote {args.aus}", file=sys.stderr)
+    if args.speech_sheet:
+        from .lipsync import clip_phones
+
+        sclip = args.clip or DEFAULT_SPEECH_CLIP
+        rd.clip_apex(glb, sclip)  # a missing clip: the error lists the clips the file has
+        phones = clip_phones(src, sclip)
+        if phones is None:
+            raise FacebonesError(
+                f"{src}: clip {sclip!r} carries no phone timing (not made by facebones speak, or by an "
+                "older one); run facebones speak again"
+            )
+        cell = (speech_cell, speech_cell * 11 // 10)
+        speech, _ = rd.speech_sheet(glb, sclip, phones, cell=cell, R=R)
+        rd.save_png(speech, args.speech_sheet)
+        print(f"wrote {args.speech_sheet}", file=sys.stderr)
     if args.gif:
         if turn:
             frames = rd.turntable_frames(glb, fps=args.fps, size=size, R=R)
         else:
-            frames = rd.animation_frames(glb, clip, fps=args.fps, size=size, R=R)
+            from .lipsync import clip_phones
+
+            framing = "face" if clip_phones(src, clip) is not None else "mesh"  # a speech clip: its mouth
+            frames = rd.animation_frames(glb, clip, fps=args.fps, size=size, R=R, frame=framing)
         stored = rd.save_animation(frames, args.gif, fps=args.fps)
         held = f"; the file stores {stored}: held poses are merged" if stored != len(frames) else ""
         print(

@@ -5,7 +5,9 @@ by forced alignment or recognition, visemes blended by dominance functions), the
 poses from its GLB extras (``facebones.visemes``, written by ``facebones rig --visemes``), and each
 frame's bone transforms are the viseme weights composed in each bone's local space
 (:func:`facebones.replay.capture_clip`, the function that replays captures), clamped to the rig's
-limits. The clip is appended to the rig's GLB; nothing else of it changes.
+limits. The clip is appended to the rig's GLB; nothing else of it changes. The clip's glTF animation
+carries its timed phones in its extras (``extras.facebones.speech``, :func:`clip_phones` reads
+them), so pictures of the clip can show what is said when (``facebones render --speech-sheet``).
 
 The jaw: every viseme pose carries its own jaw opening (JALI's jaw and lip components, set per
 viseme from phonetics in ``data/visemes.json``), so the bones follow the visemes alone. The
@@ -29,6 +31,8 @@ from .export import Clip
 
 #: The ARKit shapes an idle blink drives (a rig made with --arkit has their poses).
 BLINK_SHAPES = ("eyeBlinkLeft", "eyeBlinkRight")
+#: Decimals of the phone times stored with a clip (milliseconds: the aligner's frames are 10 ms).
+PHONE_TIME_DECIMALS = 3
 
 
 @dataclass(frozen=True)
@@ -140,7 +144,7 @@ def speak(
         poses, names, rest_local, weights, times, name=name, head=head, frame=frame, limits=limits
     )
     if out is not None:
-        write_bytes(out, append_clips(data, [c], replace=force))
+        write_bytes(out, with_phones(append_clips(data, [c], replace=force), name, curves))
     if weights_out is not None:
         write_weights(curves, weights_out)
     report = {
@@ -159,3 +163,64 @@ def speak(
         "warnings": list(curves.warnings),
     }
     return Spoken(c, curves, report)
+
+
+def with_phones(data: bytes, clip: str, curves) -> bytes:
+    """The GLB ``data`` with the timed phones of ``curves`` in the extras of its animation ``clip``:
+    ``extras.facebones.speech = {"source", "fps", "phones": [[phone, start, end, word], ...]}``
+    (seconds, silence as ``"SIL"`` with word null). Everything else is kept as it was."""
+    from .export import glb_container, split_glb
+
+    doc, blob = split_glb(data)
+    anim = next(a for a in doc.get("animations") or [] if a.get("name") == clip)
+    d = PHONE_TIME_DECIMALS
+    speech = {
+        "source": curves.source,
+        "fps": float(curves.fps),
+        "phones": [[p.phone, round(p.start, d), round(p.end, d), p.word] for p in curves.phones],
+    }
+    anim.setdefault("extras", {}).setdefault("facebones", {})["speech"] = speech
+    return glb_container(doc, blob)
+
+
+def clip_phones(rig: str | os.PathLike, clip: str) -> list | None:
+    """The timed phones stored with a speech clip of a GLB (:func:`with_phones`).
+
+    Returns
+    -------
+    list of facebones.speech.Phone, or None
+        None when the file has no animation ``clip`` or it carries no phones (not made by ``speak``).
+
+    Examples
+    --------
+    >>> import facebones, tempfile, pathlib
+    >>> from facebones.api import DEMO_MESH
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = facebones.rig(DEMO_MESH, bones=12, runs=2, visemes=True).save(d / "rig.glb")
+    >>> _ = facebones.speak(d / "rig.glb", text="map", out=d / "spoken.glb")
+    >>> [(p.phone, p.word) for p in clip_phones(d / "spoken.glb", "speech")][1:4]
+    [('M', 'map'), ('AE', 'map'), ('P', 'map')]
+    """
+    from .export import split_glb
+    from .speech.phones import Phone
+
+    path = Path(rig)
+    try:
+        doc, _ = split_glb(path.read_bytes())
+    except OSError as exc:
+        raise FacebonesError(f"{path}: cannot read ({exc.strerror}); check the path") from None
+    except FacebonesError as exc:
+        raise FacebonesError(f"{path}: {exc}; give a GLB written by facebones speak") from None
+    anim = next((a for a in doc.get("animations") or [] if a.get("name") == clip), None)
+    speech = (((anim or {}).get("extras") or {}).get("facebones") or {}).get("speech")
+    if not speech or not isinstance(speech.get("phones"), list):
+        return None
+    try:
+        return [
+            Phone(str(ph), float(a), float(b), None if w is None else str(w))
+            for ph, a, b, w in speech["phones"]
+        ]
+    except (TypeError, ValueError):
+        raise FacebonesError(
+            f"{path}: clip {clip!r} has malformed phones in its extras; run facebones speak again"
+        ) from None

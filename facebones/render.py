@@ -56,6 +56,8 @@ __all__ = [
     "present_clips",
     "expression_sheet",
     "animation_frames",
+    "mouth_fit",
+    "speech_sheet",
     "turntable_frames",
     "save_animation",
     "bones_figure",
@@ -903,6 +905,8 @@ def animation_frames(
     view: str | float = "front",
     R: np.ndarray | None = None,
     ssaa: int = 1,
+    *,
+    frame: str = "mesh",
 ) -> list[np.ndarray]:
     """Render a clip frame by frame with one fixed camera (fitted to the rest pose).
 
@@ -919,6 +923,9 @@ def animation_frames(
         Frame ``(width, height)``.
     view, R, ssaa
         As in :func:`render_view` (``R`` defaults as in :func:`contact_sheet`).
+    frame : {"mesh", "face"}
+        A head rig's camera fits its whole rest mesh, or its face (:func:`face_fit`: a speech clip,
+        whose mouth must be large enough to read). A character's frames are fitted as below.
 
     Returns
     -------
@@ -929,6 +936,8 @@ def animation_frames(
     FacebonesError
         If the clip is missing or ``fps`` is not positive.
     """
+    if frame not in ("mesh", "face"):
+        raise FacebonesError(f"frame must be 'mesh' or 'face', got {frame!r}")
     c = _get_clip(glb, clip)
     if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
         raise FacebonesError(f"fps must be in (0, {MAX_FPS:g}], got {fps!r}")
@@ -941,8 +950,179 @@ def animation_frames(
     F_all, _ = _faces_and_colours(glb["parts"], len(rest))
     if _is_character(glb):
         return _character_frames(glb, clip, c, ts, F_all, view, size, R, ssaa)
-    cam = make_camera(rest[np.unique(F_all)] if len(F_all) else rest, view, size, R, margin=0.1)
+    if frame == "face":
+        cam = make_camera(face_fit(glb, R)[0], view, size, R, margin=FACE_GIF_MARGIN)
+    else:
+        cam = make_camera(rest[np.unique(F_all)] if len(F_all) else rest, view, size, R, margin=0.1)
     return [render_view(pose_at(glb, clip, t), glb["parts"], camera=cam, ssaa=ssaa) for t in ts]
+
+
+#: Border around the face in a face-framed animation, share of the frame (room for the jaw to drop).
+FACE_GIF_MARGIN = 0.04
+#: The box :func:`mouth_fit` frames, in mouth widths (corner to corner) about the mouth's middle:
+#: half as wide again on each side (the cheeks that round and spread with the lips), and from the
+#: nose tip down to this far below the chin (the jaw of an open vowel drops about a third of a
+#: mouth width below its rest, Lindblom & Sundberg 1971's 10-20 mm for a 45-55 mm mouth).
+MOUTH_BOX_HALF_WIDTH = 1.0
+MOUTH_BOX_BELOW_CHIN = 0.35
+#: Time step of :func:`speech_sheet`'s search for a viseme's peak (PocketSphinx's 10 ms frames).
+SHEET_PEAK_STEP_S = 0.01
+
+
+def mouth_fit(glb: dict, R: np.ndarray | None = None) -> tuple[np.ndarray, str]:
+    """Points (mesh coordinates) that frame the mouth and lower face: nose tip to below the chin,
+    :data:`MOUTH_BOX_HALF_WIDTH` mouth widths either side of the mouth's middle.
+
+    From the named landmarks of the file's extras (``mouth_L``, ``mouth_R``, ``nose_tip``, ``chin``);
+    a rig without them is framed on its face (:func:`face_fit`).
+
+    Returns
+    -------
+    (8, 3) float or (k, 3) float, str
+        The box corners and ``"mouth"``, or :func:`face_fit`'s points and source.
+
+    Examples
+    --------
+    >>> import facebones, tempfile, pathlib
+    >>> from facebones.api import DEMO_MESH
+    >>> from facebones.gltf_read import read_for_render
+    >>> path = facebones.rig(DEMO_MESH, bones=12, runs=2).save(pathlib.Path(tempfile.mkdtemp()) / "r.glb")
+    >>> P, source = mouth_fit(read_for_render(path))
+    >>> P.shape, source
+    ((8, 3), 'mouth')
+    """
+    R = _head_frame(glb, R)
+    M = np.eye(3) if R is None else _check_frame(R)
+    meta = (glb.get("extras") or {}).get("facebones") or {}
+    pts = ((meta.get("landmarks") or {}).get("points")) or {}
+    need = ("mouth_L", "mouth_R", "nose_tip", "chin")
+    if any(pts.get(k) is None for k in need):
+        return face_fit(glb, R)
+    L, Rm, nose, chin = (np.asarray(pts[k], dtype=np.float64) @ M.T for k in need)
+    width = float(abs(L[0] - Rm[0]))
+    if not width > 0:
+        return face_fit(glb, R)
+    mid = 0.5 * (L + Rm)
+    x0, x1 = mid[0] - MOUTH_BOX_HALF_WIDTH * width, mid[0] + MOUTH_BOX_HALF_WIDTH * width
+    y0, y1 = min(chin[1], mid[1]) - MOUTH_BOX_BELOW_CHIN * width, max(nose[1], mid[1])
+    z0, z1 = mid[2] - width, max(nose[2], mid[2])
+    box = np.array([[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
+    return box @ M, "mouth"
+
+
+def speech_sheet(
+    glb: dict,
+    clip: str,
+    phones: Sequence,
+    cell: tuple[int, int] = (200, 220),
+    R: np.ndarray | None = None,
+    ssaa: int = 2,
+    *,
+    columns: int = 8,
+    view: str | float = "front",
+    at: str = "peak",
+) -> tuple[Image.Image, list[dict]]:
+    """A contact sheet of a spoken line: the clip at each phone, labelled with the word and the
+    phone, framed on the mouth (:func:`mouth_fit`).
+
+    Parameters
+    ----------
+    glb : dict
+        A rig from :func:`facebones.gltf_read.read_glb` with the speech clip.
+    clip : str
+        The clip (``facebones speak``'s, default name ``speech``).
+    phones : sequence of facebones.speech.Phone
+        Its timed phones (:func:`facebones.lipsync.clip_phones`); silences get no cell.
+    cell : (int, int)
+        One cell in pixels: a label band (the word; the phone, its Oculus visemes and time), then
+        the render.
+    R : (3, 3), optional
+        Head frame, as in :func:`contact_sheet`.
+    ssaa : int
+        Supersampling of each cell.
+    columns : int
+        Cells per row.
+    view : str or float
+        The camera's view (front by default: the lips' shapes read best from the front).
+    at : {"peak", "centre"}
+        Each cell's time: where, within the phone, its (first) viseme's weight is highest — the
+        shape at its fullest once its neighbours' blending is counted, weights from the stored phones
+        by :func:`facebones.speech.timeline.blend`, 10 ms steps, the one closest to the phone's
+        middle among equal highs — or the phone's middle.
+
+    Returns
+    -------
+    PIL.Image.Image, list of dict
+        The sheet (``columns`` cells wide), and one ``{"phone", "word", "time", "visemes", "box"}``
+        per cell in order (``box`` the cell's pixel rectangle ``(x0, y0, x1, y1)``).
+
+    Raises
+    ------
+    FacebonesError
+        The clip is missing, or no phone is spoken.
+
+    Examples
+    --------
+    >>> import facebones, tempfile, pathlib
+    >>> from facebones.api import DEMO_MESH
+    >>> from facebones.gltf_read import read_for_render
+    >>> from facebones.lipsync import clip_phones
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = facebones.rig(DEMO_MESH, bones=12, runs=2, visemes=True).save(d / "rig.glb")
+    >>> _ = facebones.speak(d / "rig.glb", text="map", out=d / "s.glb")
+    >>> img, cells = speech_sheet(read_for_render(d / "s.glb"), "speech", clip_phones(d / "s.glb", "speech"))
+    >>> [(c["phone"], c["visemes"]) for c in cells], img.size
+    ([('M', 'PP'), ('AE', 'aa'), ('P', 'PP')], (600, 220))
+    """
+    from facebones.speech.timeline import PHONE_VISEMES, VISEMES, blend
+
+    if at not in ("peak", "centre"):
+        raise FacebonesError(f"at must be 'peak' or 'centre', got {at!r}")
+    _get_clip(glb, clip)
+    spoken = [p for p in phones if p.phone != "SIL"]
+    if not spoken:
+        raise FacebonesError(f"clip {clip!r}: no spoken phone to show (the clip is silence)")
+    times = [float(p.centre) for p in spoken]
+    if at == "peak":
+        for i, p in enumerate(spoken):
+            targets = PHONE_VISEMES.get(p.phone, ())
+            if not targets:
+                continue
+            ts = np.append(np.arange(p.start, p.end, SHEET_PEAK_STEP_S), p.centre)
+            w = blend(phones, ts)[0][:, VISEMES.index(f"viseme_{targets[0]}")]
+            best = np.flatnonzero(w >= w.max() - 1e-9)
+            times[i] = float(ts[best[np.argmin(np.abs(ts[best] - p.centre))]])
+    cw, ch = _check_size(cell, "cell")
+    ncol = max(1, min(int(columns), len(spoken)))
+    nrow = -(-len(spoken) // ncol)
+    fs, ss = max(10, ch // 12), max(9, ch // 18)
+    band = fs + ss + 10
+    rh = ch - band
+    if rh < 8:
+        raise FacebonesError(f"cell {cw}x{ch} is too small for labels")
+    R = _head_frame(glb, R)
+    fit, _ = mouth_fit(glb, R)
+    cam = make_camera(fit, view, (cw, rh), R, margin=0.0)
+    sheet = Image.new("RGB", (cw * ncol, ch * nrow), BACKGROUND)
+    draw = ImageDraw.Draw(sheet)
+    font, small = _font(fs), _font(ss)
+    cells = []
+    for i, p in enumerate(spoken):
+        x0, y0 = (i % ncol) * cw, (i // ncol) * ch
+        t = times[i]
+        img = render_view(pose_at(glb, clip, t), glb["parts"], camera=cam, ssaa=ssaa)
+        sheet.paste(Image.fromarray(img), (x0, y0 + band))
+        vis = "+".join(PHONE_VISEMES.get(p.phone, ())) or "-"
+        draw.text((x0 + 6, y0 + 3), p.word or "?", fill=(20, 20, 20), font=font)
+        draw.text((x0 + 6, y0 + fs + 6), f"{p.phone}  {vis}  {t:.2f}s", fill=(90, 90, 90), font=small)
+        cells.append(
+            {"phone": p.phone, "word": p.word, "time": t, "visemes": vis, "box": (x0, y0, x0 + cw, y0 + ch)}
+        )
+    for i in range(1, ncol):
+        draw.line([(i * cw, 0), (i * cw, sheet.height)], fill=(210, 210, 210))
+    for j in range(1, nrow):
+        draw.line([(0, j * ch), (sheet.width, j * ch)], fill=(210, 210, 210))
+    return sheet, cells
 
 
 def _character_frames(glb, clip, c, ts, F_all, view, size, R, ssaa) -> list[np.ndarray]:

@@ -120,6 +120,88 @@ def test_api_errors_name_the_fix(spoken, tmp_path):
         facebones.speak(rig_path, text="map", out=tmp_path / "x.obj")
 
 
+def test_speech_sheet_has_a_labelled_cell_per_phone_and_shut_lips_for_pp(spoken, tmp_path):
+    from PIL import Image
+
+    from facebones.gltf_read import read_for_render
+    from facebones.lipsync import clip_phones
+    from facebones.render import pose_at, speech_sheet
+
+    _, rig_path, _, _ = spoken
+    out, png = tmp_path / "map.glb", tmp_path / "sheet.png"
+    facebones.speak(rig_path, text="map", out=out)
+    rc, text = run_forked(["render", str(out), "--speech-sheet", str(png), "--size", "120"])
+    assert rc == 0, text
+    phones = clip_phones(out, "speech")  # stored with the clip by speak
+    said = [p for p in phones if p.phone != "SIL"]
+    assert [(p.phone, p.word) for p in said] == [("M", "map"), ("AE", "map"), ("P", "map")]
+    glb = read_for_render(out)
+    img, cells = speech_sheet(glb, "speech", phones, cell=(120, 132))
+    with Image.open(png) as im:
+        assert im.size == img.size == (3 * 120, 132)
+    assert [(c["phone"], c["visemes"]) for c in cells] == [("M", "PP"), ("AE", "aa"), ("P", "PP")]
+    a = np.asarray(img).min(axis=2)
+    for c, p in zip(cells, said, strict=True):
+        assert p.start <= c["time"] <= p.end  # at its viseme's peak within the phone
+        x0, y0, x1, y1 = c["box"]
+        assert (a[y0 : y0 + 28, x0 + 2 : x1 - 2] < 100).sum() > 30  # a label is written in its band
+        assert (a[y0 + 32 : y1, x0 + 2 : x1 - 2] < 250).mean() > 0.9  # the face fills the render
+    # the lips, on the posed vertices: the gap between the middles of the upper and lower lip (the
+    # rest vertices nearest the rig's lip landmarks, along the head's up axis)
+    meta = glb["extras"]["facebones"]
+    up = np.asarray(meta["frame"]["y_up"])
+    rest = np.asarray(glb["V"])
+    mid = [
+        int(np.argmin(np.linalg.norm(rest - meta["landmarks"]["points"][k], axis=1)))
+        for k in ("lip_upper", "lip_lower")
+    ]
+    gap = [float(np.subtract(*(pose_at(glb, "speech", c["time"])[mid] @ up))) for c in cells]
+    rest_gap = float(np.subtract(*(rest[mid] @ up)))
+    assert gap[0] < gap[1] and gap[2] < gap[1], gap  # PP closes more than aa
+    assert gap[1] > rest_gap and max(gap[0], gap[2]) <= rest_gap + 1e-6, (gap, rest_gap)  # open, shut
+    # a clip without phones (appended by other means) is refused in one line, nothing written
+    from facebones.export import append_clips
+
+    bare = tmp_path / "bare.glb"
+    bare.write_bytes(append_clips(rig_path.read_bytes(), [facebones.speak(rig_path, text="map").clip]))
+    png.unlink()
+    rc, text = run_forked(["render", str(bare), "--speech-sheet", str(png)])
+    assert rc == 2 and text.count("\n") == 1 and "facebones speak" in text and not png.exists(), text
+
+
+def test_speech_gif_is_framed_on_the_face(spoken, tmp_path):
+    from PIL import Image
+
+    from facebones import render as rd
+    from facebones.gltf_read import read_for_render
+
+    _, _, _, d = spoken
+    gif = tmp_path / "s.gif"
+    argv = [
+        "render",
+        str(d / "spoken.glb"),
+        "--gif",
+        str(gif),
+        "--clip",
+        "speech",
+        "--fps",
+        "5",
+        "--size",
+        "96",
+    ]
+    rc, text = run_forked(argv)
+    assert rc == 0, text
+    glb = read_for_render(d / "spoken.glb")
+    face = rd.animation_frames(glb, "speech", fps=5, size=(96, 96), frame="face")
+    whole = rd.animation_frames(glb, "speech", fps=5, size=(96, 96))
+    with Image.open(gif) as im:
+        first = np.asarray(im.convert("RGB")).astype(int)
+    # the GIF is the face-framed animation (up to its palette), where the face fills more of the frame
+    assert np.abs(first - face[0]).mean() < 0.5 * np.abs(first - whole[0]).mean()
+    covered = [float((f != 255).any(axis=2).mean()) for f in (face[0], whole[0])]
+    assert covered[0] > covered[1] + 0.1, covered
+
+
 def test_doctests():
     import doctest
 

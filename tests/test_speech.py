@@ -269,7 +269,7 @@ def test_docstring_examples(speech):
     import doctest
     import importlib
 
-    for name in ("", ".audio", ".phones", ".timeline", ".livelink"):
+    for name in ("", ".audio", ".phones", ".timeline", ".livelink", ".chunks"):
         mod = importlib.import_module("facebones.speech" + name)
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
         assert res.failed == 0 and res.attempted > 0, name
@@ -306,3 +306,125 @@ def test_lips_anticipate_the_next_vowel(speech):
 def test_messages_name_the_transcript_source(speech):
     with pytest.raises(FacebonesError, match=r"^notes\.txt: no pronounceable word"):
         speech.speech_curves(text="?!", text_source="notes.txt")
+
+
+# ------------------------------------------------------------------------ long recordings in chunks
+
+#: Silence put between the recordings of the made long recording: a pause (over MIN_PAUSE_S).
+GAP_S = 0.6
+#: Its floor noise, -60 dBFS: a quiet room at speech gain, not digital silence.
+FLOOR = 1e-3
+
+
+@pytest.fixture(scope="module")
+def long_recording(speech):
+    """The test recordings twice over with pauses between them, over CHUNK_MAX_S: (audio, text, where
+    each recording starts and ends)."""
+    from facebones.speech.audio import as_audio, read_audio
+
+    parts, text, spans, t = [], [], [], GAP_S
+    parts.append(np.zeros(int(GAP_S * 16000), np.float32))
+    for _ in range(2):
+        for name, tx in TRANSCRIPTS.items():
+            a = read_audio(DATA / name)
+            parts += [a.samples, np.zeros(int(GAP_S * 16000), np.float32)]
+            spans.append((t, t + a.duration, tx))
+            t += a.duration + GAP_S
+            text.append(tx)
+    x = np.concatenate(parts)
+    x = x + np.random.default_rng(0).normal(0, FLOOR, len(x)).astype(np.float32)
+    return as_audio(x, 16000, source="long"), " ".join(text), spans
+
+
+def _merged(phones):
+    """(phone, start, end, word) rows, neighbouring silences merged."""
+    out = []
+    for p in phones:
+        if out and p.phone == "SIL" and out[-1][0] == "SIL":
+            out[-1] = ("SIL", out[-1][1], p.end, None)
+        else:
+            out.append((p.phone, p.start, p.end, p.word))
+    return out
+
+
+def test_long_recordings_are_cut_in_pauses_only(speech, long_recording):
+    from facebones.speech.audio import read_audio
+    from facebones.speech.chunks import CHUNK_MAX_S, cut_times
+
+    audio, _, spans = long_recording
+    assert audio.duration > 2 * CHUNK_MAX_S
+    cuts = cut_times(audio)
+    assert len(cuts) >= 2
+    edges = [0.0, *cuts, audio.duration]
+    assert all(b - a <= CHUNK_MAX_S for a, b in zip(edges[:-1], edges[1:], strict=True))
+    for c in cuts:  # in a pause between two recordings, never inside one
+        assert any(e1 < c < s2 for (_, e1, _), (s2, _, _) in zip(spans[:-1], spans[1:], strict=True)), c
+    for name in TRANSCRIPTS:  # a short recording is never cut
+        assert cut_times(read_audio(DATA / name)) == []
+
+
+def test_noisy_recordings_are_cut_in_silence_or_not_at_all(speech, long_recording):
+    from facebones.speech.audio import as_audio, frame_levels
+    from facebones.speech.chunks import cut_times
+
+    audio, _, _ = long_recording
+    x = audio.samples.astype(np.float64)
+    ft, db = frame_levels(audio)
+    loud = np.percentile(db[db > -50], 95)
+    frame = np.minimum(np.arange(len(x)) // 160, len(db) - 1)  # each sample's 10 ms frame
+    power = np.mean(x[db[frame] > loud - 30] ** 2)  # the speech's power, for the SNR
+    rng = np.random.default_rng(1)
+    for snr_db, cut in ((20, True), (10, False)):
+        noisy = as_audio(x + rng.normal(0, np.sqrt(power / 10 ** (snr_db / 10)), len(x)), 16000)
+        cuts = cut_times(noisy)
+        assert bool(cuts) == cut, (snr_db, cuts)
+        for c in cuts:  # in silence of the clean recording: within 50 ms, 25 dB below its peaks
+            assert db[np.abs(ft - c) <= 0.05].max() < loud - 25, (snr_db, c)
+
+
+def test_alignment_of_chunks_is_the_alignment_of_the_pieces(speech, long_recording, caplog):
+    from facebones.speech.audio import as_audio
+    from facebones.speech.chunks import cut_times
+    from facebones.speech.phones import align
+
+    audio, text, spans = long_recording
+    cuts = cut_times(audio)
+    with caplog.at_level(logging.INFO, logger="facebones.speech.phones"):
+        got = align(audio, text, workers=2)
+    assert "one utterance" not in caplog.text  # the chunks aligned: no fall-back to the whole
+    # each piece between two cuts, aligned on its own to the transcripts of the recordings inside it
+    edges = [0, *(int(round(c * 16000)) for c in cuts), len(audio.samples)]
+    expected = []
+    for s, e in zip(edges[:-1], edges[1:], strict=True):
+        words = " ".join(tx for a, b, tx in spans if s / 16000 < a and b < e / 16000)
+        piece = as_audio(audio.samples[s:e], 16000)
+        expected += [
+            type(p)(p.phone, p.start + s / 16000, p.end + s / 16000, p.word) for p in align(piece, words)
+        ]
+    g, x = _merged(got), _merged(expected)
+    assert [r[0] for r in g] == [r[0] for r in x] and [r[3] for r in g] == [r[3] for r in x]
+    assert np.allclose([r[1:3] for r in g], [r[1:3] for r in x], atol=1e-9)
+    # in this process (one worker) the same
+    assert _merged(align(audio, text, workers=1)) == g
+    # the words are all there, in order, each recording's inside its own span
+    words = [p.word for p in got if p.word is not None]
+    assert list(dict.fromkeys(words))[:3] == ["go", "forward", "ten"]
+    for a, b, _ in spans:
+        inside = [p for p in got if p.word is not None and a - 0.05 < p.centre < b + 0.05]
+        assert inside
+
+
+def test_recognition_of_chunks_is_the_recognition_of_the_pieces(speech, long_recording):
+    from facebones.speech.audio import as_audio
+    from facebones.speech.chunks import cut_times
+    from facebones.speech.phones import recognise
+
+    audio, _, _ = long_recording
+    edges = [0, *(int(round(c * 16000)) for c in cut_times(audio)), len(audio.samples)]
+    expected = []
+    for s, e in zip(edges[:-1], edges[1:], strict=True):
+        piece = recognise(as_audio(audio.samples[s:e], 16000))
+        expected += [type(p)(p.phone, p.start + s / 16000, p.end + s / 16000, p.word) for p in piece]
+    g, x = _merged(recognise(audio, workers=2)), _merged(expected)
+    assert [r[0] for r in g] == [r[0] for r in x]
+    assert np.allclose([r[1:3] for r in g], [r[1:3] for r in x], atol=1e-9)

@@ -27,9 +27,15 @@ Choices (what is used, and why):
 * **Audio** through libsndfile (``soundfile``): WAV, FLAC, OGG at any rate, mixed to mono and
   resampled to 16 kHz by band-limited Fourier interpolation in numpy (scipy.signal's import alone
   takes over a second) (:mod:`facebones.speech.audio`).
-* **Limits.** US English only. Alignment is one utterance: its cost grows faster than the length
-  (60 s: 3.5 s CPU; 180 s: 12 s and 0.6 GB), so recordings of many minutes are slow. Allphone
-  recognition misses many consonants (word-final bilabials among them).
+* **Long recordings** (over 15 s, :data:`facebones.speech.chunks.CHUNK_MAX_S`) are cut in the
+  quietest moment of pauses (energy below the speech range, or near the noise floor of a noisy
+  recording, for at least 0.3 s) into chunks of at most that
+  length; the transcript's words are shared out chunk by chunk in order (a word pass per chunk that
+  may stop after any word), and the chunks are aligned — or recognised — in worker processes, one
+  per core (PocketSphinx holds the GIL). Cost and memory grow with the length, not faster
+  (:mod:`facebones.speech.chunks`). Shorter recordings are one utterance, as before.
+* **Limits.** US English only. Allphone recognition misses many consonants (word-final bilabials
+  among them). A long recording without pauses of 0.3 s is one utterance (slow, large).
 
 Both libraries are the optional extra ``facebones[speech]``.
 

@@ -341,7 +341,6 @@ def _script_check(text: str, what: str) -> None:
 # ------------------------------------------------------------------------------------- decoders
 
 _LOCK = threading.Lock()
-_DECODERS: dict[str, object] = {}
 _DICTIONARY: list = []
 
 
@@ -414,19 +413,17 @@ def _decoder_with(lines: list[str], **config):
 
 
 def _allphone_decoder():
-    """The process's phone-recognition decoder, made once. Call under _LOCK."""
-    d = _DECODERS.get("allphone")
-    if d is None:
-        ps = _pocketsphinx()
-        d = _decoder_with(
-            ["a AH"],  # allphone search reads no words; the decoder wants a dictionary all the same
-            allphone=ps.get_model_path("en-us/en-us-phone.lm.bin"),
-            beam=ALLPHONE_BEAM,
-            pbeam=ALLPHONE_BEAM,
-            lw=ALLPHONE_LW,
-        )
-        _DECODERS["allphone"] = d
-    return d
+    """A new phone-recognition decoder (30 ms to make). One per recording: a decoder keeps state
+    from one utterance to the next (its noise estimate, ``remove_noise``), so a reused one would
+    recognise the same audio differently after other recordings."""
+    ps = _pocketsphinx()
+    return _decoder_with(
+        ["a AH"],  # allphone search reads no words; the decoder wants a dictionary all the same
+        allphone=ps.get_model_path("en-us/en-us-phone.lm.bin"),
+        beam=ALLPHONE_BEAM,
+        pbeam=ALLPHONE_BEAM,
+        lw=ALLPHONE_LW,
+    )
 
 
 def _phone_name(name: str) -> str:
@@ -460,8 +457,13 @@ def _tidy(phones: list[Phone], duration: float) -> tuple[Phone, ...]:
 # ----------------------------------------------------------------------------------- alignment
 
 
-def align(audio: Audio, text: str, *, what: str = "--text") -> tuple[Phone, ...]:
+def align(audio: Audio, text: str, *, what: str = "--text", workers: int | None = None) -> tuple[Phone, ...]:
     """Phones of ``text`` aligned to ``audio`` (forced alignment, PocketSphinx 5).
+
+    A recording of at most :data:`~facebones.speech.chunks.CHUNK_MAX_S` is one utterance: a word pass
+    (``set_align_text``) then a phone pass (``set_alignment``). A longer one is cut at pauses
+    (:func:`~facebones.speech.chunks.cut_times`) and each chunk aligned the same way, on its share
+    of the words, in worker processes (:func:`_align_chunked`).
 
     Parameters
     ----------
@@ -471,6 +473,8 @@ def align(audio: Audio, text: str, *, what: str = "--text") -> tuple[Phone, ...]
         What is said, in English.
     what : str
         How messages name the transcript.
+    workers : int, optional
+        Processes for the chunks of a long recording (default: the cores this process may use).
 
     Returns
     -------
@@ -489,6 +493,8 @@ def align(audio: Audio, text: str, *, what: str = "--text") -> tuple[Phone, ...]
     >>> [p.phone for p in align(a, "go forward ten meters") if p.word == "go"]  # doctest: +SKIP
     ['G', 'OW']
     """
+    from .chunks import cut_times
+
     _script_check(text, what)
     tokens = words_of(text)
     dictionary = _dictionary()
@@ -498,27 +504,69 @@ def align(audio: Audio, text: str, *, what: str = "--text") -> tuple[Phone, ...]
     for w, ph in prons:
         if ph and w not in entries:
             entries[w] = dictionary.lines(w) or [f"{w} {' '.join(ph)}"]
-    d = _decoder_with([line for lines in entries.values() for line in lines], lm=None)
-    pcm = audio.pcm16()
-    try:
-        d.set_align_text(" ".join(words))
-        d.start_utt()
-        d.process_raw(pcm, full_utt=True)
-        d.end_utt()
-        if d.hyp() is None:
-            raise RuntimeError("no alignment")
-        d.set_alignment()
-        d.start_utt()
-        d.process_raw(pcm, full_utt=True)
-        d.end_utt()
-        alignment = d.get_alignment()
-    except RuntimeError:
-        alignment = None
-    if alignment is None:
+    cuts = cut_times(audio)
+    if cuts:
+        phones = _align_chunked(audio, words, entries, cuts, workers)
+        if phones is not None:
+            return phones
+        _log.info("%s: a chunk could not be aligned; aligning the recording as one utterance", audio.source)
+    phones = _align_words(audio.samples, words, entries)
+    if phones is None:
         raise FacebonesError(
             f"{audio.source}: the transcript ({count(len(words), 'word')}) cannot be aligned to the "
             f"recording; check that {what} is what is said, or give no transcript to recognise the phones"
         )
+    if not any(p.word is not None for p in phones):
+        raise FacebonesError(
+            f"{audio.source}: no word of the transcript was found in the recording; check {what}"
+        )
+    return phones
+
+
+def _entry_lines(words: list[str], entries: dict[str, list[str]]) -> list[str]:
+    """The dictionary lines of ``words`` (each word once, in order of first use)."""
+    return [line for w in dict.fromkeys(words) for line in entries[w]]
+
+
+def _align_words(samples: np.ndarray, words: list[str], entries: dict[str, list[str]]):
+    """Forced alignment of ``words`` to 16 kHz ``samples`` as one utterance: a word pass then a
+    phone pass, with a decoder whose dictionary holds the words' lines only. When the phone pass
+    fails after ``set_align_text``'s word pass, both passes are run again on
+    :func:`_activate_word_grammar`'s grammar.
+
+    Returns
+    -------
+    tuple of Phone or None
+        Covering the samples (:func:`_tidy`); None when the words cannot be aligned.
+    """
+    from .audio import RATE
+
+    a = Audio(samples=samples, rate=RATE, source="<chunk>", source_rate=RATE)
+    pcm = a.pcm16()
+    alignment = None
+    for grammar in ("align_text", "words"):
+        d = _decoder_with(_entry_lines(words, entries), lm=None)
+        try:
+            if grammar == "align_text":
+                d.set_align_text(" ".join(words))
+            else:
+                _activate_word_grammar(d, words, entries)
+            d.start_utt()
+            d.process_raw(pcm, full_utt=True)
+            d.end_utt()
+            if d.hyp() is None:
+                raise RuntimeError("no alignment")
+            d.set_alignment()
+            d.start_utt()
+            d.process_raw(pcm, full_utt=True)
+            d.end_utt()
+            alignment = d.get_alignment()
+        except RuntimeError:
+            alignment = None
+        if alignment is not None:
+            break
+    if alignment is None:
+        return None
     phones = []
     for word in alignment:
         wname = re.sub(r"\(\d+\)$", "", word.name)
@@ -532,33 +580,167 @@ def align(audio: Audio, text: str, *, what: str = "--text") -> tuple[Phone, ...]
                     None if filler else wname,
                 )
             )
-    got = [p.word for p in phones if p.word is not None]
-    if not got:
-        raise FacebonesError(
-            f"{audio.source}: no word of the transcript was found in the recording; check {what}"
-        )
-    return _tidy(phones, audio.duration)
+    return _tidy(phones, a.duration)
 
 
-def recognise(audio: Audio) -> tuple[Phone, ...]:
+def _activate_word_grammar(decoder, words: list[str], entries: dict[str, list[str]]) -> None:
+    """Search ``words`` in order with silence allowed anywhere and their alternative pronunciations:
+    ``set_align_text``'s grammar without its sentence-start and -end words. PocketSphinx 5's phone
+    pass fails ("Failed to stop utterance processing") when the word pass puts a one-frame ``<s>``
+    before a leading silence, as it does on some recordings that start in silence; this grammar has
+    no ``<s>``, so the retry aligns them."""
+    tr = [(j, j + 1, 1.0, w) for j, w in enumerate(words)]
+    fsg = decoder.create_fsg("words", 0, len(words), tr)
+    fsg.add_silence("<sil>", -1, 1.0)
+    for w in dict.fromkeys(words):
+        for alt in entries[w][1:]:
+            fsg.add_alt(w, alt.split()[0])
+    decoder.add_fsg("words", fsg)
+    decoder.activate_search("words")
+
+
+#: The most words a chunk's word pass looks ahead in the transcript per second of the chunk: fast
+#: read speech reaches 6-7 syllables per second (Jacewicz et al. 2009) and a word has at least one.
+MAX_WORDS_PER_S = 8.0
+#: The chunk word pass scores the acoustic model every second 10 ms frame (PocketSphinx's ``ds``,
+#: frame downsampling): it only has to tell which words lie before a pause of at least 300 ms, 15
+#: frames of 20 ms, and costs 0.6 of the full-rate pass (0.71 s instead of 1.19 s of CPU per minute).
+#: The chunks are then aligned at the full rate.
+PREFIX_DOWNSAMPLE = 2
+
+
+def _prefix_words(
+    decoder, samples: np.ndarray, words: list[str], entries: dict[str, list[str]]
+) -> int | None:
+    """How many of ``words`` (from their first) are said in ``samples``: a Viterbi word pass over a
+    grammar of the words in order that may end after any of them (a null transition from each word's
+    end to the final state), silence and alternative pronunciations allowed as in
+    ``set_align_text``'s grammar. None when no path reaches the end."""
+    from .audio import RATE
+
+    m = len(words)
+    tr: list[tuple] = [(0, 1, 1.0, "<s>")]
+    tr += [(j + 1, j + 2, 1.0, w) for j, w in enumerate(words)]
+    final = m + 2
+    tr += [(j, final, 1.0) for j in range(1, m + 2)]
+    tr.append((final, final + 1, 1.0, "</s>"))
+    fsg = decoder.create_fsg("prefix", 0, final + 1, tr)
+    fsg.add_silence("<sil>", -1, 1.0)
+    for w in dict.fromkeys(words):
+        for alt in entries[w][1:]:
+            fsg.add_alt(w, alt.split()[0])
+    decoder.add_fsg("prefix", fsg)
+    decoder.activate_search("prefix")
+    pcm = Audio(samples=samples, rate=RATE, source="<chunk>", source_rate=RATE).pcm16()
+    try:
+        decoder.start_utt()
+        decoder.process_raw(pcm, full_utt=True)
+        decoder.end_utt()
+    except RuntimeError:
+        return None
+    if decoder.hyp() is None:
+        return None
+    said = [s.word for s in decoder.seg() if not s.word.startswith(("<", "[", "+"))]
+    return len(said)
+
+
+def _offset(phones, t0: float) -> list[Phone]:
+    return [Phone(p.phone, p.start + t0, p.end + t0, p.word) for p in phones]
+
+
+def _align_chunked(audio: Audio, words: list[str], entries, cuts: list[float], workers: int | None):
+    """:func:`align` of a recording cut at ``cuts``, or None when a chunk cannot be aligned.
+
+    The words are shared out chunk by chunk, in order: a word pass over each chunk on a grammar of
+    the words not yet placed that may stop after any word (:func:`_prefix_words`) says how many the
+    chunk holds; the last chunk takes the rest. This keeps the transcript's order (a repeated
+    phrase cannot be placed in the wrong chunk, as matching each chunk against the whole text
+    could) and each pass sees one chunk, so cost and memory grow with the length, not faster.
+    A chunk whose pass finds no path is merged with the next. Each chunk and its words are then
+    aligned as a recording of their own (:func:`_align_words`, the same two passes as a short
+    recording) in :func:`~facebones.speech.chunks.chunk_pool`'s workers, submitted as soon as their
+    words are known; the chunks' phones, shifted to their start, tile the recording.
+    """
+    from .audio import RATE
+    from .chunks import chunk_pool
+
+    x = audio.samples
+    edges = [0, *(int(round(c * RATE)) for c in cuts), len(x)]
+    n = len(edges) - 1
+    jobs: list[tuple[int, int, object]] = []
+    decoder = _decoder_with(_entry_lines(words, entries), lm=None, ds=PREFIX_DOWNSAMPLE)
+    with chunk_pool(n, workers) as pool:
+        i = 0
+        s = edges[0]
+        for k in range(n):
+            e = edges[k + 1]
+            if k == n - 1:
+                take = words[i:]
+            else:
+                look = int(np.ceil((e - s) / RATE * MAX_WORDS_PER_S)) + 2
+                got = _prefix_words(decoder, x[s:e], words[i : i + look], entries)
+                if got is None:
+                    continue  # merged with the next chunk
+                take = words[i : i + got]
+            job = pool.submit(_align_words, x[s:e], take, {w: entries[w] for w in take}) if take else None
+            jobs.append((s, e, job))
+            i += len(take)
+            s = e
+        out: list[Phone] = []
+        for s, e, job in jobs:
+            if job is None:
+                out.append(Phone("SIL", s / RATE, e / RATE))
+                continue
+            got = job.result()
+            if got is None:
+                return None
+            out.extend(_offset(got, s / RATE))
+    if not any(p.word is not None for p in out):
+        return None
+    return _tidy(out, audio.duration)
+
+
+def recognise(audio: Audio, *, workers: int | None = None) -> tuple[Phone, ...]:
     """Phones recognised in ``audio`` without a transcript (PocketSphinx allphone search with the
     wheel's English phone trigram).
+
+    A recording longer than :data:`~facebones.speech.chunks.CHUNK_MAX_S` is cut at pauses and the
+    chunks recognised in worker processes (``workers``, default the cores this process may use).
 
     Returns
     -------
     tuple of Phone
         Covering ``[0, audio.duration]``; noise and silence as ``"SIL"``; ``word`` is None.
     """
-    with _LOCK:
-        d = _allphone_decoder()
-        d.start_utt()
-        d.process_raw(audio.pcm16(), full_utt=True)
-        d.end_utt()
-        phones = [
-            Phone(_phone_name(s.word), s.start_frame / FRAME_RATE, (s.end_frame + 1) / FRAME_RATE)
-            for s in d.seg()
-        ]
-    return _tidy(phones, audio.duration)
+    from .audio import RATE
+    from .chunks import chunk_pool, cut_times
+
+    cuts = cut_times(audio)
+    if not cuts:
+        return _recognise_samples(audio.samples)
+    x = audio.samples
+    edges = [0, *(int(round(c * RATE)) for c in cuts), len(x)]
+    with chunk_pool(len(edges) - 1, workers) as pool:
+        spans = zip(edges[:-1], edges[1:], strict=True)
+        jobs = [(s, pool.submit(_recognise_samples, x[s:e])) for s, e in spans]
+        out = [p for s, job in jobs for p in _offset(job.result(), s / RATE)]
+    return _tidy(out, audio.duration)
+
+
+def _recognise_samples(samples: np.ndarray) -> tuple[Phone, ...]:
+    """Allphone recognition of 16 kHz ``samples`` as one utterance (:func:`_tidy`)."""
+    from .audio import RATE
+
+    a = Audio(samples=samples, rate=RATE, source="<chunk>", source_rate=RATE)
+    d = _allphone_decoder()
+    d.start_utt()
+    d.process_raw(a.pcm16(), full_utt=True)
+    d.end_utt()
+    phones = [
+        Phone(_phone_name(s.word), s.start_frame / FRAME_RATE, (s.end_frame + 1) / FRAME_RATE)
+        for s in d.seg()
+    ]
+    return _tidy(phones, a.duration)
 
 
 # ------------------------------------------------------------------------------------ text only
