@@ -3,22 +3,29 @@
 Run: .venv/bin/python bench/bench_visemes.py   (appends or replaces the ``## Visemes`` section of
 bench/RESULTS_speech.md; about a minute)
 
-1. Artist check: the rig of Rocketbox's head.obj (built from the mesh alone, ``viseme_poses``) is
-   baked into morphs (``viseme_morphs``, clamped to the rig's limits) and each is compared with the
-   artist's shape of the same name (``visemes.npz``, whose vertices are head.obj's: README of the
-   folder): the cosine of the two displacement fields over the mouth region, and the amplitude
-   ratio ‖ours‖ / ‖artist's‖ there. Mouth region: the vertices within ``MOUTH_RADIUS`` mouth widths
-   of the middle of the lips (the ``lip_upper`` / ``lip_lower`` landmarks), all parts but the
-   tongue (the rig has no tongue bone). No rigid motion is removed: the head stays still in both.
-   ``viseme_sil`` is zero in the file (and here): out of the mean.
+1. Artist check: the rig of Rocketbox's head.obj, built from the mesh alone with its visemes
+   (``facebones.rig(..., visemes=True)``), bakes them into morphs as the exported file does
+   (``Rig.viseme_morphs``: clamped to the rig's limits, which include the visemes' reach), and each
+   is compared with the artist's shape of the same name (``visemes.npz``, whose vertices are
+   head.obj's: README of the folder): the cosine of the two displacement fields over the mouth
+   region, and the amplitude ratio ‖ours‖ / ‖artist's‖ there. Mouth region: the vertices within
+   ``MOUTH_RADIUS`` mouth widths of the middle of the lips (the ``lip_upper`` / ``lip_lower``
+   landmarks), all parts but the tongue (the rig has no tongue bone). No rigid motion is removed:
+   the head stays still in both. ``viseme_sil`` is zero in the file (and here): out of the mean.
+   For reading the figures (all fitted on the artist's visemes, so bounds, not results): the best
+   per-bone rigid fit through the rig's weights; the best non-negative mix of the rig's ARKit
+   morphs; the best non-negative mix of the artist's own ARKit shapes (``arkit.npz``, lower face),
+   and those same weights on the rig's ARKit morphs (what a perfect viseme → ARKit table of this
+   artist would give through the rig's ARKit poses); and the cosine per region of the mouth
+   (upper lip, lower lip, corners, chin, above the lips).
 2. Bilabial closure: the mid-line lip gap of ``viseme_PP`` (:func:`facebones.visemes.lip_gap`, a
    share of the mouth width; target ≤ 5 %) on every public head, with the rest gap and ``viseme_aa``'s
    opening for scale.
 
 Development set: the recipes (``facebones/data/visemes.json``) were written from phonetics and FACS
-before the first comparison with Rocketbox's visemes (mean cosine 0.224, held out); two changes made
-after it (the jaw from the rig's jawOpen pose, AU16 in the parted-lip visemes) make the current
-figures development-set (the section says so). No constant was fitted numerically on them.
+before the first comparison with Rocketbox's visemes (mean cosine 0.224, held out); every change
+made after it (listed in the section) makes the current figures development-set. No constant was
+fitted numerically on them.
 """
 
 import os
@@ -32,7 +39,7 @@ from scipy.optimize import nnls
 import facebones
 from facebones.arkit import ARKIT_NAMES, arkit_morphs, arkit_poses
 from facebones.quality import fit_bone_transforms
-from facebones.visemes import VISEMES, lip_gap, lip_midline, viseme_morphs, viseme_poses
+from facebones.visemes import VISEMES, lip_gap, lip_midline, viseme_poses
 from facebones.weights import dense_from_top
 
 HERE = Path(__file__).resolve().parent
@@ -45,6 +52,53 @@ RESULTS = HERE / "RESULTS_speech.md"
 #: nose base (about 20 mm above the stomion) to the chin (stomion to menton about 45 mm on an adult,
 #: Farkas) and past the corners (half the mouth width, 25 mm): about one mouth width (50 mm).
 MOUTH_RADIUS = 1.0
+#: The regions of the mouth for the per-region cosines, in mouth widths w about the middle of the
+#: lips (head frame): the lips within 0.35 w of the mid-line (the red lips of a 50 mm mouth are
+#: about 35 mm wide between the philtrum columns' feet and the corners' folds), the corners beyond,
+#: each lip up to 0.08 w (4 mm) past its vermilion landmark; above and below that the nose base and
+#: the chin.
+LIP_HALF = 0.35
+LIP_PAST = 0.08
+REGION_NAMES = ("upper lip", "lower lip", "corners", "chin", "above")
+#: How the figure came to be (each step measured with this bench, the step before it on the same code).
+HISTORY = [
+    "**Development-set figures.** The recipes were first written from phonetics and FACS (jaw "
+    "opening per phoneme: Burnett 1999, Vatikiotis-Bateson & Ostry 1995; lip shape per phoneme: "
+    "Ladefoged, the Oculus reference) and the jaw was a bare turn about the jaw joint; that first, "
+    "held-out comparison with these artist visemes gave a mean cosine of **0.224**. Every change "
+    "since was made after looking at them (this artist's visemes are the only ones here), so the "
+    "figures below are development-set:",
+    "",
+    "1. the jaw's opening became the rig's own ARKit jawOpen pose (the mandible's turn and forward "
+    "glide and the skin it carries) scaled to the same incisal opening: 0.224 → 0.339;",
+    "2. AU16 (lower lip depressor, 0.5) in the visemes whose Oculus reference images show the teeth "
+    "between parted lips (TH, DD, kk, CH, SS, nn, E, I): → 0.369 (0.373 with the AU gains of "
+    "2026-12-21);",
+    "3. the bench measures the visemes as the exported file holds them (the rig made with its "
+    "visemes, whose limits include their reach); before, it clamped them to the limits of a rig "
+    "without visemes, which cut the ARKit pucker and funnel of O, U, RR and CH: 0.373 → 0.370 on "
+    "commit 7996476, 0.442 → 0.452 with the face stage's lip line from the detector's inner lips "
+    "(facebones/face, 2026-12-21), which parts this head's lips at their slit;",
+    "4. the recipes' FACS units are posed as the rig's ARKit shapes of the same units, by the AU → "
+    "ARKit table of data/emfacs.json (`au_to_arkit`, written for the emotion references), not as the "
+    "AU fields: on this head the AU16 field lowers the upper lip by nine tenths of the lower lip's "
+    "travel, mouthLowerDown by a sixth: 0.370 → 0.376 on commit 7996476, 0.452 → 0.471 with the "
+    "new lip line;",
+    "5. two recipe changes from phonetics and FACS: PP's red lips turned in against each other "
+    "(AU28 both lips, mouthRollUpper and mouthRollLower 0.3: a bilabial closure compresses the lips), "
+    "and AU12 (a smile: the corners lifted) dropped from E and I, whose spreading is AU20's sideways "
+    "pull: 0.376 → 0.400 on commit 7996476, 0.471 → 0.489 with the new lip line.",
+    "",
+    "Tried and left out: opening the jaw from its rest rather than from occlusion (the recipes' "
+    "jaw_mm less a 3 mm interocclusal rest space): 0.489 → 0.506 with the new lip line but 0.400 → "
+    "0.364 on commit 7996476; AU17 in FF (the lower lip pushed up to the incisors): FF −0.01 → 0.53, "
+    "but its lips pass each other (mid-line gap −2.4 % of the mouth width; the artist's FF is open, "
+    "+11 %), and in speech the vowel after an f stays shut (tests/test_speak.py); rounding U by "
+    "funnel 0.8 and pucker 0.3 instead of pucker 0.8 and funnel 0.3 (U 0.311 → 0.260, measured as "
+    "in step 2). No weight was fitted numerically. The AU amplitudes (facebones/units.py) are medians "
+    "of three artists' gains, Rocketbox's FACS shapes among them; with step 4 the visemes no longer "
+    "use them.",
+]
 HEADS = {
     "ICT-FaceKit": "ict-facekit/generic_neutral_mesh.obj",
     "Rocketbox head.obj": "rocketbox-female-adult-01/head.obj",
@@ -68,19 +122,41 @@ def mouth_region(r, mesh) -> np.ndarray:
     return np.flatnonzero(near)
 
 
-def artist_check() -> tuple[list, float, float, int]:
+def regions(r, rows) -> dict:
+    """The mouth region's rows split into upper lip, lower lip, corners, chin and above the lips
+    (``LIP_HALF``, ``LIP_PAST``; the lips apart at the middle of the two vermilion landmarks)."""
+    pts = r.face.points
+    P = {k: r.frame.to_frame(pts[k].point[None])[0] for k in ("lip_upper", "lip_lower", "mouth_L", "mouth_R")}
+    w = float(np.linalg.norm(P["mouth_L"] - P["mouth_R"]))
+    mid = 0.5 * (P["lip_upper"] + P["lip_lower"])
+    X = r.frame.to_frame(r.V[rows]) - mid
+    top, bottom = P["lip_upper"][1] - mid[1] + LIP_PAST * w, P["lip_lower"][1] - mid[1] - LIP_PAST * w
+    inner, lips = np.abs(X[:, 0]) < LIP_HALF * w, (X[:, 1] < top) & (X[:, 1] > bottom)
+    return {
+        "upper lip": inner & lips & (X[:, 1] >= 0),
+        "lower lip": inner & lips & (X[:, 1] < 0),
+        "corners": ~inner & lips,
+        "chin": X[:, 1] <= bottom,
+        "above": X[:, 1] >= top,
+    }
+
+
+def artist_check() -> tuple[list, float, float, int, dict, dict]:
     from facebones.io import load_mesh
 
     path = CORPUS / "rocketbox-female-adult-01" / "head.obj"
     mesh = load_mesh(path)
-    r = facebones.rig(path, clips=False)
+    r = facebones.rig(path, clips=False, visemes=True)
     t = time.perf_counter()
-    poses = viseme_poses(r)
+    viseme_poses(r)
     seconds = time.perf_counter() - t
-    morphs = dict(viseme_morphs(r, poses, r.limits))
+    morphs = dict(r.viseme_morphs())
     z = np.load(CORPUS / "rocketbox-female-adult-01" / "visemes.npz")
     ref = dict(zip([str(n) for n in z["names"]], z["deltas"].astype(float), strict=True))
+    za = np.load(CORPUS / "rocketbox-female-adult-01" / "arkit.npz")
+    art_ak = dict(zip([str(n) for n in za["names"]], za["deltas"].astype(float), strict=True))
     rows = mouth_region(r, mesh)
+    parts = regions(r, rows)
     # bounds, fitted on the artist's visemes themselves (for reading the figures only): the best
     # per-bone rigid fit through the rig's weights (the skeleton's ceiling), and the best
     # non-negative mix of the rig's own ARKit morphs (what any recipe of ARKit shapes could reach)
@@ -90,13 +166,20 @@ def artist_check() -> tuple[list, float, float, int]:
     ceiling = dict(zip(moving, fit, strict=True))
     ak = dict(arkit_morphs(r, arkit_poses(r)))
     B = np.stack([ak[n][rows].ravel() for n in ARKIT_NAMES], 1)
-    out = []
+    # the artist's lower-face ARKit shapes (its eye and brow shapes barely reach the mouth region:
+    # a least-squares mix gives them weights in the hundreds)
+    lower = [n for n in ARKIT_NAMES if n.startswith(("jaw", "mouth", "cheekPuff", "nose"))]
+    B_art = np.stack([art_ak[n][rows].ravel() for n in lower], 1)
+    B_rig = np.stack([ak[n][rows].ravel() for n in lower], 1)
+    same = {n: cos(ak[n][rows], art_ak[n][rows]) for n in lower}
+    out, by_region = [], {}
     for name in VISEMES:
         a, b = morphs[name][rows], ref[name][rows]
         if not np.abs(b).any():
-            out.append((name, None, None, None, None))
+            out.append((name, None, None, None, None, None, None))
             continue
         w, _ = nnls(B, b.ravel())
+        w_art, _ = nnls(B_art, b.ravel())
         out.append(
             (
                 name,
@@ -104,16 +187,26 @@ def artist_check() -> tuple[list, float, float, int]:
                 float(np.linalg.norm(a) / np.linalg.norm(b)),
                 cos(ceiling[name][rows], b),
                 cos(B @ w, b.ravel()),
+                cos(B_art @ w_art, b.ravel()),
+                cos(B_rig @ w_art, b.ravel()),
             )
         )
+        by_region[name] = {
+            k: (
+                cos(a[m], b[m]),
+                float((b[m] ** 2).sum() / (b**2).sum()),
+                float((a[m] ** 2).sum() / (a**2).sum()),
+            )
+            for k, m in parts.items()
+        }
     mean = float(np.mean([o[1] for o in out if o[1] is not None]))
-    return out, mean, seconds, len(rows)
+    return out, mean, seconds, len(rows), by_region, same
 
 
 def closure_rows() -> list:
     out = []
     for label, rel in HEADS.items():
-        r = facebones.rig(CORPUS / rel, clips=False)
+        r = facebones.rig(CORPUS / rel, clips=False, visemes=True)
         line = lip_midline(r)
         if not r.landmarks.get("mouth_found", True):
             out.append((label, "no mouth found", None, None, line))
@@ -121,55 +214,67 @@ def closure_rows() -> list:
         if not len(line.upper) or not len(line.lower):
             out.append((label, "no lip vertices at the mid-line", None, None, line))
             continue
-        m = dict(viseme_morphs(r, viseme_poses(r), r.limits))
+        m = dict(r.viseme_morphs())
         out.append((label, lip_gap(r), lip_gap(r, m["viseme_PP"]), lip_gap(r, m["viseme_aa"]), line))
     return out
 
 
-def section(scores, mean, seconds, n_rows, closure) -> str:
+def section(scores, mean, seconds, n_rows, closure, by_region, same) -> str:
     lines = [
         "## Visemes",
         "",
         "`.venv/bin/python bench/bench_visemes.py` (facebones/visemes.py, recipes in "
-        "facebones/data/visemes.json; the rig built from Rocketbox's head.obj alone).",
+        "facebones/data/visemes.json; the rig built from Rocketbox's head.obj alone, with its visemes, "
+        "baked as the exported file bakes them).",
         "",
-        "**Development-set figures.** The recipes were first written from phonetics and FACS (jaw "
-        "opening per phoneme: Burnett 1999, Vatikiotis-Bateson & Ostry 1995; lip shape per phoneme: "
-        "Ladefoged, the Oculus reference) and the jaw was a bare turn about the jaw joint; that first, "
-        "held-out comparison with these artist visemes gave a mean cosine of **0.224**. Two changes "
-        "were then made after looking at it (so the figures below are development-set, this artist's "
-        "visemes being the only ones here): the jaw's opening became the rig's own ARKit jawOpen pose "
-        "(the mandible's turn and forward glide and the skin it carries) scaled to the same incisal "
-        "opening (0.224 → 0.339), and AU16 (lower lip depressor, 0.5) was added to the visemes whose "
-        "Oculus reference images show the teeth between parted lips (TH, DD, kk, CH, SS, nn, E, I), "
-        "after a non-negative decomposition of the artist's visemes into its own ARKit shapes showed "
-        "it lowering the lower lip in them (0.339 → 0.369). The poses are also made mirror-symmetric "
-        "(no change here). No weight was fitted numerically. The table is re-measured on every run, "
-        "with the AU amplitudes and ARKit poses of the day (0.369 became 0.373 when facebones/units.py "
-        "changed its AU gains on 2026-12-21). The AU amplitudes (facebones/units.py "
-        "`AU_GAIN`) are medians of three artists' gains, Rocketbox's FACS shapes among them.",
+        *HISTORY,
         "",
         f"### Against an artist's visemes (Rocketbox head.obj; mouth region: {n_rows} vertices within "
         f"{MOUTH_RADIUS:g} mouth width of the lips' middle, tongue excluded)",
         "",
-        "| viseme | cosine | amplitude ratio | skeleton ceiling | best mix of the rig's ARKit morphs |",
-        "|---|---|---|---|---|",
+        "| viseme | cosine | amplitude ratio | skeleton ceiling | best mix of the rig's ARKit morphs "
+        "| artist's own ARKit mix | that mix on the rig's ARKit morphs |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for name, c, a, ceil, mix in scores:
+    for name, c, a, ceil, mix, own, own_rig in scores:
         if c is None:
-            lines.append(f"| {name} | (zero in the file: out of the mean) | | | |")
+            lines.append(f"| {name} | (zero in the file: out of the mean) | | | | | |")
         else:
-            lines.append(f"| {name} | {c:.3f} | {a:.2f} | {ceil:.3f} | {mix:.3f} |")
+            lines.append(
+                f"| {name} | {c:.3f} | {a:.2f} | {ceil:.3f} | {mix:.3f} | {own:.3f} | {own_rig:.3f} |"
+            )
     kept = [o for o in scores if o[1] is not None]
     lines += [
         "",
         f"mean cosine over {len(kept)} visemes: **{mean:.3f}** (target ≥ 0.6). Skeleton ceiling "
         f"(best per-bone rigid fit of each artist viseme through the rig's weights, "
         f"`quality.fit_bone_transforms`): {np.mean([o[3] for o in kept]):.3f}; best non-negative mix "
-        f"of the rig's 52 ARKit morphs fitted to each artist viseme: {np.mean([o[4] for o in kept]):.3f} "
-        "(both fitted on the artist's visemes: bounds for reading the figure, not results). Posing the "
-        f"15 visemes took {seconds:.2f} s (the ARKit transfer for the jaw and the pucker, funnel and "
-        "lip-roll units included).",
+        f"of the rig's 52 ARKit morphs fitted to each artist viseme: {np.mean([o[4] for o in kept]):.3f}; "
+        f"best non-negative mix of the artist's own lower-face ARKit shapes (arkit.npz): "
+        f"{np.mean([o[5] for o in kept]):.3f}, and those weights on the rig's ARKit morphs: "
+        f"{np.mean([o[6] for o in kept]):.3f} (all fitted on the artist's visemes: bounds for reading "
+        "the figure, not results). The artist builds its visemes almost exactly from its own ARKit "
+        "shapes, but its mix carries over to the rig's ARKit poses (transferred from ICT-FaceKit's "
+        "shapes) only in part: on this head's mouth region the rig's lower-face ARKit morphs have a "
+        f"median cosine of {np.median(list(same.values())):.2f} with the artist's shapes of the same "
+        "name, the lowest "
+        + ", ".join(f"{n} {c:.2f}" for n, c in sorted(same.items(), key=lambda kv: kv[1])[:5])
+        + ". So a viseme → ARKit table, however faithful to this artist, is bounded by the ARKit "
+        f"transfer, not by the table. Posing the 15 visemes took {seconds:.2f} s (the ARKit transfer "
+        "included).",
+        "",
+        "Per region: cosine of ours with the artist's there (the artist's share of its motion in that "
+        "region / ours). Upper and lower lip: within "
+        f"{LIP_HALF:g} mouth widths of the mid-line, apart at the middle of the vermilion landmarks, up "
+        f"to {LIP_PAST:g} mouth widths past them; corners: beyond; chin and above: past the lips.",
+        "",
+        "| viseme | " + " | ".join(REGION_NAMES) + " |",
+        "|---|" + "---|" * len(REGION_NAMES),
+    ]
+    for name, reg in by_region.items():
+        cells = [f"{reg[k][0]:.2f} ({reg[k][1]:.2f} / {reg[k][2]:.2f})" for k in REGION_NAMES]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
         "",
         "### Bilabial closure (viseme_PP), every public head",
         "",
@@ -221,9 +326,9 @@ def write(text: str) -> None:
 
 
 def main():
-    scores, mean, seconds, n_rows = artist_check()
+    scores, mean, seconds, n_rows, by_region, same = artist_check()
     closure = closure_rows()
-    text = section(scores, mean, seconds, n_rows, closure)
+    text = section(scores, mean, seconds, n_rows, closure, by_region, same)
     write(text)
     print(text)
 

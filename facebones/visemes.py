@@ -16,10 +16,17 @@ as in JALI (Edwards, Landreth, Fiume & Singh, *JALI: an animator-centric viseme 
   rig opens by its own ARKit ``jawOpen`` pose instead (``JAW_FROM_ARKIT``: the mandible turns and
   glides forward as it opens, and carries the skin of the chin and the lower lip), at the weight
   whose incisal drop equals that of θ (:func:`_incisal_drop`); a rig without it takes the bare turn.
-- **lips**: FACS action units of the rig (:data:`facebones.units.AU_FIELDS`) and, for the lip
-  units the AU fields do not cover (AU18 pucker, AU22 funnel, AU28 suck), the rig's ARKit shapes of
-  those units (:mod:`facebones.arkit`: ``mouthPucker``, ``mouthFunnel``, ``mouthRollLower``). The
-  lip parts never move the jaw: the jaw joint takes the recipe's opening alone.
+- **lips**: FACS action units, posed as the rig's ARKit shapes of the same units
+  (:mod:`facebones.arkit`) by the AU → ARKit table of ``data/emfacs.json`` (``au_to_arkit``:
+  AU10 ``mouthUpperUp``, AU16 ``mouthLowerDown``, AU17 ``mouthShrugLower``, AU20 ``mouthStretch``,
+  AU23 / AU24 ``mouthPress`` and the lip rolls, ...; written for the emotion references, not for the
+  visemes; ``LIPS_FROM_ARKIT``), and the lip units the table lacks as ARKit shapes directly (AU18
+  pucker ``mouthPucker``, AU22 funnel ``mouthFunnel``, AU28 suck ``mouthRollLower`` /
+  ``mouthRollUpper``). The ARKit poses keep a lip unit on its own lip where the AU fields
+  (:data:`facebones.units.AU_FIELDS`) do not: on Rocketbox's head, whose lips are one surface,
+  the AU16 field lowers the upper lip by nine tenths of the lower lip's travel, ``mouthLowerDown``
+  by a sixth (the lip regions of bench/bench_visemes.py). The lip parts never move the jaw:
+  the jaw joint takes the recipe's opening alone.
 - **closed** (the bilabials, ``viseme_PP``): the lips must meet. After the recipe, the vertical gap
   between the upper and the lower lip at the mid-line (:func:`lip_gap`) is closed exactly by a
   lip-closing field fitted to the facial bones (:func:`_closure`): the upper lip comes down by
@@ -71,6 +78,9 @@ LIP_DEPTH_SHARE = 0.2
 JAW_FROM_ARKIT = True
 JAW_ITERS = 4  # fixed-point steps of the jawOpen weight that gives the recipe's incisal opening
 FACE_MM = 200.0  # h in millimetres (the AU fields' convention; facebones.limits.FACE_MM)
+#: Pose the recipes' FACS units as the rig's ARKit shapes of the same units (``au_to_arkit`` of
+#: data/emfacs.json); False: as the AU fields (module notes).
+LIPS_FROM_ARKIT = True
 
 
 @lru_cache(maxsize=1)
@@ -217,6 +227,31 @@ def jaw_angle(rig, jaw_mm: float) -> float:
     return float(2.0 * np.arcsin(min(o / (2.0 * L), 1.0))) if L > 0 else 0.0
 
 
+def unit_shapes(aus: dict) -> dict[str, float]:
+    """FACS units ``{au: intensity}`` as ARKit shape weights ``{name: weight}`` by the AU → ARKit
+    table of data/emfacs.json (``au_to_arkit``; a name without a side is both sides').
+
+    Examples
+    --------
+    >>> unit_shapes({"16": 0.5})
+    {'mouthLowerDownLeft': 0.5, 'mouthLowerDownRight': 0.5}
+    """
+    from .units import load_recipes as load_emfacs
+
+    table = load_emfacs()["au_to_arkit"]
+    out: dict[str, float] = {}
+    for au, w in aus.items():
+        if str(au) not in table:
+            raise FacebonesError(
+                f"viseme recipes: AU{au} has no ARKit shapes in data/emfacs.json's au_to_arkit; add them "
+                "there or take the unit out of data/visemes.json"
+            )
+        for shape, f in table[str(au)].items():
+            for name in (shape,) if shape in ARKIT_NAMES else (shape + "Left", shape + "Right"):
+                out[name] = out.get(name, 0.0) + float(w) * float(f)
+    return out
+
+
 def _incisal_drop(rig, rv: np.ndarray, off: np.ndarray) -> float:
     """How far (input units, down the head's y axis) the jaw's local motion (rotation vector ``rv``
     about its joint, translation offset ``off``) carries the middle of the lips (the incisors)."""
@@ -237,8 +272,8 @@ def viseme_poses(rig, arkit: ArkitPoses | None = None) -> ArkitPoses:
     rig : Rig
         With its face stage (``rig.face``).
     arkit : ArkitPoses, optional
-        The rig's ARKit poses, for the lip units the AU fields lack; posed here
-        (:func:`facebones.arkit.arkit_poses`) when not given and a recipe needs them.
+        The rig's ARKit poses, for the jaw's opening and the lip units (module notes); posed
+        here (:func:`facebones.arkit.arkit_poses`) when not given.
 
     Returns
     -------
@@ -273,7 +308,7 @@ def viseme_poses(rig, arkit: ArkitPoses | None = None) -> ArkitPoses:
     if not rig.landmarks.get("mouth_found", True):
         return ArkitPoses(VISEMES, rotvec, offset, VISEMES)
     recipes = load_recipes()
-    if arkit is None and (JAW_FROM_ARKIT or any(r["arkit"] for r in recipes.values())):
+    if arkit is None and (JAW_FROM_ARKIT or LIPS_FROM_ARKIT or any(r["arkit"] for r in recipes.values())):
         from .arkit import arkit_poses
 
         arkit = arkit_poses(rig)
@@ -282,13 +317,19 @@ def viseme_poses(rig, arkit: ArkitPoses | None = None) -> ArkitPoses:
     mid = lip_midline(rig)
     for k, name in enumerate(VISEMES):
         rec = recipes[name]
-        rot, tr = pose_arrays(rig, {str(a): float(w) for a, w in rec["aus"].items()})
+        aus = {str(a): float(w) for a, w in rec["aus"].items()}
+        shapes = {str(n): float(w) for n, w in rec["arkit"].items()}
+        if LIPS_FROM_ARKIT:
+            for shape, w in unit_shapes(aus).items():
+                shapes[shape] = shapes.get(shape, 0.0) + w
+            aus = {}
+        rot, tr = pose_arrays(rig, aus)
         rv = Rotation.from_quat(rot).as_rotvec()
         off = tr - rest
-        for shape, w in rec["arkit"].items():
+        for shape, w in shapes.items():
             i = ARKIT_NAMES.index(shape)
-            rv += float(w) * arkit.rotvec[i]
-            off += float(w) * arkit.offset[i]
+            rv += w * arkit.rotvec[i]
+            off += w * arkit.offset[i]
         if j_jaw is not None:  # JALI: the jaw takes the recipe's opening alone
             rv[j_jaw], off[j_jaw] = 0.0, 0.0
             d_rv, d_off = _jaw_pose(rig, arkit, jaw_angle(rig, float(rec["jaw_mm"])))

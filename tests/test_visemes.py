@@ -10,7 +10,7 @@ import pytest
 from conftest import corpus_file, require
 
 import facebones
-from facebones.arkit import ARKIT_NAMES
+from facebones.arkit import ARKIT_NAMES, arkit_morphs, arkit_poses
 from facebones.errors import FacebonesError
 from facebones.gltf_read import read_glb
 from facebones.kinematics import rest_offsets
@@ -22,6 +22,7 @@ from facebones.visemes import (
     lip_gap,
     lip_midline,
     load_recipes,
+    unit_shapes,
     viseme_morphs,
     viseme_poses,
 )
@@ -31,6 +32,10 @@ CLI = [sys.executable, "-m", "facebones.cli"]
 PP_GAP = 0.05
 #: A mirror partner: a vertex this close (share of the mouth width) to another's mirror image.
 MIRROR_TOL = 1e-3
+#: A lip unit keeps to its own lip: the other lip's vertical travel at most this share of its own
+#: (FACS: AU16 depresses the lower lip, AU10 raises the upper; a quarter leaves room for the skin
+#: each lip drags across the slit).
+OTHER_LIP_SHARE = 0.25
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +82,34 @@ def test_names_and_recipes():
     assert [n for n, r in rec.items() if r.get("closed")] == ["viseme_PP"]
     data = json.loads((facebones.visemes.RECIPES).read_text())
     assert len(data["sources"]) >= 4
+
+
+def test_recipe_units_have_arkit_shapes():
+    """Every FACS unit of the recipes is posed as ARKit shapes (data/emfacs.json's au_to_arkit),
+    each a real ARKit name with a positive weight, both sides for a sided shape."""
+    for name, rec in load_recipes().items():
+        shapes = unit_shapes(rec["aus"])
+        assert set(shapes) <= set(ARKIT_NAMES), name
+        assert all(w > 0 for w in shapes.values()), name
+        assert bool(shapes) == bool(rec["aus"]), name
+    assert unit_shapes({"16": 0.5}) == {"mouthLowerDownLeft": 0.5, "mouthLowerDownRight": 0.5}
+    with pytest.raises(FacebonesError, match="au_to_arkit"):
+        unit_shapes({"99": 1.0})
+
+
+@pytest.mark.parametrize("which", ["ict_rig", "mask"])
+def test_lip_units_keep_to_their_lip(which, request):
+    """The visemes' lower-lip unit (AU16) and upper-lip unit (AU10), as the rig's ARKit shapes,
+    move their own lip's vermilion point and leave the other's nearly still."""
+    r = request.getfixturevalue(which)
+    morphs = dict(arkit_morphs(r, arkit_poses(r)))
+    pts = r.face.points
+    up, lo = (int(np.argmin(np.linalg.norm(r.V - pts[k].point, axis=1))) for k in ("lip_upper", "lip_lower"))
+    for au, own, other, sign in (("16", lo, up, -1.0), ("10", up, lo, 1.0)):
+        D = sum(w * morphs[n] for n, w in unit_shapes({au: 0.5}).items())
+        y = D @ r.frame.R[1]
+        assert sign * y[own] > 0, au
+        assert abs(y[other]) <= OTHER_LIP_SHARE * abs(y[own]), au
 
 
 @pytest.mark.parametrize("which", ["rocketbox", "mask"])
