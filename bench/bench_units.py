@@ -18,6 +18,10 @@ motion removed (Kabsch). Amplitude = ‖D‖ (all vertices, the norm the emotion
 ratio uses) and the peak (99.5th percentile of the vertex displacements) as a share of the face
 height h (the rig's AU span). Gain g = ‖theirs‖ / ‖ours‖ with the units' gains off (the FACS base
 fields); leave-one-artist-out: the geometric mean of two artists' gains applied to the third.
+Shape: each unit's field rule (``field_variants``) has its parameters chosen on two artists and is
+scored on the third (``shape_section``); the fields and gains so chosen without each artist are
+written to ``units_held_out.json`` (``held_out`` poses them: the emotion bench's held-out rows) and
+every variant's cosines to ``units_variants.json``.
 """
 
 from __future__ import annotations
@@ -49,6 +53,9 @@ HEADS = {
 }
 ARTISTS = tuple(HEADS)
 ROCKETBOX_ARKIT = "rocketbox-female-adult-01/arkit.npz"
+#: Each unit's field and gain as chosen without one artist (:func:`shape_section` writes it,
+#: :func:`held_out` reads it).
+HELD_OUT_FIELDS = HERE / "units_held_out.json"
 #: Rocketbox's FACS shape for each of our AUs (the bilateral one).
 ROCKETBOX_AU = {
     "1": "AU_01_InnerBrowRaiser", "2": "AU_02_OuterBrowRaiser", "4": "AU_04_BrowLowerer",
@@ -115,9 +122,26 @@ def base():
     return convention({}, U.JAW_DROP_FACS_DEG, U.LIPS_PART_FACS_DEG)
 
 
-def held_out(artist: str):
-    """The convention from the other two artists (``units.unit_gains``)."""
-    return convention(*U.unit_gains(tuple(a for a in U.ARTISTS if a != artist)))
+@contextmanager
+def held_out(artist: str, shapes: bool = True):
+    """The convention from the other two artists: their gains (``units.unit_gains``) and, with
+    ``shapes``, each unit's field variant they choose and its gain from them (``HELD_OUT_FIELDS``,
+    written by :func:`shape_section`; the fields in force where that file is missing)."""
+    weights, jaw, lips = U.unit_gains(tuple(a for a in U.ARTISTS if a != artist))
+    fields = {}
+    if shapes and HELD_OUT_FIELDS.exists():
+        fields = json.loads(HELD_OUT_FIELDS.read_text())[artist]
+        for au, f in fields.items():
+            g = U.artist_gain(f["gains"])
+            weights[au] = round(min(g, U.STRESS_CAP.get(au, np.inf)), 3)
+    old = {au: U.AU_FIELDS[au] for au in fields}
+    with convention(weights, jaw, lips):
+        try:
+            for au, f in fields.items():
+                U.AU_FIELDS[au] = [tuple(t) for t in f["terms"]]
+            yield
+        finally:
+            U.AU_FIELDS.update(old)
 
 
 def effective(weights: dict, jaw_deg: float, lips_deg: float) -> dict:
@@ -148,8 +172,9 @@ def anchor_means(r, D: np.ndarray, au: str) -> list:
     P = r.frame.to_frame(r.V[face])
     Dh = D[face] @ r.frame.R.T
     out = []
-    for anchor, side, _amp, _d in U.AU_FIELDS[au]:
-        ax, ay = anchors[anchor]
+    for term in U.AU_FIELDS[au]:
+        anchor, side = term[:2]
+        ax, ay = U.term_point(anchors, h, anchor, term[4] if len(term) > 4 else {})
         acc, wsum = np.zeros(3), 0.0
         for sgn in (1.0, -1.0) if side == "LR" else (0.0,):
             g = np.exp(-((P[:, 0] - sgn * ax) ** 2 + (P[:, 1] - ay) ** 2) / (2 * sigma**2))
@@ -162,6 +187,261 @@ def anchor_means(r, D: np.ndarray, au: str) -> list:
             wsum += g.sum()
         out.append((anchor, acc / max(wsum, 1e-30) / h))
     return out
+
+
+#: The fields as they were developed on ICT alone (before the cross-artist shape check below): the
+#: "before" of that check.
+FIELDS_BEFORE: dict = {
+    "2": [("brow_outer", "LR", 0.35, (0, 1, 0))],
+    "6": [("cheek", "LR", 0.025, (0, 1, 0.3)), ("lid_lower", "LR", 0.008, (0, 1, 0))],
+    "9": [("nose", "LR", 0.03, (0, 1, 0.2)), ("lip_upper", "M", 0.01, (0, 1, 0))],
+    "10": [("lip_upper", "M", 0.03, (0, 1, 0.2))],
+    "12": [("corner", "LR", 0.04, (0.6, 1, -0.4))],
+    "15": [("corner", "LR", 0.02, (0.1, -1, 0))],
+    "16": [("lip_lower_side", "LR", 0.025, (0.3, -1, 0.0))],
+    "17": [("chin", "M", 0.02, (0, 1, 0.3))],
+    "20": [("corner", "LR", 0.04, (1, -0.2, -0.2))],
+    "23": [("lip_lower", "M", 0.0085, (0, 1, -0.5)), ("lip_upper", "M", 0.0085, (0, -1, -0.5))],
+    "24": [
+        ("lip_lower", "M", 0.015, (0, 1, 0.4)), ("chin", "M", 0.01, (0, 0.6, 0.5)),
+        ("lip_upper", "M", 0.004, (0, -1, 0)),
+    ],
+}  # fmt: skip
+#: Half widths (shares of h) of the fade across the mouth slit tried for a one-lip muscle's terms
+#: (None: the term's Gaussian reaches across the closed lips, as before).
+OWN_LIP = (None, 0.005, 0.01, 0.02)
+
+
+def _lip(where: dict, w) -> dict:
+    return dict(where) if w is None else {**where, "own_lip": w}
+
+
+def field_variants() -> dict:
+    """AU → {variant name: field terms}: each unit's rule from FACS / anatomy with its parameters on
+    a small grid (FACS = Ekman, Friesen & Hager 2002, the AU's description):
+
+    - AU2 (frontalis, lateral part): the outer brow drawn up and, following the forehead, out and back.
+    - AU6 (orbicularis oculi, orbital part): the cheek anchor's height and the lift's forward share.
+    - AU9 (levator labii superioris alaeque nasi): FACS "lowers the medial portion of the brows" and
+      raises the upper lip: a term at the inner brow, downwards, and the lip term on the upper lip only.
+    - AU10 (levator labii superioris): it inserts in the upper lip lateral to the philtrum and raises
+      that lip (the lower lip is another muscle's): the anchor's |x| as a share of the corner's, the
+      lateral and forward shares, and whether the term stops at the slit.
+    - AU12 (zygomaticus major): the corner's pull, lateral and back shares along the muscle's line.
+    - AU15 (depressor anguli oris): the corner pulled down, laterally and back.
+    - AU16 (depressor labii inferioris): the lower lip pulled down and out, either side of the
+      mid-line: the anchor's |x| and height, its lateral and forward shares, the lower lip only.
+    - AU17 (mentalis): "pushes the chin boss up" and with it the lower lip: the anchor's height
+      between chin and lower lip, a lip share, the forward share.
+    - AU20 (risorius, platysma): the corners stretched laterally; the back share (the corner follows
+      the dental arch).
+    - AU23, AU24 (orbicularis oris: both lips): the upper lip's direction.
+    """
+    V: dict = {}
+    V["2"] = {
+        f"lat {lat} z {z}": [("brow_outer", "LR", 0.35, (lat, 1, z))]
+        for lat in (0.0, 0.2, 0.4)
+        for z in (0.0, -0.2)
+    }
+    V["6"] = {
+        f"dy {dy} z {z}": [
+            ("cheek", "LR", 0.025, (0, 1, z), {"dy": dy}),
+            ("lid_lower", "LR", 0.008, (0, 1, 0)),
+        ]
+        for dy in (-0.03, 0.0, 0.03)
+        for z in (0.0, 0.3)
+    }
+    V["9"] = {
+        f"brow {b} lip {lip} own {w}": [("nose", "LR", 0.03, (0, 1, 0.2))]
+        + ([("lip_upper", "M", lip, (0, 1, 0), _lip({}, w))] if lip else [])
+        + ([("brow_inner", "LR", b, (-0.3, -1, 0))] if b else [])
+        for b in (0.0, 0.1, 0.2)
+        for lip in (0.0, 0.01)
+        for w in ((None, 0.01) if lip else (None,))
+    }
+    V["10"] = {
+        f"x {x} lat {lat} z {z} own {w}": [
+            ("lip_upper", "LR", 0.03, (lat, 1, z), _lip({"x_of": ("corner", x)}, w))
+            if x
+            else ("lip_upper", "M", 0.03, (0, 1, z), _lip({}, w))
+        ]
+        for x in (0.0, 0.35, 0.6)
+        for lat in (0.0, 0.3)
+        for z in (0.2, -0.2)
+        for w in OWN_LIP
+        if x or not lat
+    }
+    V["12"] = {
+        f"lat {lat} z {z}": [("corner", "LR", 0.04, (lat, 1, z))]
+        for lat in (0.6, 0.9)
+        for z in (-0.2, -0.4, -0.7)
+    }
+    V["15"] = {
+        f"lat {lat} z {z} dy {dy}": [("corner", "LR", 0.02, (lat, -1, z), {"dy": dy})]
+        for lat in (0.1, 0.3, 0.5)
+        for z in (0.0, -0.3)
+        for dy in (0.0, -0.02)
+    }
+    V["16"] = {
+        f"x {x} dy {dy} lat {lat} z {z} own {w}": [
+            ("lip_lower_side", "LR", 0.025, (lat, -1, z), _lip({"x_of": ("corner", x), "dy": dy}, w))
+        ]
+        for x in (0.25, 0.4, 0.55)
+        for dy in (0.0, -0.02)
+        for lat in (0.0, 0.3)
+        for z in (0.0, -0.3)
+        for w in OWN_LIP
+    }
+    V["17"] = {
+        f"dy {dy} lip {q} z {z} own {w}": [("chin", "M", 0.02 * (1 - q), (0, 1, z), {"dy": dy})]
+        + ([("lip_lower", "M", 0.02 * q, (0, 1, z), _lip({}, w))] if q else [])
+        for dy in (0.0, 0.02, 0.04)
+        for q in (0.0, 0.3)
+        for z in (0.3, 0.6)
+        for w in ((None, 0.01) if q else (None,))
+    }
+    V["20"] = {
+        f"y {y} z {z}": [("corner", "LR", 0.04, (1, y, z))] for y in (-0.2, -0.5) for z in (-0.2, -0.5, -0.8)
+    }
+    for au in ("23", "24"):  # the upper lip's term: down (before), drawn in only, or up
+        rest = [t for t in FIELDS_BEFORE[au] if t[0] != "lip_upper"]
+        _, _, up, d = next(t for t in FIELDS_BEFORE[au] if t[0] == "lip_upper")
+        V[au] = {
+            f"upper lip y {uy}": rest + [("lip_upper", "M", up, (d[0], uy, d[2]))] for uy in (-1, -0.5, 0, 1)
+        }
+    for au, f in FIELDS_BEFORE.items():  # the field before, by name
+        V[au]["before"] = f
+    return V
+
+
+def variant_scores(r, theirs: dict, variants: dict) -> dict:
+    """AU → variant → (cosine of ours (now) to theirs, ‖ours with no gain‖), on one head."""
+    out = {}
+    for au, vs in variants.items():
+        old = U.AU_FIELDS[au]
+        out[au] = {}
+        try:
+            for name, terms in vs.items():
+                U.AU_FIELDS[au] = terms
+                c = cos(our_units(r, (au,))[au], theirs[au])
+                with base():
+                    n = float(np.linalg.norm(our_units(r, (au,))[au]))
+                out[au][name] = (c, n)
+        finally:
+            U.AU_FIELDS[au] = old
+    return out
+
+
+#: A variant replaces the field before only when its mean cosine is higher by more than this (the
+#: grids' neighbouring variants differ by about as much: below it a choice is noise).
+CHOOSE_MARGIN = 0.01
+
+
+def stress_safe(au: str, terms: list) -> bool:
+    """Variants the stress bench (bench_stress.py: 500 AU mixes on ICT) rules out, whatever the
+    artists say: AU10 kept to the upper lip (with AU16 kept to the lower, the lower lip folds beside
+    the corners in mixes of every unit); AU17's lift centred above the chin anchor, or its lip share
+    reaching across the slit (alone, either pushes the lower lip through the upper); AU23's upper lip
+    drawn in with less than its full descent (y above −1: it goes back behind ICT's teeth), AU9
+    without its lift of the upper lip, or with it kept to that lip, and the corners drawn back in AU15
+    or further back than before in AU20 (each the same, in 1-3 of the 500 mixes)."""
+    where = [t[4] if len(t) > 4 else {} for t in terms]
+    if au == "10":
+        return not any("own_lip" in w for w in where)
+    if au == "17":
+        return all(
+            (t[0] != "chin" or w.get("dy", 0) <= 0) and (t[0] != "lip_lower" or "own_lip" in w)
+            for t, w in zip(terms, where, strict=True)
+        )
+    if au == "15":
+        return all(t[3][2] >= 0 for t in terms)
+    if au == "20":
+        return terms == FIELDS_BEFORE["20"]
+    if au == "9":
+        return any(t[0] == "lip_upper" and "own_lip" not in w for t, w in zip(terms, where, strict=True))
+    if au == "23":
+        return all(t[0] != "lip_upper" or t[3][1] <= -1 for t in terms)
+    return True
+
+
+def choose(scores: dict, au: str, artists, variants: dict) -> str:
+    """The stress-safe variant with the highest mean cosine over some artists
+    (``scores[artist][au][name]``), if it beats the field before by more than ``CHOOSE_MARGIN``;
+    else ``"before"``."""
+
+    def mean(n):
+        return float(np.mean([scores[a][au][n][0] for a in artists]))
+
+    best = max((n for n in scores[artists[0]][au] if stress_safe(au, variants[au][n])), key=mean)
+    return best if mean(best) > mean("before") + CHOOSE_MARGIN else "before"
+
+
+def shape_section(res: dict) -> list:
+    """Each unit's field chosen on two artists and checked on the third; writes HELD_OUT_FIELDS (the
+    fields and gains the other two choose, for ``held_out``)."""
+    variants = field_variants()
+    scores = {a: variant_scores(res[a]["rig"], res[a]["theirs"], variants) for a in ARTISTS}
+    # Rocketbox's ARKit shapes (its emotion references' source), never used for a choice
+    rb = res["rocketbox"]["rig"]
+    shapes, rec = arkit_deltas(np.load(CORPUS / ROCKETBOX_ARKIT)), U.load_recipes()["au_to_arkit"]
+    rb_arkit = {au: remove_rigid(rb.V, mapped(shapes, rec[au])) for au in variants}
+    inforce = {au: {"in force": U.AU_FIELDS[au]} for au in variants}
+    check = variant_scores(rb, rb_arkit, {au: {**variants[au], **inforce[au]} for au in variants})
+    held: dict = {a: {} for a in ARTISTS}
+    lines = [
+        "\n## Shape, leave one artist out: each field's rule chosen on two artists, checked on the third\n",
+        "For each unit a rule from FACS / anatomy with a few parameters on a grid "
+        "(`bench_units.field_variants`, its docstring names the rule). Held out X: the variant with the "
+        "highest mean cosine on the other two artists (of those the stress bench allows, "
+        "`bench_units.stress_safe`), scored on X; *before* = the field as developed on "
+        "ICT alone (`FIELDS_BEFORE`). *all three* = the variant of the highest mean over the three "
+        "where the held-out changes of its rotations sum above 0, else the field before (what "
+        "`units.AU_FIELDS` carries: a development-set choice on every head). Cosines of ours (now) to "
+        "theirs, all vertices, rigid motion removed.\n",
+        "| AU | "
+        + " | ".join(f"held out {a}: before → chosen" for a in ARTISTS)
+        + " | all three | in force | rocketbox arkit: before → held-out choice / in force |",
+        "|---" * (4 + len(ARTISTS)) + "|",
+    ]
+    diffs = []
+    for au in variants:
+        cells, gain = [], 0.0
+        for a in ARTISTS:
+            others = tuple(b for b in ARTISTS if b != a)
+            v = choose(scores, au, others, variants)
+            b, c = scores[a][au]["before"][0], scores[a][au][v][0]
+            diffs.append(c - b)
+            gain += c - b
+            cells.append(f"{b:.2f} → **{c:.2f}** ({v})")
+            gains = []
+            for o in others:
+                if (o, au) in RIG_CANNOT:
+                    continue
+                gains.append(res[o]["units"][au]["theirs_norm"] / max(scores[o][au][v][1], 1e-30))
+            held[a][au] = {"variant": v, "terms": variants[au][v], "gains": gains}
+        allv = choose(scores, au, ARTISTS, variants)
+        if gain <= 0:  # the rule does not hold on the artists left out: the field stays
+            allv = "before"
+        now = " / ".join(f"{res[a]['units'][au]['cos']:.2f}" for a in ARTISTS)
+        ck = check[au]
+        rbc = (
+            f"{ck['before'][0]:.2f} → {ck[held['rocketbox'][au]['variant']][0]:.2f} / {ck['in force'][0]:.2f}"
+        )
+        lines.append(f"| {au} | " + " | ".join(cells) + f" | {allv} | {now} | {rbc} |")
+    lines.append(
+        f"\nHeld-out change over the {len(diffs)} (unit, artist) pairs: median {np.median(diffs):+.3f}, "
+        f"{sum(d > 0.01 for d in diffs)} up by more than 0.01, {sum(d < -0.01 for d in diffs)} down by more "
+        "than 0.01. *in force* = `units.AU_FIELDS` as posed in the tables above (ict / rocketbox / rpm). "
+        "*rocketbox arkit* = the cosine to Rocketbox's ARKit shapes through `au_to_arkit` (the source of its "
+        "emotion references; no choice read them): the field before, the one chosen without Rocketbox, the "
+        "one in force.\n"
+    )
+    HELD_OUT_FIELDS.write_text(json.dumps(held, indent=1) + "\n")
+    grid = {
+        a: {au: {n: round(v[0], 4) for n, v in d.items()} for au, d in scores[a].items()} for a in ARTISTS
+    }
+    (HERE / "units_variants.json").write_text(json.dumps(grid, indent=1) + "\n")
+    return lines
 
 
 def measure() -> dict:
@@ -201,7 +481,7 @@ def measure() -> dict:
                     "cos": cos(now[au], t),
                     "cos_facs": cos(t, theirs[au]),
                 }
-        res[head] = {"h": h, "units": row, "rocketbox_arkit": extra, "rig": r}
+        res[head] = {"h": h, "units": row, "rocketbox_arkit": extra, "rig": r, "theirs": theirs}
     return res
 
 
@@ -361,7 +641,8 @@ READING = """
   gains (`units.AU_GAIN`, each value's provenance in `units.ARTIST_GAINS`), except where geometry or
   the stress bench bounds them: AU7 and AU45 (the lower lid already reaches the blink's meeting
   line), AU17 and AU23 (at 1.5× the lips cross on ICT), AU12 at 1.25, AU10 at 1, AU24 at 1.5 (flips
-  in random mixes on ICT and Lee Perry-Smith at the median; AU10 alone above 1 on RPM). The lid
+  in random mixes on ICT and Lee Perry-Smith at the median; AU10 alone above 1 on RPM), AU16 at 1
+  (its lower-lip-only field at the median flipped ICT's lower lip in mixes of every unit). The lid
   bones take AU5's gain only.
 - **The artists disagree.** One artist's unit against the convention of the other two lands within
   0.8–1.25 for about a third of the units (table above): Rocketbox's own FACS shapes are 2.5–4×
@@ -369,14 +650,59 @@ READING = """
   and 2–4× stronger at the brows (AU4 4.4), RPM's brows and AU24 are the largest. So no single
   amplitude convention reproduces each artist within 0.8–1.25; the median is the one least far from
   all three. The held-out emotion ratios (RESULTS_emotions.md) inherit this.
-- **Shape.** The cosines of ours to each artist's unit are highest on ICT (the units were developed
-  there) and lowest on Rocketbox; the mouth units on Rocketbox (AU16 0.11, AU23 −0.14, AU24 0.04,
-  AU25 0.13, AU26 0.35) are low even for the jaw drop, where Rocketbox's FACS and ARKit shapes agree
-  (0.99): our rig's jaw on that head moves unlike its artist's (no teeth; a rig matter, not a unit).
+- **Shape.** The cosines of ours to each artist's unit were highest on ICT (the units were developed
+  there) and lowest on Rocketbox; the mouth units on Rocketbox (AU16, AU23, AU24, AU25, AU26) are
+  low even for the jaw drop, where Rocketbox's FACS and ARKit shapes agree (0.99): our rig's jaw on
+  that head moves unlike its artist's (no teeth; and its mouth line, found 9 mm low by the face
+  stage, a bug being fixed there), a rig matter, not a unit. Rocketbox's FACS shapes for AU1, 2, 5,
+  6, 7, 15, 25 and 45 move their vertices along y only (x and z exactly 0 in `facs.npz`; AU10 moves
+  50 vertices, AU25 68): any lateral or depth share costs cosine there by construction, which is
+  why Rocketbox often drops where ICT and RPM gain.
+- **Shape, leave one artist out** (the section above). The faults the per-anchor diagnostics show
+  (Gaussian means of each artist's displacement at every anchor, not only the unit's own), and the
+  rules from FACS that mend them, each parameter chosen on two artists (figures: held out, before →
+  chosen; `units_variants.json` has every variant's cosines, those the stress bench rules out too):
+  - *One-lip muscles reached across the closed lips.* Our Gaussians at the lip anchors moved both
+    lips: AU10 lifted ICT's lower lip nine tenths as far as its upper, ICT's artist a third. The
+    rule: a term of a muscle that inserts in one lip stops at the slit (`own_lip`, a smoothstep
+    0.005-0.02 h wide: the widths tie within 0.01). Chosen in every rotation for AU16 (depressor
+    labii inferioris: ICT 0.57 → 0.70, Rocketbox 0.18 → 0.23, RPM 0.38 → 0.58) and for AU17's
+    lower-lip share. For AU10 (levator labii superioris) it fits all three artists better still
+    (in force it would give 0.78 / 0.36 / 0.84 against 0.78 / 0.23 / 0.79), but together with
+    AU16's it folds ICT's lower lip beside the corners in mixes of every unit (stress bench), so
+    AU10's term still crosses the slit; its lift turns back (ICT and RPM: the lip goes back over
+    the teeth as it rises; ours went forward) and, with all three, its anchor moves out where the
+    muscle inserts (0.35 of the corner's |x|): held out ICT 0.79 → 0.78 and Rocketbox 0.23 → 0.23
+    with that anchor, RPM 0.62 → 0.71 with the mid-line one.
+  - *Extent.* AU17: the artists' displacement is centred 0.02-0.07 h below the slit, ours was at
+    the chin (0.14-0.15 h); FACS's mentalis "pushes the chin boss upward" and the lower lip with
+    it: a 0.3 share on the lower lip (ICT 0.72 → 0.79, RPM 0.23 → 0.41; Rocketbox, whose AU17
+    moves the chin, 0.73 → 0.63). AU9: all three artists lower the inner brow (mean at the inner
+    brow −0.8 to −1.9 of the unit's rms; ours −0.2 to −0.4), as FACS's AU9 does ("lowers the
+    medial portion of the brows"): a term there (ICT 0.69 → 0.71, Rocketbox 0.46 → 0.51, RPM 0.56
+    → 0.62). AU6: the lift 0.03 h lower fits the three together (Rocketbox 0.40 → 0.48 in force)
+    but no artist left out (ICT 0.51 → 0.50, RPM 0.75 → 0.74): the field stays. AU2: up with a
+    little out and back (RPM 0.63 → 0.65, Rocketbox 0.45 → 0.44; ICT's rotation keeps the field).
+    AU15: the corner pulled laterally as well (RPM 0.72 → 0.74, Rocketbox 0.35 → 0.34). AU12 and
+    AU24: no variant beats the field by 0.01.
+  - *Directions the teeth forbid.* AU20 (risorius): ICT and RPM draw the corners back along the
+    dental arch (mean direction (lateral, up, forward) (0.85, −0.15, −0.51) and (0.56, −0.21,
+    −0.80); ours (0.97, −0.16, −0.16)): back 0.8 of the pull gives 0.83 / 0.29 / 0.78 against 0.80
+    / 0.25 / 0.56 in force; AU23 with the upper lip drawn in, not lowered (what all three artists
+    do), 0.52 / −0.09 / 0.40 against 0.43 / −0.13 / 0.15; AU15 drawn back 0.74 / 0.32 / 0.81. Each
+    puts ICT's teeth through its lips in 1-3 of the stress bench's 500 mixes (`stress_safe`), so
+    AU20 and AU23 keep their fields.
+  - *Check on a set no choice read:* Rocketbox's ARKit shapes (its emotion references' source):
+    AU16 0.30 → 0.39 and AU9 0.35 → 0.36 rise, AU2 0.39 → 0.37 falls (last column above).
+  - *The mouth line.* These figures are on the face stage with the mouth line from the detector's
+    inner lips (commit 7f28c45: Rocketbox's slit had been found 9 mm low); on the face stage
+    before it the same rules won with other mouth parameters (AU16's anchor at 0.55 of the corner's
+    |x|, AU10 on the mid-line), and Rocketbox's AU25 and AU26 gains fell from 0.92 and 1.03 to 0.30
+    and 0.33 (its lips now part with our jaw). The parameters within a rule (a grid step apart)
+    move with such changes; the rules do not.
 - **AU23 and AU17 (lips).** Every artist moves both lips the same way in AU23 (up, or forward for
-  Rocketbox), none brings the upper lip down as our field does (anchor table, upper lip:
-  ICT +0.0015 h, Rocketbox +0.0005 h, RPM +0.0045 h, ours −0.0011 h); in AU17 all three raise the lower
-  lip 0.016–0.023 h and the upper only 0.002–0.006 h (Gaussian means at the lips' mid-line, half our
+  Rocketbox), none brings the upper lip down as our field does (anchor table, upper lip); in AU17
+  all three raise the lower lip more than the upper (Gaussian means at the lips' mid-line, half our
   σ), i.e. the lips press into each other. Ours keep the lips sealed, so these two stay at the FACS
   base amplitude.
 - **AU4, the brow lowerer (issue 9's browDown question).** FACS 2002 (AU4): the corrugator and
@@ -516,6 +842,7 @@ def main():
         f"| ours (base, on ict) | {-i[1]:.4f} | {-o[1]:.4f} | {o[1] / i[1]:.2f} | {-i[0] / -i[1]:.2f} "
         "| units.py |"
     )
+    lines += shape_section(res)
     lines.append(READING)
     out = {au: [None if x is None else round(x, 4) for x in g] for au, g in G.items()}
     lines.append("\nPer-artist gains (ict, rocketbox, rpm), for `units.ARTIST_GAINS`:\n")

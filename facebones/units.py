@@ -10,7 +10,9 @@ with anchors a, amplitudes A_a (a share of the face height h) and directions u_a
 head frame (x left, y up, z forward); σ is a share of the eye spacing. Each unit is posed at its
 intensity times a gain (``AU_GAIN``): the median of three artists' amplitude over these FACS base
 fields (ICT-FaceKit, Microsoft Rocketbox, Ready Player Me), bounded by geometry and by the stress
-bench. The jaw drop (AU26)
+bench; where a field's FACS rule has a parameter (where a term acts, its direction, whether it
+keeps to one lip), the same three artists chose it, each choice checked on the artist left out
+(bench/bench_units.py). The jaw drop (AU26)
 and lips part (AU25) rotate the jaw about its hinge. Nothing here reads example shapes of the head.
 
 This is the bottom of the motion modules: :mod:`facebones.arkit` and :mod:`facebones.limits` build on
@@ -50,35 +52,69 @@ LID_TIGHTEN = BLINK_MEET
 #: AU4 "pushes the eye cover fold downwards and may narrow the eye aperture" (a trace, as in AU7)
 LID_LOWER_SLIGHT = 0.05
 
-# AU → list of (anchor, side, amplitude, direction (x, y, z)). Amplitudes are shares of the face
-# height h, except on the brow anchors (BROW_ANCHORS), where they are shares of the brow's height
+# AU → list of (anchor, side, amplitude, direction (x, y, z)[, where]). Amplitudes are shares of the
+# face height h, except on the brow anchors (BROW_ANCHORS), where they are shares of the brow's height
 # above the eye centre (the span the brow moves in: about 20 mm on an adult, 0.1 h; a cartoon head's
 # brows sit far higher over larger eyes and move as far again). They follow the usual FACS
 # excursions for an adult face (h ≈ 20 cm hairline to chin): lip corners 8 mm up and back in AU12,
 # 4 mm down in AU15, brows 7 mm in AU1/AU2, the upper lip 6 mm in AU10. These are the base fields:
 # a unit is posed at its intensity times AU_GAIN (the artists' convention, below).
-# side: "LR" mirrored pair (x direction mirrored), "M" mid-plane.
+# side: "LR" mirrored pair (x direction mirrored), "M" mid-plane. where (optional, term_point and
+# au_field): "x_of" (anchor, share) sets the term's |x| to that share of another anchor's, "dy" moves
+# it by that share of h, "own_lip" (a share of h) keeps a one-lip muscle's term on its own side of the
+# mouth slit, fading over that half width (the Gaussians otherwise reach across the closed lips).
+# Where a rule has a parameter, bench/bench_units.py chose it on three artists' units (ICT, Rocketbox,
+# RPM), each choice checked on the artist left out (RESULTS_units.md, "Shape, leave one artist out");
+# FACS = Ekman, Friesen & Hager 2002.
 AU_FIELDS: dict[str, list] = {
     "1": [("brow_inner", "LR", 0.35, (0, 1, 0))],
-    "2": [("brow_outer", "LR", 0.35, (0, 1, 0))],
+    # AU2 (frontalis, lateral part): the outer brow drawn up and, with the forehead's curve, out and back
+    "2": [("brow_outer", "LR", 0.35, (0.2, 1, -0.2))],
     # AU4: the brow is lowered and drawn together (corrugator, depressor supercilii, procerus: all
     # insert medially); FACS: the inner portion always lowers, the central and outer only at times
     "4": [("brow_inner", "LR", 0.25, (-0.6, -1, 0.3)), ("brow_outer", "LR", 0.12, (-0.5, -1, 0.3))],
     "5": [("lid_upper", "LR", 0.012, (0, 1, 0))],
-    # FACS AU6 (orbicularis oculi, orbital part): lifts the skin below the eye, narrows the eye from below
+    # FACS AU6 (orbicularis oculi, orbital part): lifts the skin below the eye, narrows the eye from
+    # below (a lift 0.03 h lower fits the three artists better together, but not one left out)
     "6": [("cheek", "LR", 0.025, (0, 1, 0.3)), ("lid_lower", "LR", 0.008, (0, 1, 0))],
     "7": [("lid_lower", "LR", 0.012, (0, 1, 0))],
-    "9": [("nose", "LR", 0.03, (0, 1, 0.2)), ("lip_upper", "M", 0.01, (0, 1, 0))],
-    "10": [("lip_upper", "M", 0.03, (0, 1, 0.2))],
+    # AU9 (levator labii superioris alaeque nasi): the skin beside the nose and the upper lip drawn up;
+    # FACS: it "lowers the medial portion of the brows" (the skin of the nasal root pulled down), all
+    # three artists too
+    "9": [
+        ("nose", "LR", 0.03, (0, 1, 0.2)),
+        ("lip_upper", "M", 0.01, (0, 1, 0)),
+        ("brow_inner", "LR", 0.2, (-0.3, -1, 0)),
+    ],
+    # AU10 (levator labii superioris): inserts in the upper lip lateral to the philtrum and raises
+    # that lip, drawing it up, out and back over the teeth (two of the three artists). Kept to the
+    # upper lip ("own_lip") it fits all three better, but with AU16's kept to the lower the lower lip
+    # folds beside the corners in mixes of every unit on ICT (stress bench)
+    "10": [("lip_upper", "LR", 0.03, (0.3, 1, -0.2), {"x_of": ("corner", 0.35)})],
     "12": [("corner", "LR", 0.04, (0.6, 1, -0.4))],
-    "15": [("corner", "LR", 0.02, (0.1, -1, 0))],
-    # AU16: the lower lip is pulled down and laterally, either side of the mid-line
-    "16": [("lip_lower_side", "LR", 0.025, (0.3, -1, 0.0))],
-    "17": [("chin", "M", 0.02, (0, 1, 0.3))],
+    # AU15 (depressor anguli oris): the corner pulled down and laterally from below it (ICT and RPM
+    # draw it back too, but back, in AU mixes, ICT's lips go behind its teeth: stress bench)
+    "15": [("corner", "LR", 0.02, (0.3, -1, 0), {"dy": -0.02})],
+    # AU16 (depressor labii inferioris): the lower lip pulled down and back either side of the
+    # mid-line, near it (a quarter of the mouth's half width), the lower lip only (the muscle inserts
+    # in it); FACS's lateral pull is not in the artists' units
+    "16": [("lip_lower_side", "LR", 0.025, (0, -1, -0.3), {"x_of": ("corner", 0.25), "own_lip": 0.02})],
+    # AU17 (mentalis): FACS "pushes the chin boss upward" and with it the lower lip: a 0.3 share of
+    # the lift on the lower lip, which stays below the slit (reaching across, or the lift centred
+    # higher above the chin anchor, it pushes ICT's lower lip through the upper: stress bench)
+    "17": [
+        ("chin", "M", 0.014, (0, 1, 0.3)),
+        ("lip_lower", "M", 0.006, (0, 1, 0.3), {"own_lip": 0.01}),
+    ],
+    # AU20 (risorius, platysma): the corners stretched laterally. ICT and RPM also draw them back
+    # along the dental arch (back 0.8 of the pull fits both better), but back more than this, in AU
+    # mixes ICT's lips go behind its teeth (stress bench)
     "20": [("corner", "LR", 0.04, (1, -0.2, -0.2))],
     # AU23 (orbicularis oris): both red margins thin toward the slit and are drawn in (FACS 2002
     # scores "tightening and narrowing" in both lips; the mouth barely shortens, so no corner term);
-    # the total is the earlier 0.017 h split equally between the lips
+    # the total is the earlier 0.017 h split equally between the lips. No artist lowers the upper lip
+    # (all three fit better drawn in only), but drawn in with less descent it goes behind ICT's teeth
+    # in AU mixes (stress bench)
     "23": [
         ("lip_lower", "M", 0.0085, (0, 1, -0.5)),
         ("lip_upper", "M", 0.0085, (0, -1, -0.5)),
@@ -105,12 +141,12 @@ AUS = tuple(AU_FIELDS)
 #: None: our rig cannot show the unit on that head (RPM's lid bones barely move its lid skin: the
 #: AU5 and AU45 peaks there are a quarter of ICT's and Rocketbox's), so it gives no gain.
 ARTIST_GAINS: dict[str, tuple] = {
-    "1": (1.5834, 2.04, 2.5922), "2": (2.1949, 2.6162, 1.4827), "4": (1.7599, 4.3575, 1.1857),
-    "5": (2.3468, 1.6198, None), "6": (1.9085, 2.6282, 1.5921), "7": (1.2368, 1.5622, 1.1561),
-    "9": (1.5475, 0.6654, 0.7184), "10": (1.5404, 0.1656, 1.3937), "12": (1.5315, 0.4021, 1.8076),
-    "15": (1.2185, 0.9598, 1.5722), "16": (0.8669, 0.9144, 1.0812), "17": (5.3223, 4.7474, 2.5127),
-    "20": (1.0718, 0.7051, 1.0737), "23": (2.2619, 4.7895, 3.7464), "24": (2.0104, 1.0488, 4.2566),
-    "25": (0.8085, 0.9216, 0.7092), "26": (1.0839, 1.0338, 0.9525), "45": (1.61, 1.2864, None),
+    "1": (1.5738, 1.8912, 3.2862), "2": (2.106, 2.242, 1.8499), "4": (1.7218, 3.9419, 1.5209),
+    "5": (2.3476, 1.6129, None), "6": (1.917, 2.2921, 1.6839), "7": (1.2394, 1.5999, 1.3133),
+    "9": (1.5099, 0.6408, 0.6579), "10": (1.2299, 0.139, 1.0154), "12": (1.5315, 0.4222, 1.714),
+    "15": (1.1908, 0.9338, 1.4664), "16": (1.5759, 1.2193, 2.1284), "17": (5.1115, 3.4823, 2.376),
+    "20": (1.0721, 0.8208, 1.0142), "23": (2.2627, 4.7208, 3.4914), "24": (2.0107, 1.0078, 3.9773),
+    "25": (0.8085, 0.297, 0.9396), "26": (1.0838, 0.3331, 1.2586), "45": (1.6106, 1.2813, None),
 }  # fmt: skip
 #: Units whose amplitude geometry fixes, not the artists: AU45 closes the eye (the margins meet at
 #: ``BLINK_MEET``) and AU7 already lifts the lower lid to that meeting line (``LID_TIGHTEN``): more
@@ -124,8 +160,10 @@ GEOMETRIC_AUS = ("7", "45")
 #: lower lip's mid-line passes the upper's on ICT, so they keep the base until the lips press each
 #: other. At the artists' median, AU12 (1.53) flips skin triangles in mixes on ICT and Lee Perry-
 #: Smith (alone from 2.0), AU10 (1.39) with AU24 (2.01) one on Lee Perry-Smith, and AU10 alone at
-#: 1.2 flips 18 of RPM's (none at 1); 1.25, 1 and 1.5 leave all 500 clean on those heads.
-STRESS_CAP = {"17": 1.0, "23": 1.0, "12": 1.25, "10": 1.0, "24": 1.5}
+#: 1.2 flips 18 of RPM's (none at 1); 1.25, 1 and 1.5 leave all 500 clean on those heads. AU16,
+#: kept to the lower lip, flips two triangles of ICT's lower lip beside the corners in mixes of every
+#: unit at the artists' median (1.53); at 1 those mixes are clean.
+STRESS_CAP = {"17": 1.0, "23": 1.0, "12": 1.25, "10": 1.0, "24": 1.5, "16": 1.0}
 #: The units whose lid-bone share takes their gain: AU5's raise (the levator has room above the
 #: margin). The lower lid's shares stop at the blink's meeting line (AU7 reaches it, AU6 two thirds of
 #: it: more would pass the upper lid's margin in a blink) and AU4's is a trace, so AU6's and AU4's
@@ -167,7 +205,7 @@ def unit_gains(artists=ARTISTS) -> tuple[dict, float, float]:
     --------
     >>> g, jaw, lips = unit_gains(("ict", "rpm"))
     >>> g["45"], round(g["4"], 2), g["12"], round(jaw, 1)
-    (1.0, 1.45, 1.25, 10.2)
+    (1.0, 1.62, 1.25, 11.7)
     """
     cols = [ARTISTS.index(a) for a in artists]
 
@@ -183,11 +221,11 @@ def unit_gains(artists=ARTISTS) -> tuple[dict, float, float]:
 
 #: The weight of each unit's intensity (:func:`unit_gains` of all three artists; AU5 of ICT and
 #: Rocketbox, 1.95), and AU26 and AU25 at intensity 1: the FACS angles by the median gain (ICT
-#: 1.08, Rocketbox 1.03, RPM 0.95 → 10.3°; 0.81, 0.92, 0.71 → 3.2°).
+#: 1.08, Rocketbox 0.33, RPM 1.26 → 10.8°; 0.81, 0.30, 0.94 → 3.2°).
 AU_GAIN, JAW_DROP_DEG, LIPS_PART_DEG = unit_gains()
 #: AU6's lift of the lower lid as a share of AU7's: their lower-lid amplitudes in AU_FIELDS.
-CHEEK_LID = next(a for n, _, a, _ in AU_FIELDS["6"] if n == "lid_lower") / next(
-    a for n, _, a, _ in AU_FIELDS["7"] if n == "lid_lower"
+CHEEK_LID = next(t[2] for t in AU_FIELDS["6"] if t[0] == "lid_lower") / next(
+    t[2] for t in AU_FIELDS["7"] if t[0] == "lid_lower"
 )
 
 
@@ -291,6 +329,42 @@ BROW_SPAN_PER_H = 0.1
 #: face plate still.
 ORBIT_ANCHORS = ("lid_upper", "lid_lower", "cheek")
 
+#: Lip anchors and the side of the mouth slit they lie on (+1 above, −1 below): a term with
+#: ``"own_lip"`` in its ``where`` moves that lip only (see :func:`au_field`).
+LIP_SIDE = {"lip_upper": 1.0, "lip_lower": -1.0, "lip_lower_side": -1.0}
+
+
+def term_point(anchors: dict, h: float, anchor: str, where: dict) -> tuple[float, float]:
+    """Where a field term acts: its anchor ``(|x|, y)``, moved by the term's ``where``: ``"x_of"``
+    ``(name, share)`` puts |x| at that share of another anchor's |x|, ``"dy"`` shifts y by that
+    share of h.
+
+    Examples
+    --------
+    >>> term_point({"corner": (2.0, 0.0), "lip_upper": (0.0, 0.5)}, 10.0, "lip_upper",
+    ...            {"x_of": ("corner", 0.5), "dy": -0.01})
+    (1.0, 0.4)
+    """
+    ax, ay = anchors[anchor]
+    if "x_of" in where:
+        name, share = where["x_of"]
+        ax = share * anchors[name][0]
+    return float(ax), float(ay + where.get("dy", 0.0) * h)
+
+
+def _slit(anchors: dict) -> float | None:
+    """The mouth slit's height: midway between the lip anchors (measured on the lips)."""
+    if "lip_upper" not in anchors or "lip_lower" not in anchors:
+        return None
+    return 0.5 * (anchors["lip_upper"][1] + anchors["lip_lower"][1])
+
+
+def _lip_side(y: np.ndarray, slit: float, side: float, half_width: float) -> np.ndarray:
+    """1 on a lip's side (``side``: +1 above) of the slit, 0 on the other, a smoothstep
+    ``half_width`` (head-frame units) either side of it."""
+    t = np.clip(0.5 + 0.5 * side * (y - slit) / half_width, 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
 
 def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
     """The AU displacement field (n, 3), head frame, at points P (n, 3) in the head frame.
@@ -300,9 +374,14 @@ def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
     same sign), so the field is symmetric when the AUs are. On the skin, the brow anchors' terms
     fade by a smoothstep from the brow down to the eye line: the levator holds the upper lid's
     margin, so a brow unit stretches the skin between brow and lid and leaves the margin, the lashes
-    and the eye socket in place. Anchors with nothing to act on are skipped: the mouth's on a head
-    with no mouth found, the lids' and the cheek's around bare eyeballs, the brows' on the skin
-    under floating brow parts (``skin=False``: the field at the brow parts themselves).
+    and the eye socket in place. A term of one lip's muscle (``"own_lip"``: AU10's levator in the
+    upper lip, AU16's depressor and AU17's mentalis in the lower) fades to nothing across the mouth
+    slit (midway between the lip anchors), so it leaves the other lip, which the closed lips'
+    Gaussians would otherwise drag along (AU10 lifted ICT's lower lip nine tenths as far as its upper,
+    where ICT's artist lifts it a third). A term's centre is its anchor moved by its ``where``
+    (:func:`term_point`). Anchors with nothing to act on are skipped: the mouth's on a head with no
+    mouth found, the lids' and the cheek's around bare eyeballs, the brows' on the skin under
+    floating brow parts (``skin=False``: the field at the brow parts themselves).
     """
     anchors, h, sigma = face_anchors(rig)
     y_eye = float(rig.landmarks["eye_height"])
@@ -316,17 +395,20 @@ def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
     # brows that float off the skin (a robot's brow bars) take the brow units alone
     f = getattr(getattr(rig, "face", None), "features", None)
     floating = skin and bool(getattr(f, "brows_float", False))
+    slit = _slit(anchors)
     for au, w in aus.items():
         if has_lids and au in ("5", "45"):
             continue  # the lid bones do it
-        for anchor, side, amp, d in AU_FIELDS[au]:
+        for term in AU_FIELDS[au]:
+            anchor, side, amp, d = term[:4]
+            where = term[4] if len(term) > 4 else {}
             if (
                 (not mouth and anchor in MOUTH_ANCHORS)
                 or (bare and anchor in ORBIT_ANCHORS)
                 or (floating and anchor in BROW_ANCHORS)
             ):
                 continue
-            ax, ay = anchors[anchor]
+            ax, ay = term_point(anchors, h, anchor, where)
             span = h
             if anchor in BROW_ANCHORS:
                 span = ay - y_eye if ay - y_eye > 0.5 * BROW_SPAN_PER_H * h else BROW_SPAN_PER_H * h
@@ -339,6 +421,8 @@ def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
                 if skin and anchor in BROW_ANCHORS:  # the lids' margins stay: taper to the eye line
                     t = np.clip((P[:, 1] - y_eye) / (ay - y_eye), 0.0, 1.0) if ay > y_eye else 1.0
                     g = g * t * t * (3 - 2 * t)
+                if slit is not None and "own_lip" in where:  # one lip's muscle: not across the slit
+                    g = g * _lip_side(P[:, 1], slit, LIP_SIDE[anchor], where["own_lip"] * h)
                 out += float(w) * amp * span * g[:, None] * (d * np.array([sgn if sgn else 1.0, 1.0, 1.0]))
     return out
 
