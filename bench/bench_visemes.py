@@ -87,7 +87,19 @@ HISTORY = [
     "5. two recipe changes from phonetics and FACS: PP's red lips turned in against each other "
     "(AU28 both lips, mouthRollUpper and mouthRollLower 0.3: a bilabial closure compresses the lips), "
     "and AU12 (a smile: the corners lifted) dropped from E and I, whose spreading is AU20's sideways "
-    "pull: 0.376 → 0.400 on commit 7996476, 0.471 → 0.489 with the new lip line.",
+    "pull: 0.376 → 0.400 on commit 7996476, 0.471 → 0.489 with the new lip line;",
+    "6. lip rounding and the labiodental contact, from phonetics and anatomy, not from this artist's "
+    "shapes: O and U draw the mouth corners in (orbicularis oris, AU18 / AU22) to a set share of the "
+    "rest width (recipe `width`: U 0.75, O 0.8, the close rounded vowel narrower than the mid one; "
+    "`visemes._rounding`, a corner-drawing field fitted to the facial bones, solved like the "
+    "closure), O's lips less everted (funnel 0.6 / pucker 0.4 → 0.3 / 0.5: the funnel's eversion "
+    "opened O past aa on this head); FF's lower lip rises to the upper incisors' edge (2 mm below the "
+    "upper lip on a head with teeth, Vig & Brundo 1978; to the upper lip itself on one without, as "
+    "here: `labiodental`, the closure with the lower lip alone): 0.489 → 0.511 (FF −0.01 → 0.22, "
+    "O 0.77 → 0.79, U 0.33 → 0.38) on the tree of 2026-12-21 21:00. On this head the exported "
+    "file holds O and U at −10 % of the rest width, not −20 % and −25 %: the limits' fold cap "
+    "(facebones/limits.py) scales these visemes to 0.2 and 0.24 of their reach (PP 0.36, aa 0.30) "
+    "for a triangle folding about 14 mm behind the lips' front, inside the mouth.",
     "",
     "Tried and left out: opening the jaw from its rest rather than from occlusion (the recipes' "
     "jaw_mm less a 3 mm interocclusal rest space): 0.489 → 0.506 with the new lip line but 0.400 → "

@@ -31,7 +31,15 @@ as in JALI (Edwards, Landreth, Fiume & Singh, *JALI: an animator-centric viseme 
   between the upper and the lower lip at the mid-line (:func:`lip_gap`) is closed exactly by a
   lip-closing field fitted to the facial bones (:func:`_closure`): the upper lip comes down by
   ``UPPER_LIP_SHARE`` of the gap and the lower lip up by the rest, solved by the secant method
-  until the gap is below ``CLOSE_TOL`` of the mouth width.
+  until the gap is below ``CLOSE_TOL`` of the mouth width. A **labiodental** (``viseme_FF``) is
+  closed the same way by the lower lip alone, up to the upper incisors' edge (``INCISOR_SHOW_MM``
+  below the upper lip on a head with teeth, the upper lip itself on one without).
+- **width** (the rounded vowels, ``viseme_O`` and ``viseme_U``): orbicularis oris draws the mouth
+  corners toward the mid-line (AU18 pucker, AU22 funneler; the ARKit pucker and funnel carry the
+  lips forward but draw the corners in by a sixth at most, ICT-FaceKit's own shapes: 18 % and 12 %);
+  after the recipe, a corner-drawing field fitted to the facial bones (:func:`_rounding`) brings the
+  corner-to-corner width (:func:`mouth_width`) to the recipe's share of the rest width, solved as
+  the closure is.
 
 Each pose is then averaged with its mirror image (:func:`_symmetric`): the ARKit parts carry the
 template artist's small asymmetries. The poses are stored like the ARKit poses
@@ -78,6 +86,10 @@ LIP_DEPTH_SHARE = 0.2
 JAW_FROM_ARKIT = True
 JAW_ITERS = 4  # fixed-point steps of the jawOpen weight that gives the recipe's incisal opening
 FACE_MM = 200.0  # h in millimetres (the AU fields' convention; facebones.limits.FACE_MM)
+#: How far the upper incisors' edge shows below the upper lip at rest: 1.9 mm (men) and 3.4 mm (women)
+#: on average (Vig & Brundo, The kinetics of anterior tooth display, J. Prosthet. Dent. 39:502, 1978):
+#: where a labiodental's lower lip meets them.
+INCISOR_SHOW_MM = 2.0
 #: Pose the recipes' FACS units as the rig's ARKit shapes of the same units (``au_to_arkit`` of
 #: data/emfacs.json); False: as the AU fields (module notes).
 LIPS_FROM_ARKIT = True
@@ -335,8 +347,12 @@ def viseme_poses(rig, arkit: ArkitPoses | None = None) -> ArkitPoses:
             d_rv, d_off = _jaw_pose(rig, arkit, jaw_angle(rig, float(rec["jaw_mm"])))
             rv, off = rv + d_rv, off + d_off
         rv, off = _symmetric(rig, rv, off)
+        if rec.get("width") is not None:
+            off = off + _rounding(rig, rv, rest + off, float(rec["width"]))
         if rec.get("closed"):
             off = off + _closure(rig, rv, rest + off, mid)
+        elif rec.get("labiodental"):
+            off = off + _closure(rig, rv, rest + off, mid, 0.0, _incisor_show(rig, mid))
         rotvec[k], offset[k] = rv, off
     return ArkitPoses(VISEMES, rotvec, offset, ())
 
@@ -385,12 +401,16 @@ def _symmetric(rig, rv: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.nda
     return 0.5 * (rv_h + rv_m) @ R, 0.5 * (off_h + off_m) @ R
 
 
-def _closure(rig, rv: np.ndarray, tr: np.ndarray, mid) -> np.ndarray:
-    """Facial-bone offsets (b, 3), input coordinates, that bring the lips of a pose together.
+def _closure(
+    rig, rv: np.ndarray, tr: np.ndarray, mid, upper_share: float = UPPER_LIP_SHARE, target: float = 0.0
+) -> np.ndarray:
+    """Facial-bone offsets (b, 3), input coordinates, that bring the lips of a pose together (to a
+    mid-line gap of ``target``, a share of the mouth width: 0, the lips meet).
 
-    The closing field on the face vertices is ``−UPPER_LIP_SHARE · ŷ`` on the upper lip and
-    ``(1 − UPPER_LIP_SHARE) · ŷ`` on the lower (each vertex by its weight on the jaw side of the
-    lip seal), each fading as the AU fields do
+    The closing field on the face vertices is ``−upper_share · ŷ`` on the upper lip and
+    ``(1 − upper_share) · ŷ`` on the lower (each vertex by its weight on the jaw side of the
+    lip seal; ``upper_share`` is ``UPPER_LIP_SHARE`` for a bilabial closure, 0 for a labiodental
+    contact, where the lower lip alone rises to the upper incisors' edge), each fading as the AU fields do
     (a Gaussian of the AU falloff σ about the lip anchors), fitted to the facial bones through the
     rig's weights (the AU fit's least squares, :func:`facebones.units.au_offsets`); its scale s is
     found by the secant method on the mid-line gap g(s) = 0 (:func:`lip_gap`).
@@ -410,9 +430,11 @@ def _closure(rig, rv: np.ndarray, tr: np.ndarray, mid) -> np.ndarray:
     low = W[:, lower_bones(rig.skeleton)].sum(1)  # the lip seal's sides: 1 on the lower lip
     T = np.zeros_like(P)
     for anchor, side, share in (
-        ("lip_upper", 1.0 - low, -UPPER_LIP_SHARE),
-        ("lip_lower", low, 1 - UPPER_LIP_SHARE),
+        ("lip_upper", 1.0 - low, -upper_share),
+        ("lip_lower", low, 1 - upper_share),
     ):
+        if share == 0.0:
+            continue
         ax, ay = anchors[anchor]
         g = np.exp(-((P[:, 0] - ax) ** 2 + (P[:, 1] - ay) ** 2) / (2 * sigma**2))
         T[:, 1] += share * g * side
@@ -423,7 +445,7 @@ def _closure(rig, rv: np.ndarray, tr: np.ndarray, mid) -> np.ndarray:
     rows = np.concatenate([mid.upper, mid.lower])
 
     def gap(s: float) -> float:
-        return lip_gap(rig, pose_displacement(rig, q, tr + s * unit, rows), mid)
+        return lip_gap(rig, pose_displacement(rig, q, tr + s * unit, rows), mid) - target
 
     s0, g0 = 0.0, gap(0.0)
     if abs(g0) <= CLOSE_TOL:
@@ -435,6 +457,101 @@ def _closure(rig, rv: np.ndarray, tr: np.ndarray, mid) -> np.ndarray:
             break
         s0, g0, s1 = s1, g1, s1 - g1 * (s1 - s0) / (g1 - g0)
         g1 = gap(s1)
+    return s1 * unit
+
+
+def mouth_width(rig, D: np.ndarray | None = None) -> float:
+    """Corner-to-corner mouth width (input units, along the head's x axis) at rest or displaced by
+    ``D`` (n, 3) (input coordinates; or (2, 3) at the two corner vertices, :func:`_corner_rows`).
+
+    The corners are the vertices nearest the rig's ``mouth_L`` and ``mouth_R`` landmarks; NaN without
+    them.
+
+    Examples
+    --------
+    >>> import facebones
+    >>> from facebones.api import DEMO_MESH
+    >>> r = facebones.rig(DEMO_MESH, clips=False)
+    >>> bool(mouth_width(r) > 0)
+    True
+    """
+    rows = _corner_rows(rig)
+    if rows is None:
+        return float("nan")
+    V = np.asarray(rig.V, float)[rows]
+    if D is not None:
+        D = np.asarray(D, float)
+        V = V + (D[rows] if len(D) == len(rig.V) else D)
+    x = rig.frame.to_frame(V)[:, 0]
+    return float(abs(x[0] - x[1]))
+
+
+def _corner_rows(rig) -> np.ndarray | None:
+    pts = rig.face.points if getattr(rig, "face", None) is not None else {}
+    if any(pts.get(k) is None or pts[k].point is None for k in ("mouth_L", "mouth_R")):
+        return None
+    V = np.asarray(rig.V, float)
+    corners = ("mouth_L", "mouth_R")
+    return np.array([int(np.argmin(np.linalg.norm(V - pts[k].point, axis=1))) for k in corners])
+
+
+def _incisor_show(rig, mid: LipLine) -> float:
+    """The mid-line lip gap (share of the mouth width) of a labiodental contact: the lower lip meets
+    the upper incisors' edge, ``INCISOR_SHOW_MM`` below the upper lip on a head with teeth (the face
+    stage found upper mouth parts), the upper lip itself on a head without."""
+    f = rig.face.features
+    if mid.width <= 0 or not np.asarray(f.mouth_upper, bool).any():
+        return 0.0
+    from .units import face_anchors
+
+    return INCISOR_SHOW_MM * float(face_anchors(rig)[1]) / FACE_MM / mid.width
+
+
+def _rounding(rig, rv: np.ndarray, tr: np.ndarray, width: float) -> np.ndarray:
+    """Facial-bone offsets (b, 3), input coordinates, that draw the mouth corners of a pose toward the
+    mid-line until the mouth is ``width`` of its rest width (:func:`mouth_width`).
+
+    Lip rounding is the orbicularis oris drawing the corners medially (FACS AU18 lip pucker, AU22
+    funneler; the sphincter's action, with the mandible nearly still): the field on the face vertices
+    is ``−sign(x) · x̂`` fading about each mouth corner as the AU fields do (a Gaussian of the AU
+    falloff σ), fitted to the facial bones through the rig's weights (the AU fit's least squares,
+    :func:`facebones.units.au_offsets`); its scale is found by the secant method, as the closure's.
+    A pose already as narrow is left as it is.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from .units import _au_system, face_anchors, pose_displacement
+
+    zero = np.zeros_like(tr)
+    rows, system = _corner_rows(rig), _au_system(rig)
+    if rows is None or system is None:
+        return zero
+    face, P, A, G = system
+    _, _, sigma = face_anchors(rig)
+    C = rig.frame.to_frame(np.asarray(rig.V, float)[rows])
+    T = np.zeros_like(P)
+    for c in C:
+        g = np.exp(-((P[:, 0] - c[0]) ** 2 + (P[:, 1] - c[1]) ** 2) / (2 * sigma**2))
+        T[:, 0] -= np.sign(c[0]) * g * (np.sign(P[:, 0]) == np.sign(c[0]))
+    fac = np.flatnonzero(rig.skeleton.facial)
+    unit = np.zeros_like(tr)
+    unit[fac] = np.linalg.solve(G, A.T @ T) @ rig.frame.R
+    q = Rotation.from_rotvec(rv).as_quat()
+    want = width * mouth_width(rig)
+
+    def excess(s: float) -> float:
+        return mouth_width(rig, pose_displacement(rig, q, tr + s * unit, rows)) - want
+
+    s0, e0 = 0.0, excess(0.0)
+    if e0 <= CLOSE_TOL * want:
+        return zero
+    s1 = 0.5 * e0  # each corner comes in by about one unit per unit of s
+    e1 = excess(s1)
+    for _ in range(CLOSE_ITERS):
+        if abs(e1) <= CLOSE_TOL * want or e1 == e0:
+            break
+        s0, e0, s1 = s1, e1, s1 - e1 * (s1 - s0) / (e1 - e0)
+        e1 = excess(s1)
     return s1 * unit
 
 

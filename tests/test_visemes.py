@@ -80,6 +80,10 @@ def test_names_and_recipes():
     assert jaw["aa"] > jaw["E"] > jaw["I"] and jaw["aa"] > jaw["O"] > jaw["U"]
     assert jaw["SS"] <= min(v for k, v in jaw.items() if k not in ("sil", "PP", "SS"))
     assert [n for n, r in rec.items() if r.get("closed")] == ["viseme_PP"]
+    assert [n for n, r in rec.items() if r.get("labiodental")] == ["viseme_FF"]
+    # the rounded vowels draw the corners in, the close one (U) more than the mid one (O)
+    width = {n: r["width"] for n, r in rec.items() if "width" in r}
+    assert set(width) == {"viseme_O", "viseme_U"} and 0 < width["viseme_U"] < width["viseme_O"] < 1
     data = json.loads((facebones.visemes.RECIPES).read_text())
     assert len(data["sources"]) >= 4
 
@@ -164,6 +168,55 @@ def test_rounded_narrow_and_spread_widen(which, request):
     for n in ("viseme_I", "viseme_E"):
         assert _mouth_width(r, m[n]) > rest, n
     assert _mouth_width(r, m["viseme_U"]) < _mouth_width(r, m["viseme_I"])
+
+
+def _lips_forward(r, D):
+    """Forward travel (head frame z, share of the mouth width) of the two lips' vermilion points."""
+    pts = r.face.points
+    i = [int(np.argmin(np.linalg.norm(r.V - pts[k].point, axis=1))) for k in ("lip_upper", "lip_lower")]
+    return (np.asarray(D, float)[i] @ r.frame.R[2]) / _mouth_width(r)
+
+
+@pytest.mark.parametrize("which", ["ict_rig", "mask"])
+def test_rounded_vowels_round_the_lips(which, request):
+    """O and U as posed (before the limits): the corners drawn in to the recipe's share of the rest
+    width, U narrower than O, and both lips pushed forward."""
+    r = request.getfixturevalue(which)
+    m = dict(viseme_morphs(r, viseme_poses(r)))
+    rec, rest = load_recipes(), _mouth_width(r)
+    for n in ("viseme_O", "viseme_U"):
+        assert _mouth_width(r, m[n]) <= (rec[n]["width"] + 2 * facebones.visemes.CLOSE_TOL) * rest, n
+        assert _mouth_width(r, m[n]) >= (rec[n]["width"] - 2 * facebones.visemes.CLOSE_TOL) * rest, n
+    assert _mouth_width(r, m["viseme_U"]) < _mouth_width(r, m["viseme_O"])
+    assert (_lips_forward(r, m["viseme_U"]) > 0).all()
+
+
+@pytest.mark.parametrize("which", ["ict_rig", "mask"])
+def test_ff_lower_lip_meets_the_upper(which, request):
+    """FF: the lower lip rises to the upper incisors' edge (ICT, with teeth: INCISOR_SHOW_MM below
+    the upper lip) or to the upper lip itself (the mask, no teeth), drawn back behind it."""
+    r = request.getfixturevalue(which)
+    m = dict(viseme_morphs(r, viseme_poses(r)))
+    line = lip_midline(r)
+    teeth = bool(np.asarray(r.face.features.mouth_upper).any())
+    assert teeth == (which == "ict_rig")
+    want = facebones.visemes._incisor_show(r, line)
+    assert (want > 0) == teeth
+    assert abs(lip_gap(r, m["viseme_FF"]) - want) <= 2 * facebones.visemes.CLOSE_TOL
+    up, lo = _lips_forward(r, m["viseme_FF"])
+    assert lo < 0 and lo < up
+
+
+def test_lip_shapes_leave_the_jaw(ict_rig):
+    """ARKit's mouthPucker and mouthFunnel (orbicularis oris alone: the mandible does not take part)
+    do not move the jaw; jawOpen does."""
+    p = arkit_poses(ict_rig)
+    j = ict_rig.joint_names.index("jaw")
+    for n in ("mouthPucker", "mouthFunnel"):
+        k = ARKIT_NAMES.index(n)
+        assert not p.rotvec[k, j].any() and not p.offset[k, j].any(), n
+        assert np.abs(p.offset[k]).max() > 0, n
+    assert np.abs(p.rotvec[ARKIT_NAMES.index("jawOpen"), j]).max() > 0
 
 
 def test_poses_are_within_the_limits(rocketbox):
