@@ -34,7 +34,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from .constants import MAX_INFLUENCES, WEIGHT_CLIP
-from .face.landmarks import SLIT_SAMPLES, mouth_corner, mouth_slit_curve
+from .face.landmarks import SLIT_AT_LIPS, SLIT_SAMPLES, local_faces, mouth_corner, mouth_slit_curve
 from .topology import vertex_areas
 
 REGULARISE = 1e-8  # relative diagonal shift keeping unreferenced vertices non-singular
@@ -423,7 +423,7 @@ def _smoothstep(t: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
-def lip_seal_strength(U: np.ndarray, idx: np.ndarray, feats):
+def lip_seal_strength(U: np.ndarray, idx: np.ndarray, feats, F: np.ndarray | None = None):
     """Per vertex of ``idx``: seal strength in [0, 1], height above the slit curve, lip height there.
 
     Strength is 1 between the corners and fades smoothly to 0 toward the corners (where the lips
@@ -434,11 +434,12 @@ def lip_seal_strength(U: np.ndarray, idx: np.ndarray, feats):
     of the upper-lip bone on the chin, none on the lower lip above it), so the jaw-side share grew
     upward there and the jaw drop folded the skin between (a jaw drop moves a vertex by its jaw-side
     share times the jaw's motion, so a share that grows upward folds the skin). Depends on
-    |x| only.
+    |x| only. With ``F`` (triangles of ``U``) the slit curve follows the outer skin's surface
+    (:func:`.face.landmarks.mouth_slit_curve`), not only its vertices.
     """
     corner = mouth_corner(feats)
     X = U[feats.fit_idx]
-    xs, ys = mouth_slit_curve(X, feats)
+    xs, ys = mouth_slit_curve(X, feats, None if F is None else local_faces(F, feats.fit_idx, len(U)))
     P = U[idx]
     ax = np.abs(P[:, 0])
     y_s = np.interp(ax, xs, ys)
@@ -527,7 +528,10 @@ def lip_regions(U: np.ndarray, F: np.ndarray, skin: np.ndarray, feats):
     """
     if len(skin) == 0 or not len(feats.fit_idx):
         return None
-    s, dy, h = lip_seal_strength(U, skin, feats)
+    # the slit curve follows the outer skin's surface where the detector's inner lips confirmed the
+    # mouth line at the surface's profile; else (no detector face) its vertices, as the mouth line
+    confirmed = (getattr(feats, "info", None) or {}).get("mouth_from") == SLIT_AT_LIPS
+    s, dy, h = lip_seal_strength(U, skin, feats, F if confirmed else None)
     on = s > 0
     if not on.any():
         return None

@@ -642,3 +642,40 @@ def test_a_frame_a_fraction_of_a_degree_off_places_the_same_bones(deg, axis):
     b = rig(m.V, m.parts, detector=False, up=t.apply(a.frame.R[1]), forward=t.apply(a.frame.R[2]))
     assert b.skeleton.names == a.skeleton.names
     assert np.linalg.norm(b.joint_positions - a.joint_positions, axis=1).max() < 0.01 * a.frame.size
+
+
+def _subdivided(X: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle split in 4 at its edge midpoints: the same piecewise-linear surface, more vertices."""
+    E, inv = np.unique(
+        np.sort(np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=1), axis=0, return_inverse=True
+    )
+    m = len(X) + inv.reshape(3, -1).T  # midpoints of the edges (0,1), (1,2), (2,0) of each triangle
+    Y = np.r_[X, 0.5 * (X[E[:, 0]] + X[E[:, 1]])]
+    a, b, c = F.T
+    ab, bc, ca = m.T
+    return Y, np.r_[np.c_[a, ab, ca], np.c_[ab, b, bc], np.c_[ca, bc, c], np.c_[ab, bc, ca]]
+
+
+def test_the_mouth_line_is_a_property_of_the_surface_not_of_its_vertices():
+    """Lee Perry-Smith's lips meet in a dense edge loop at y ≈ 0.44 (head frame) while a crease vertex
+    alone in a sparse profile bin further down made the vertices' profile dip deepest at 0.39: the
+    mouth line the detector's inner lips confirm is the surface's profile dip, so splitting every
+    outer-skin triangle in 4 (the same surface) moves it by at most one profile bin."""
+    from facebones.face.landmarks import INNER_LIPS, MOUTH_BINS, MOUTH_RANGE, local_faces, slit_from_lips
+
+    _, pa, face = _face_stage("lee-perry-smith/LeePerrySmith.obj")
+    f = face.features
+    P = face.frame.to_frame(face.detection.points)
+    X, F = pa.U[f.fit_idx], local_faces(pa.skin_faces, f.fit_idx, len(pa.U))
+    y_chin = float(pa.U[f.face_idx, 1].min())
+    width = float(np.ptp(pa.U[pa.skin, 0]))
+    y, src = slit_from_lips(P, X, f.nose, y_chin, width, F=F)
+    X2, F2 = _subdivided(X, F)
+    y2, _ = slit_from_lips(P, X2, f.nose, y_chin, width, F=F2)
+    bin_h = (MOUTH_RANGE[1] - MOUTH_RANGE[0]) * (f.nose[1] - y_chin) / MOUTH_BINS
+    assert src == "lip profile at the detector's lips"
+    assert abs(y - y2) <= bin_h + 1e-12
+    assert abs(f.y_mouth - y) < 1e-12
+    # between the detector's inner lips (within one bin)
+    y_a, y_b = sorted(float(P[i, 1]) for i in INNER_LIPS)
+    assert y_a - bin_h <= y <= y_b + bin_h

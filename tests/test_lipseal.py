@@ -135,3 +135,33 @@ def test_jaw_drop_folds_no_skin_beside_the_mouth_corners(ict):
     n0 = np.cross(r.V[F[:, 1]] - r.V[F[:, 0]], r.V[F[:, 2]] - r.V[F[:, 0]])
     n1 = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     assert int((np.einsum("ij,ij->i", n0, n1) < 0).sum()) == 0
+
+
+@pytest.fixture(scope="module")
+def lps():
+    from facebones.io import load_mesh
+
+    m = load_mesh(corpus_file("lee-perry-smith/LeePerrySmith.obj"))
+    return m, rig_head(m.V, m.parts)
+
+
+def test_jaw_open_flips_no_lip_of_a_closed_mouth_scan(lps):
+    """AU26 at 1 on Lee Perry-Smith (no teeth, closed lips): no skin triangle outside the fold zones,
+    the mouth interior judged too, turns over (a slit curve from the vertices' profile ran 0.05-0.15
+    below the lips' edge loop beside the mid-line, the lower lip's top seeded the upper side, and the
+    inner lips near the right corner folded)."""
+    from facebones.limits import fold_zone
+
+    _, r = lps
+    F, zone = fold_zone(r, interior=False)
+    F = F[~zone]
+    b = len(r.joint_names)
+    ibm = np.tile(np.eye(4), (b, 1, 1))
+    ibm[:, :3, 3] = -r.joint_positions
+    rot, tr = pose_arrays(r, {"26": 1.0})
+    V = skin_vertices(
+        r.V, r.joints, r.weights, pose_globals(r.joint_parents, r.joint_positions, rot, tr), ibm
+    )
+    n0 = np.cross(r.V[F[:, 1]] - r.V[F[:, 0]], r.V[F[:, 2]] - r.V[F[:, 0]])
+    n1 = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    assert int((np.einsum("ij,ij->i", n0, n1) < 0).sum()) == 0

@@ -35,6 +35,7 @@ from .landmarks import (
     bust_cut,
     chin_height,
     geometric_points,
+    local_faces,
     measured_anchors,
     mouth_slit,
     nose_tip,
@@ -291,8 +292,9 @@ def locate_face(
     P468 = None if face.detection is None else fr.to_frame(face.detection.points)
     # the lip profile's dip at the detector's inner lips where it found the face (teeth meet a few mm
     # off the lips, a closed scan's profile dips deepest under the lower lip); else the profile on the
-    # outer skin only (no mouth interior), near where the teeth meet when there are mouth parts
-    at_lips = slit_from_lips(P468, U[fit_idx], nose, y_bottom, width)
+    # outer skin only (no mouth interior), near where the teeth meet when there are mouth parts; at the
+    # detector's lips the profile of the outer skin's surface (its triangles), else of its vertices
+    at_lips = slit_from_lips(P468, U[fit_idx], nose, y_bottom, width, F=local_faces(Fs, fit_idx, len(U)))
     y_slit = mouth_slit(U[fit_idx], nose, y_bottom, width, near=teeth_y) if at_lips is None else None
     if at_lips is not None:
         y_mouth, info["mouth_from"] = at_lips

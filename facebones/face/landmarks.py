@@ -147,8 +147,58 @@ def outer_skin(X: np.ndarray, res: int = OUTER_RES) -> np.ndarray:
 SLIT_TEETH_TOL = 0.1
 
 
+def local_faces(F: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:
+    """The triangles of ``F`` (over ``n`` vertices) with all three corners in ``idx``, numbered as
+    positions in ``idx``, (k, 3) int.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> local_faces(np.array([[0, 1, 2], [1, 2, 3]]), np.array([1, 2, 3]), 4).tolist()
+    [[0, 1, 2]]
+    """
+    loc = np.full(n, -1, np.int64)
+    loc[idx] = np.arange(len(idx))
+    G = loc[F]
+    return G[(G >= 0).all(1)]
+
+
+def profile_points(X: np.ndarray, F: np.ndarray | None, edges: np.ndarray) -> np.ndarray:
+    """Points of the surface ``(X, F)`` that hold its front profile per height bin, (n, 3).
+
+    A planar triangle's largest z over a height band lies on its boundary, at a vertex or where an
+    edge crosses the band's bounds; so the vertices plus every edge's crossings of the bin bounds
+    ``edges`` (a crossing falls in the bin above its bound) give about each bin's largest z of the
+    piecewise-linear surface, not only of its vertices (a sparse bin holding one crease vertex is not
+    a dip). ``F`` None: the vertices.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 1]])
+    >>> profile_points(X, np.array([[0, 1, 2]]), np.array([0.0, 0.5, 1.0]))[3:].tolist()
+    [[0.0, 0.5, 0.5], [0.5, 0.5, 0.5]]
+    """
+    if F is None or len(F) == 0:
+        return X
+    E = np.unique(np.sort(np.r_[F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=1), axis=0)
+    a, b = X[E[:, 0]], X[E[:, 1]]
+    lo, hi = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    k0 = np.searchsorted(edges, lo, side="right")
+    n = np.maximum(np.searchsorted(edges, hi, side="left") - k0, 0)  # bounds strictly inside the edge
+    e = np.repeat(np.arange(len(E)), n)
+    k = k0[e] + np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+    t = (edges[k] - a[e, 1]) / (b[e, 1] - a[e, 1])
+    return np.r_[X, a[e] + t[:, None] * (b[e] - a[e])]
+
+
 def mouth_slit(
-    X: np.ndarray, nose: np.ndarray, y_chin: float, width: float, near: float | None = None
+    X: np.ndarray,
+    nose: np.ndarray,
+    y_chin: float,
+    width: float,
+    near: float | None = None,
+    F: np.ndarray | None = None,
 ) -> float | None:
     """Height of the mouth slit: the deepest dip of the mid-plane profile between the lips.
 
@@ -159,16 +209,18 @@ def mouth_slit(
     those at least half as deep as the deepest: on a coarse mesh the groove under the lower lip
     (the mentolabial sulcus) can dip deeper than the slit; and None when that dip lies farther
     than ``SLIT_TEETH_TOL`` of nose-to-chin from ``near``. None when the profile is too sparse
-    or has no dip (then the caller keeps its estimate).
+    or has no dip (then the caller keeps its estimate). With ``F`` (triangles of ``X``) the profile
+    is the surface's (:func:`profile_points`), else the vertices'.
     """
     D = float(nose[1] - y_chin)
     if D <= 0:
         return None
     lo, hi = nose[1] - MOUTH_RANGE[1] * D, nose[1] - MOUTH_RANGE[0] * D
+    edges = np.linspace(lo, hi, MOUTH_BINS + 1)
+    X = profile_points(X, F, edges)
     strip = (np.abs(X[:, 0]) < 0.05 * width) & (X[:, 1] > lo) & (X[:, 1] < hi)
     if strip.sum() < 8:
         return None
-    edges = np.linspace(lo, hi, MOUTH_BINS + 1)
     b = np.clip(np.searchsorted(edges, X[strip, 1], side="right") - 1, 0, MOUTH_BINS - 1)
     zf = np.full(MOUTH_BINS, -np.inf)
     np.maximum.at(zf, b, X[strip, 2])
@@ -193,12 +245,22 @@ def mouth_slit(
     return y if abs(y - near) <= SLIT_TEETH_TOL * D else None  # farther: not the slit
 
 
+#: ``info["mouth_from"]`` of a mouth line at the lip profile's dip the detector's inner lips confirm.
+SLIT_AT_LIPS = "lip profile at the detector's lips"
+
 #: MediaPipe face-mesh indices on the mid-line: 13 and 14, the inner edges of the upper and the lower
 #: lip (where the lips meet).
 INNER_LIPS = (13, 14)
 
 
-def slit_from_lips(P468: np.ndarray, X: np.ndarray, nose: np.ndarray, y_chin: float, width: float):
+def slit_from_lips(
+    P468: np.ndarray,
+    X: np.ndarray,
+    nose: np.ndarray,
+    y_chin: float,
+    width: float,
+    F: np.ndarray | None = None,
+):
     """Mouth slit height from the lip profile, the dip the detector's inner lips point at; None without
     them.
 
@@ -214,8 +276,8 @@ def slit_from_lips(P468: np.ndarray, X: np.ndarray, nose: np.ndarray, y_chin: fl
     ----------
     P468 : (468, 3) float or None
         The detector's landmarks in the head frame (NaN rows where a ray missed the surface).
-    X, nose, y_chin, width
-        As for :func:`mouth_slit`.
+    X, nose, y_chin, width, F
+        As for :func:`mouth_slit` (``F``: the profile of the surface, not of its vertices).
 
     Returns
     -------
@@ -234,10 +296,10 @@ def slit_from_lips(P468: np.ndarray, X: np.ndarray, nose: np.ndarray, y_chin: fl
         return None
     y_a, y_b = (float(P468[i, 1]) for i in INNER_LIPS)
     y_det = 0.5 * (y_a + y_b)
-    y = mouth_slit(X, nose, y_chin, width, near=y_det) if len(X) else None
+    y = mouth_slit(X, nose, y_chin, width, near=y_det, F=F) if len(X) else None
     if y is None:
         return float(y_det), "detector (inner lips)"
-    return float(y), "lip profile at the detector's lips"
+    return float(y), SLIT_AT_LIPS
 
 
 SLIT_SAMPLES = 12  # strips of the slit estimate from the mid-line out to a mouth corner
@@ -245,7 +307,7 @@ SLIT_WINDOW = 0.1  # the slit is searched this share of nose-to-chin around its 
 SLIT_BIN = 0.02  # profile bin height, share of nose to chin
 
 
-def mouth_slit_curve(X: np.ndarray, feats) -> tuple[np.ndarray, np.ndarray]:
+def mouth_slit_curve(X: np.ndarray, feats, F: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Height of the mouth slit across the mouth: samples ``(|x|, y)`` from the mid-line to the corner.
 
     For strips of the outer skin ``X`` (head frame) at growing ``|x|`` (both sides pooled, so the
@@ -255,7 +317,8 @@ def mouth_slit_curve(X: np.ndarray, feats) -> tuple[np.ndarray, np.ndarray]:
     :func:`mouth_slit`; of the dips at least half as deep as the deepest,
     the nearest to that height wins. A strip with no dip keeps its neighbour's height. Good to a
     bin (2% of nose to chin): :func:`facebones.weights.lip_sides` only needs it to tell the lips'
-    bulk apart.
+    bulk apart. With ``F`` (triangles of ``X``) the profiles are the surface's
+    (:func:`profile_points`), else the vertices'.
     """
     corner = mouth_corner(feats)
     D = max(float(feats.nose[1] - feats.y_chin), 1e-9)
@@ -266,8 +329,11 @@ def mouth_slit_curve(X: np.ndarray, feats) -> tuple[np.ndarray, np.ndarray]:
     y_prev = float(feats.y_mouth)
     for i, xi in enumerate(xs):
         lo, hi = y_prev - SLIT_WINDOW * D, y_prev + SLIT_WINDOW * D
-        strip = (np.abs(ax - xi) < half) & (y > lo) & (y < hi)
         nb = max(int(round((hi - lo) / (SLIT_BIN * D))), 5)
+        if F is not None:
+            ax, y, z = profile_points(X, F, np.linspace(lo, hi, nb + 1)).T
+            ax = np.abs(ax)
+        strip = (np.abs(ax - xi) < half) & (y > lo) & (y < hi)
         if strip.sum() >= 8:
             b = np.clip(((y[strip] - lo) / (hi - lo) * nb).astype(int), 0, nb - 1)
             zf = np.full(nb, -np.inf)
