@@ -25,7 +25,13 @@ each AU alone at 1), then seeded uniform vectors (every AU in [0, 1]). Each vect
   (triangles touching skin the lid bones move) and the mouth corners (within 0.35 of the half mouth
   width of either corner landmark), and, where the head has its own expression shapes (ICT's 53, the
   robot's 3), outside the triangles those shapes flip themselves (ICT's own ``eyeBlink_L`` flips 145
-  triangles and ``jawOpen`` 54: folds are real there).
+  triangles and ``jawOpen`` 54: folds are real there), and outside the mouth interior: the zones are
+  :func:`facebones.limits.fold_zone`'s, the same visible skin the limits' fold cap judges, and that
+  leaves out face-mask skin off the face stage's outer skin that opens onto the mouth slit (mouth
+  interior welded to the face: hidden behind the lips, its folds are seen by no one; the inner lip
+  pushed through the outer one turns visible lip triangles, which stay counted). Flips of the mouth
+  interior are still counted apart (``interior``: poses flipping one, and the most in one pose), in
+  the notes under the table.
 
 h is the AU amplitude span (the physiognomic face height). The shipped clips are checked the same
 way at every key. Pose counts are out of ``--poses``; a pose counts once per artefact kind.
@@ -184,6 +190,7 @@ class Checker:
         self.F = F
         self.n0 = _tri_normals(r.V, F)
         self.geom_folds = folds.copy()
+        self.interior = folds & ~L.fold_zone(r, interior=False)[1]  # mouth interior, no other zone
         self.ref_flips = {}
         if reference is not None:
             names, deltas = reference
@@ -224,6 +231,7 @@ class Checker:
         fl = np.einsum("ij,ij->i", self.n0, _tri_normals(V, self.F)) < 0
         out["flips"] = int((fl & ~self.folds).sum())
         out["flips_wide"] = int((fl & ~self.folds_wide).sum())
+        out["flips_interior"] = int((fl & self.interior).sum())
         return out
 
 
@@ -248,12 +256,14 @@ def run_head(key, n, seed):
         "lips": chk.lips is not None,
         "teeth": chk.teeth is not None,
         "lid_in_eye": bool(chk.eyes),
-        "flips": f"{len(chk.F)} skin triangles, {int(chk.folds.sum())} in folds",
+        "flips": f"{len(chk.F)} skin triangles, {int(chk.folds.sum())} in folds "
+        f"({int(chk.interior.sum())} of them mouth interior)",
     }
     counts = {m: dict.fromkeys(KINDS, 0) for m in ("limited", "raw")}
     any_bad = {"limited": 0, "raw": 0}
     wide = {"limited": 0, "raw": 0}
     flips_max = {"limited": 0, "raw": 0}
+    interior = {"limited": [0, 0], "raw": [0, 0]}  # poses flipping the mouth interior, most in one pose
     worst = {}
     t1 = time.perf_counter()
     vecs = controls(n, seed)
@@ -268,11 +278,14 @@ def run_head(key, n, seed):
                     bad = True
             flips_max[mode] = max(flips_max[mode], res["flips"])
             wide[mode] += res["flips_wide"] > 0
+            interior[mode][0] += res["flips_interior"] > 0
+            interior[mode][1] = max(interior[mode][1], res["flips_interior"])
             any_bad[mode] += bad
             if mode == "limited" and bad and len(worst) < 6:
                 worst[i] = {k: res[k] for k in KINDS if res[k]}
     row["pose_s"] = time.perf_counter() - t1
     row.update(n=len(vecs), counts=counts, any=any_bad, flips_max=flips_max, examples=worst, wide=wide)
+    row["interior"] = interior
     clips = []
     for c in r.clips:
         kinds = dict.fromkeys(KINDS, 0)
@@ -325,14 +338,16 @@ def write(rows, path):
         notes.append(
             f"- **{row['head']}**: {row['vertices']} vertices, {row['bones']} bones, "
             f"rig {row['rig_s']:.1f} s, {row['n']} × 2 poses in {row['pose_s']:.1f} s; "
-            f"flips over {ch['flips']}."
+            f"flips over {ch['flips']}; mouth interior (not judged) flipped in "
+            + ", ".join(f"{m} {a} poses (max {b})" for m, (a, b) in row["interior"].items())
+            + "."
         )
         if row["ref_flips"]:
             keep = ("eyeBlink_L", "jawOpen", "mouthUpperUp_L", "noseSneer_L", "Angry", "Surprised", "Sad")
             show = {k: v for k, v in row["ref_flips"].items() if k in keep}
             total = sum(a for a, _ in row["ref_flips"].values())
             notes.append(
-                "  Its own shapes flip (all triangles; outside the geometric lid/corner zones): "
+                "  Its own shapes flip (all triangles; outside the lid, corner and mouth-interior zones): "
                 + ", ".join(f"`{k}` {a} ({b})" for k, (a, b) in show.items())
                 + f"; {total} over its {len(row['ref_flips'])} shapes."
             )

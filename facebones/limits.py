@@ -63,7 +63,10 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   of its motion (bisection to 1/128) that turns no face-mask triangle by more than 90° outside the
   fold zones, where folds are real (skin the lid bones move, and within ``CORNER_ZONE`` of the half
   mouth width of the mouth corners: ICT-FaceKit's own ``eyeBlink_L`` and ``jawOpen`` flip triangles
-  only there). The jaw keeps its anatomical opening (a wide opening folds skin on real faces too).
+  only there), nor in the mouth interior (face-mask skin off the face stage's outer skin that opens
+  onto the slit, :func:`fold_zone`: hidden behind the lips, its folds are seen by no one; the inner
+  lip pushed through the outer one turns visible lip triangles, which stay checked). The jaw keeps
+  its anatomical opening (a wide opening folds skin on real faces too).
   A control that folds nothing keeps its full reach, so on most heads no clip changes. Then each
   single AU and emotion at 1, clamped to the boxes (what its clip shows), is checked the same way,
   and while one folds, the translation boxes of the bones that move a folded triangle shrink toward
@@ -111,6 +114,12 @@ MARGIN_FLOOR = 0.002
 ROT_MARGIN_FLOOR_DEG = 0.5
 LOCKED = 1e-9  # a joint that turns less than this (radians) under every control gets a zero box
 FOLD_CAP = True  # cap each control's reach where it starts to fold skin outside the fold zones
+VISIBLE_ONLY = True  # the fold checks leave out the mouth interior (hidden skin behind the lips)
+# The mouth interior opens onto the slit, whose mid-point is the corners' midpoint (the stomion): it
+# comes within the lips' contact of it (~0 at rest). The nearest other hidden skin, the nostril sill,
+# lies subnasale-stomion ≈ 19-22 mm above it, ≈ 0.4 of the ≈ 50 mm mouth width (Farkas, Anthropometry
+# of the Head and Face, 1994): a quarter of the mouth width separates the two.
+MOUTH_INTERIOR_REACH = 0.25
 CORNER_ZONE = 0.35  # mouth-corner fold zone: this share of the half mouth width around each corner
 FOLD_STEPS = 7  # bisection steps of a control's flip-free share (1/128)
 FOLD_MAX_TRIANGLES = 15_000  # face triangles checked (a stride through a denser face; ICT has 12.6k)
@@ -344,10 +353,61 @@ def _scaled(rots, trs, rest, scale):
     return q, rest[None] + scale[:, None, None] * (trs - rest[None])
 
 
-def fold_zone(rig, corner: float = CORNER_ZONE) -> tuple[np.ndarray, np.ndarray]:
+def visible_skin(rig) -> np.ndarray | None:
+    """Per rig vertex (n,) bool: on the face stage's outer skin (``rig.face.features.fit_idx``, the
+    face mask seen from the front, :func:`facebones.face.landmarks.outer_skin`), i.e. not mouth or
+    eye-socket interior. None when the rig does not carry the face stage's answer (a rig read back
+    from a file).
+
+    The features index the welded vertices of the surface the stages ran on; the weld is
+    deterministic (:func:`facebones.topology.weld` of the head-frame positions at
+    ``WELD_TOL`` · size, as the parts stage does), so it is redone here to map them back to the rig's
+    vertices, through the proxy's nearest corner when the rig was solved on a proxy.
+
+    Examples
+    --------
+    >>> import facebones
+    >>> from facebones.limits import visible_skin
+    >>> r = facebones.rig("suzanneHi.obj")  # doctest: +SKIP
+    >>> vis = visible_skin(r)  # (n,) bool, None for a rig without its face stage  # doctest: +SKIP
+    """
+    from .constants import WELD_TOL
+    from .topology import weld
+
+    solved = rig.__dict__.get("_solved_on", rig)
+    feats = getattr(getattr(solved, "face", None), "features", None)
+    if feats is None or getattr(solved, "frame", None) is None:
+        return None
+    fr = solved.frame
+    rep, _ = weld(fr.to_frame(np.asarray(solved.V, float)), WELD_TOL * fr.size)
+    outer = np.zeros(int(rep.max()) + 1 if len(rep) else 0, bool)
+    fit = np.asarray(feats.fit_idx, np.int64)
+    outer[fit[fit < len(outer)]] = True
+    vis = outer[rep]
+    px = getattr(rig, "proxy", None)
+    if solved is not rig:
+        if px is None or getattr(px, "tri", None) is None:
+            return None
+        from .proxy import nearest_corner
+
+        vis = vis[nearest_corner(px.tri, px.bary)]
+    return vis if len(vis) == len(rig.V) else None
+
+
+def fold_zone(
+    rig, corner: float = CORNER_ZONE, interior: bool | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Skin triangles (m, 3) of the face mask and whether each lies in a fold zone, where folds are
     real: touching skin the lid bones move (weight > 0.05), or within ``corner`` (default
-    ``CORNER_ZONE``) of the half mouth width of a mouth-corner landmark."""
+    ``CORNER_ZONE``) of the half mouth width of a mouth-corner landmark.
+
+    With ``interior`` (default ``VISIBLE_ONLY``), the mouth interior counts as a fold zone too
+    (:func:`_mouth_interior`): skin
+    welded to the face that is not on the outer skin (:func:`visible_skin`) and opens onto the mouth
+    slit. It lies behind the closed lips, so it turning over is no artefact anyone sees. What would
+    be one, the inner lip pushed out through the outer lip, turns the visible triangles of the lip it
+    goes through, and those stay checked (a triangle with a corner on the outer skin, the lip's inner
+    rim, is not interior)."""
     skin = np.asarray(rig.facial_group) >= 0
     F = np.concatenate([np.asarray(F, np.int64).reshape(-1, 3) for _, F in rig.parts])
     F = F[skin[F].all(1)]
@@ -363,7 +423,32 @@ def fold_zone(rig, corner: float = CORNER_ZONE) -> tuple[np.ndarray, np.ndarray]
         ml, mr = np.asarray(ml, float), np.asarray(mr, float)
         r = corner * 0.5 * np.linalg.norm(ml - mr)
         zone_v |= (np.linalg.norm(rig.V - ml, axis=1) < r) | (np.linalg.norm(rig.V - mr, axis=1) < r)
-    return F, zone_v[F].any(1)
+    zone = zone_v[F].any(1)
+    if (VISIBLE_ONLY if interior is None else interior) and ml is not None and mr is not None:
+        zone |= _mouth_interior(rig, F, 0.5 * (ml + mr), float(np.linalg.norm(ml - mr)))
+    return F, zone
+
+
+def _mouth_interior(rig, F: np.ndarray, centre: np.ndarray, width: float) -> np.ndarray:
+    """Per triangle of ``F`` (m, 3): mouth interior, i.e. no corner on the outer skin
+    (:func:`visible_skin`) and in a connected piece of such hidden triangles that comes within
+    ``MOUTH_INTERIOR_REACH`` · ``width`` of ``centre`` (the mouth corners' midpoint, the stomion).
+    All False when the rig does not carry the face stage's outer skin."""
+    from .topology import components
+
+    vis = visible_skin(rig)
+    out = np.zeros(len(F), bool)
+    if vis is None:
+        return out
+    hidden = ~vis[F].any(1)
+    if not hidden.any():
+        return out
+    Fh = F[hidden]
+    comp = components(len(rig.V), Fh)
+    used = np.unique(Fh)
+    near = np.linalg.norm(np.asarray(rig.V, float)[used] - centre, axis=1) < MOUTH_INTERIOR_REACH * width
+    out[np.flatnonzero(hidden)[np.isin(comp[Fh[:, 0]], comp[used[near]])]] = True
+    return out
 
 
 def _fold_scales(rig, rots, trs, rest) -> np.ndarray:

@@ -200,3 +200,39 @@ def test_clamp():
     assert L.from_usd_arrays(L.usd_arrays(lim, names), names) == dict(
         zip(names, [lim[0], lim[1], {"rotation": None, "translation": None}], strict=True)
     )
+
+
+def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
+    """Rocketbox's mouth interior is welded to the face: its triangles (no corner on the face stage's
+    outer skin, opening onto the slit) are fold zones, nothing else is added, and a control's fold cap
+    can only widen (fewer triangles judged); some control was capped by the interior alone."""
+    from facebones.kinematics import rest_offsets
+
+    r = facebones.rig(corpus_file("rocketbox-female-adult-01/head.obj"), visemes=True)
+    vis = L.visible_skin(r)
+    assert vis is not None and vis.shape == (len(r.V),) and 0 < vis.sum() < len(r.V)
+    monkeypatch.setattr(L, "VISIBLE_ONLY", False)
+    F0, zone0 = L.fold_zone(r)
+    monkeypatch.setattr(L, "VISIBLE_ONLY", True)
+    F1, zone1 = L.fold_zone(r)
+    assert np.array_equal(F0, F1) and not (zone0 & ~zone1).any()
+    added = zone1 & ~zone0
+    assert added.any()
+    assert not vis[F1[added]].any()  # only hidden triangles join the zones
+    pts = r.landmarks["points"]
+    ml, mr = np.asarray(pts["mouth_L"]), np.asarray(pts["mouth_R"])
+    w = np.linalg.norm(ml - mr)
+    c = r.frame.to_frame(np.asarray(r.V)[F1[added]].mean(1)) - r.frame.to_frame(0.5 * (ml + mr)[None])
+    assert np.all(np.abs(c[:, :2]) < [w, 0.5 * w])  # behind the mouth, not the nostrils or eye sockets
+    assert np.all(c[:, 2] < 0.5 * w)  # not in front of the lips
+
+    rots, trs = L._control_poses(r)
+    rest = rest_offsets(r.joint_positions, r.skeleton.parents)
+    scales = {}
+    for on in (False, True):
+        monkeypatch.setattr(L, "VISIBLE_ONLY", on)
+        r.__dict__.pop("_fold_check", None)
+        scales[on] = L._fold_scales(r, rots, trs, rest)
+    r.__dict__.pop("_fold_check", None)
+    assert np.all(scales[True] >= scales[False])
+    assert np.any(scales[True] > scales[False])
