@@ -152,15 +152,16 @@ BL_COMMON = textwrap.dedent(
         upper = [b for b in bones if parent(b) == "head" and b.name.startswith("face_")]
         pos = lambda bs: np.array([tuple(Mw @ b.head_local) for b in bs])  # noqa: E731
         top = pos(upper)[np.argsort(pos(upper) @ up)[-3:]]
-        chin = nearest(R, pos(lower))
+        chin = nearest(R, pos(lower)) if lower else np.zeros(0, int)  # a head with no mouth may have none
         brow = nearest(R, top)
         return {
             "size": size,
             "rest_err": rest_err,
             "apex": apex,
             "lower_bones": len(lower),
-            "chin_move": float(np.linalg.norm(D[chin], axis=1).mean()),
-            "chin_down": float(-(D[chin] @ up).mean()),
+            "max_move": float(np.linalg.norm(D, axis=1).max()),
+            "chin_move": float(np.linalg.norm(D[chin], axis=1).mean()) if len(chin) else 0.0,
+            "chin_down": float(-(D[chin] @ up).mean()) if len(chin) else 0.0,
             "forehead_move": float(np.linalg.norm(D[brow], axis=1).max()),
         }
 
@@ -392,11 +393,12 @@ def rigs(tmp_path_factory):
 
 def assert_jaw(jaw: dict, what: str, mouth: bool = True) -> None:
     s = jaw["size"]
-    assert jaw["lower_bones"] > 0, what
     assert jaw["rest_err"] < 1e-4 * s, (what, jaw)
-    if not mouth:  # a head where no mouth was found (the robot): jaw_open leaves it still
-        assert jaw["chin_move"] < 1e-4 * s and jaw["forehead_move"] < 1e-4 * s, (what, jaw)
+    if not mouth:  # a head where no mouth was found (the robot): jaw_open leaves it still, and no
+        # bone needs to hang under the jaw (the robot's face bones may all sit above its chin line)
+        assert jaw["max_move"] < 1e-4 * s, (what, jaw)
         return
+    assert jaw["lower_bones"] > 0, what
     assert jaw["chin_move"] > 0.01 * s, (what, jaw)  # the jaw drop moves the chin and lower lip
     assert jaw["chin_down"] > 0.005 * s, (what, jaw)  # ... downwards
     assert jaw["forehead_move"] < 1e-3 * s, (what, jaw)  # ... and leaves the forehead alone
