@@ -590,13 +590,19 @@ def _activate_word_grammar(decoder, words: list[str], entries: dict[str, list[st
     before a leading silence, as it does on some recordings that start in silence; this grammar has
     no ``<s>``, so the retry aligns them."""
     tr = [(j, j + 1, 1.0, w) for j, w in enumerate(words)]
-    fsg = decoder.create_fsg("words", 0, len(words), tr)
+    _activate_fsg(decoder, "words", len(words), tr, words, entries)
+
+
+def _activate_fsg(decoder, name: str, final: int, tr: list, words: list[str], entries: dict) -> None:
+    """Add and activate PocketSphinx grammar ``name`` (transitions ``tr`` from state 0 to ``final``)
+    with silence allowed anywhere and the words' alternative pronunciations, as ``set_align_text``'s."""
+    fsg = decoder.create_fsg(name, 0, final, tr)
     fsg.add_silence("<sil>", -1, 1.0)
     for w in dict.fromkeys(words):
         for alt in entries[w][1:]:
             fsg.add_alt(w, alt.split()[0])
-    decoder.add_fsg("words", fsg)
-    decoder.activate_search("words")
+    decoder.add_fsg(name, fsg)
+    decoder.activate_search(name)
 
 
 #: The most words a chunk's word pass looks ahead in the transcript per second of the chunk: fast
@@ -624,13 +630,7 @@ def _prefix_words(
     final = m + 2
     tr += [(j, final, 1.0) for j in range(1, m + 2)]
     tr.append((final, final + 1, 1.0, "</s>"))
-    fsg = decoder.create_fsg("prefix", 0, final + 1, tr)
-    fsg.add_silence("<sil>", -1, 1.0)
-    for w in dict.fromkeys(words):
-        for alt in entries[w][1:]:
-            fsg.add_alt(w, alt.split()[0])
-    decoder.add_fsg("prefix", fsg)
-    decoder.activate_search("prefix")
+    _activate_fsg(decoder, "prefix", final + 1, tr, words, entries)
     pcm = Audio(samples=samples, rate=RATE, source="<chunk>", source_rate=RATE).pcm16()
     try:
         decoder.start_utt()
