@@ -354,15 +354,9 @@ def _scaled(rots, trs, rest, scale):
 
 
 def visible_skin(rig) -> np.ndarray | None:
-    """Per rig vertex (n,) bool: on the face stage's outer skin (``rig.face.features.fit_idx``, the
-    face mask seen from the front, :func:`facebones.face.landmarks.outer_skin`), i.e. not mouth or
-    eye-socket interior. None when the rig does not carry the face stage's answer (a rig read back
-    from a file).
-
-    The features index the welded vertices of the surface the stages ran on; the weld is
-    deterministic (:func:`facebones.topology.weld` of the head-frame positions at
-    ``WELD_TOL`` · size, as the parts stage does), so it is redone here to map them back to the rig's
-    vertices, through the proxy's nearest corner when the rig was solved on a proxy.
+    """Per rig vertex (n,) bool: on the face stage's outer skin (``Rig.outer_skin``: the face mask
+    seen from the front, :func:`facebones.face.landmarks.outer_skin`), i.e. not mouth or eye-socket
+    interior. None when the rig does not carry it (a rig read back from a file).
 
     Examples
     --------
@@ -371,27 +365,8 @@ def visible_skin(rig) -> np.ndarray | None:
     >>> r = facebones.rig("suzanneHi.obj")  # doctest: +SKIP
     >>> vis = visible_skin(r)  # (n,) bool, None for a rig without its face stage  # doctest: +SKIP
     """
-    from .constants import WELD_TOL
-    from .topology import weld
-
-    solved = rig.__dict__.get("_solved_on", rig)
-    feats = getattr(getattr(solved, "face", None), "features", None)
-    if feats is None or getattr(solved, "frame", None) is None:
-        return None
-    fr = solved.frame
-    rep, _ = weld(fr.to_frame(np.asarray(solved.V, float)), WELD_TOL * fr.size)
-    outer = np.zeros(int(rep.max()) + 1 if len(rep) else 0, bool)
-    fit = np.asarray(feats.fit_idx, np.int64)
-    outer[fit[fit < len(outer)]] = True
-    vis = outer[rep]
-    px = getattr(rig, "proxy", None)
-    if solved is not rig:
-        if px is None or getattr(px, "tri", None) is None:
-            return None
-        from .proxy import nearest_corner
-
-        vis = vis[nearest_corner(px.tri, px.bary)]
-    return vis if len(vis) == len(rig.V) else None
+    vis = getattr(rig, "outer_skin", None)
+    return None if vis is None or len(vis) != len(rig.V) else np.asarray(vis, bool)
 
 
 def fold_zone(

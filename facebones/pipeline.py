@@ -74,6 +74,10 @@ class Rig:
         For a large input rigged on a proxy: the proxy mesh and, per input vertex, its proxy
         vertex (``cluster``), proxy triangle (``tri``) and barycentrics (``bary``); the features in
         ``face`` index the proxy's welded vertices then. None when the input was rigged itself.
+    outer_skin : (n,) bool or None
+        On the face stage's outer skin (``face.features.fit_idx``: the face mask seen from the front,
+        no mouth or eye-socket interior), carried to every input vertex. None for a rig that was not
+        built by the stages (read back from a file).
     """
 
     V: np.ndarray
@@ -92,6 +96,7 @@ class Rig:
     timings: dict = field(default_factory=dict)
     face: Face | None = None
     proxy: px_mod.Proxy | None = None
+    outer_skin: np.ndarray | None = None
 
     @property
     def joint_names(self) -> list:
@@ -294,6 +299,8 @@ def _solve(
         jw, ww, facial_group = skin_weights(
             pa, groups, face.features, sk, facial_order, km.cluster_centers_, frame.kind
         )
+    outer = np.zeros(len(pa.U), bool)
+    outer[face.features.fit_idx] = True
     r = Rig(
         V=V,
         parts=parts,
@@ -310,6 +317,7 @@ def _solve(
         landmarks=_landmark_summary(face, groups, pa, given, sk),
         timings=timer.timings,
         face=face,
+        outer_skin=outer[pa.rep],
     )
     return r, pa
 
@@ -337,6 +345,7 @@ def _rig_on_proxy(V, parts, given, timer, detector, opts, target) -> Rig:
         depth_group=r.depth_group[near],
         middle_group=r.middle_group[near],
         facial_group=r.facial_group[near],
+        outer_skin=r.outer_skin[near],
         landmarks=lm,
         timings=timer.timings,
         proxy=replace(px, tri=tri, bary=bary),

@@ -211,6 +211,7 @@ def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
     r = facebones.rig(corpus_file("rocketbox-female-adult-01/head.obj"), visemes=True)
     vis = L.visible_skin(r)
     assert vis is not None and vis.shape == (len(r.V),) and 0 < vis.sum() < len(r.V)
+    assert not (vis & (r.facial_group < 0)).any()  # the outer skin is face-mask skin
     monkeypatch.setattr(L, "VISIBLE_ONLY", False)
     F0, zone0 = L.fold_zone(r)
     monkeypatch.setattr(L, "VISIBLE_ONLY", True)

@@ -132,7 +132,7 @@ def test_below_the_threshold_the_rig_is_bit_identical(ict_rig):
     assert len(ict_rig.V) <= PROXY_ABOVE and ict_rig.proxy is None
     m = load_mesh(corpus_file("ict-facekit/generic_neutral_mesh.obj"))
     plain = rig(m.V, m.parts, proxy_above=None)
-    for name in ("joints", "weights", "joint_positions", "depth_group", "facial_group"):
+    for name in ("joints", "weights", "joint_positions", "depth_group", "facial_group", "outer_skin"):
         assert np.array_equal(getattr(plain, name), getattr(ict_rig, name)), name
 
 
@@ -175,8 +175,14 @@ def test_proxy_rig_weights_are_valid_and_in_input_order(head_proxy_rig):
     assert r.parts[0][1] is F or np.array_equal(r.parts[0][1], F)
     for a in (r.joints, r.weights):
         assert a.shape == (len(V), MAX_INFLUENCES)
-    for a in (r.depth_group, r.middle_group, r.facial_group, r.proxy.cluster):
+    for a in (r.depth_group, r.middle_group, r.facial_group, r.outer_skin, r.proxy.cluster):
         assert a.shape == (len(V),)
+    # the outer skin is face-mask skin, carried from the proxy's corner like the groups
+    assert r.outer_skin.any() and not (r.outer_skin & (r.facial_group < 0)).any()
+    from facebones.proxy import nearest_corner
+
+    solved = r.__dict__["_solved_on"]
+    assert np.array_equal(r.outer_skin, solved.outer_skin[nearest_corner(r.proxy.tri, r.proxy.bary)])
     assert r.proxy.tri.shape == (len(V), 3) and r.proxy.bary.shape == (len(V), 3)
     w = r.weights
     assert (w >= 0).all() and (w <= 1).all()
