@@ -276,7 +276,9 @@ def _solve(
                 frame.info.get("up_from", "?"),
             )
     with timer("parts"):  # welded surface, eyeballs, mouth parts
-        pa = tp.classify_parts(frame.to_frame(V), F, frame.size, WELD_TOL * frame.size)
+        pa = tp.classify_parts(
+            frame.to_frame(V), F, frame.size, WELD_TOL * frame.size, tongue=tp.named_tongue(parts, len(V))
+        )
         skin = pa.skin
         if len(skin) == 0:
             raise FacebonesError(f"{where}: no surface large enough to be a face was found")

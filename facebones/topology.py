@@ -41,6 +41,10 @@ SKIN_AREA_SHARE = 0.08  # a component with at least this share of the largest on
 #: that follows the skin beneath it) has most of its vertices outside; the majority decides.
 MOUTH_ENCLOSED = 0.5
 ENCLOSED_SAMPLES = 200  # vertices of a part tested for enclosure (a stride through denser parts)
+#: Parts named as a tongue by their authors. Artists often model the tongue attached to the mouth's
+#: floor (Rocketbox's shares 6 vertices with the skin), so no geometric test parts it from the skin;
+#: its name does. It rests on the mandible's floor: it follows the jaw.
+TONGUE_HINTS = ("tongue",)
 
 
 def detector_faces(parts: list) -> np.ndarray:
@@ -50,6 +54,17 @@ def detector_faces(parts: list) -> np.ndarray:
         for n, f in parts
     ]
     return np.concatenate(keep) if keep else np.zeros(0, bool)
+
+
+def named_tongue(parts: list, n: int) -> np.ndarray:
+    """(n,) bool over the input vertices: used only by the faces of parts named as a tongue
+    (:data:`TONGUE_HINTS`); a vertex the tongue shares with another part (its seam to the mouth's
+    floor) stays with that part."""
+    ton, rest = np.zeros(n, bool), np.zeros(n, bool)
+    for name, f in parts:
+        f = np.asarray(f, np.int64).ravel()
+        (ton if any(h in str(name).lower() for h in TONGUE_HINTS) else rest)[f] = True
+    return ton & ~rest
 
 
 def boundary_edges(F: np.ndarray) -> np.ndarray:
@@ -232,6 +247,8 @@ class Parts:
     brows : dict
         ``{"L": (inner end (3,), outer end (3,)), ...}`` of separate brow parts (cards or bars floating
         above the eyes, as on game and cartoon heads), found only on heads with eyeballs.
+    tongue : (u,) bool or None
+        Mouth-part vertices of a part named as a tongue (they follow the jaw).
     """
 
     rep: np.ndarray
@@ -242,6 +259,7 @@ class Parts:
     eye_centres: dict
     eye_radii: dict
     brows: dict = field(default_factory=dict)
+    tongue: np.ndarray | None = None
 
     @cached_property
     def skin(self) -> np.ndarray:
@@ -257,7 +275,9 @@ class Parts:
 SKIN, EYE_L, EYE_R, MOUTH, OTHER, BROW_L, BROW_R = 0, 1, 2, 3, 4, 5, 6
 
 
-def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Parts:
+def classify_parts(
+    P: np.ndarray, F: np.ndarray, size: float, tol: float, tongue: np.ndarray | None = None
+) -> Parts:
     """Weld, split into components and give each a role.
 
     Parameters
@@ -269,6 +289,9 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
         Head size (bbox diagonal).
     tol : float
         Weld tolerance (absolute).
+    tongue : (n,) bool, optional
+        Input vertices of a part named as a tongue (:func:`named_tongue`): mouth parts whatever
+        their connectivity, when every copy of a welded vertex is one and it is not an eye.
     """
     rep, U = weld(P, tol)
     Fw = welded_faces(F, rep)
@@ -345,8 +368,14 @@ def classify_parts(P: np.ndarray, F: np.ndarray, size: float, tol: float) -> Par
             role[members(c)] = MOUTH
     for c in np.flatnonzero(skin):
         role[members(c)] = SKIN
+    named = np.zeros(len(U), bool)
+    if tongue is not None and np.any(tongue):
+        named[:] = True
+        np.logical_and.at(named, rep, np.asarray(tongue, bool))
+        named &= (role == SKIN) | (role == OTHER) | (role == MOUTH)
+        role[named] = MOUTH
     brows = _brow_parts(U, comp, role, eyes, radii, centre, members)
-    return Parts(rep=rep, U=U, Fw=Fw, comp=comp, role=role, eye_centres=eyes, eye_radii=radii, brows=brows)
+    return Parts(rep, U, Fw, comp, role, eyes, radii, brows=brows, tongue=named)
 
 
 def _members(comp: np.ndarray, comp_n: np.ndarray):

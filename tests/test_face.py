@@ -679,3 +679,35 @@ def test_the_mouth_line_is_a_property_of_the_surface_not_of_its_vertices():
     # between the detector's inner lips (within one bin)
     y_a, y_b = sorted(float(P[i, 1]) for i in INNER_LIPS)
     assert y_a - bin_h <= y <= y_b + bin_h
+
+
+def test_a_part_named_tongue_is_a_mouth_part_even_when_attached():
+    """A tongue modelled onto the mouth's floor is one component with the skin; its name makes it a
+    mouth part, the seam it shares with the skin stays skin."""
+    from facebones import topology as tp
+
+    parts = [("head_skin", np.array([[0, 1, 2], [1, 2, 3]])), ("Tongue", np.array([[2, 3, 4], [3, 4, 5]]))]
+    named = tp.named_tongue(parts, 6)
+    np.testing.assert_array_equal(named, [False, False, False, False, True, True])
+    P = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 2, 0], [1, 2, 0.0]])
+    F = np.concatenate([f for _, f in parts])
+    plain = tp.classify_parts(P, F, 3.0, 1e-9)
+    hinted = tp.classify_parts(P, F, 3.0, 1e-9, tongue=named)
+    assert (plain.role == tp.SKIN).all()
+    np.testing.assert_array_equal(hinted.role[hinted.rep], [tp.SKIN] * 4 + [tp.MOUTH] * 2)
+    np.testing.assert_array_equal(hinted.tongue[hinted.rep], named)
+
+
+def test_rocketbox_tongue_follows_the_jaw():
+    """Rocketbox's tongue shares 6 vertices with the skin: its other vertices are mouth parts and go
+    rigidly to the jaw; the seam stays on the skin's weights."""
+    path = corpus_file("rocketbox-female-adult-01/head.obj")
+    m = load_mesh(path)
+    r = rig(m.V, m.parts, n_bones=20)
+    tongue = dict(m.parts)["tongue"]
+    own = np.setdiff1d(np.unique(tongue), np.unique(dict(m.parts)["head_skin"]))
+    assert len(own) == 21
+    jaw = r.joint_names.index("jaw")
+    np.testing.assert_array_equal(r.joints[own, 0], jaw)
+    np.testing.assert_allclose(r.weights[own, 0], 1.0)
+    assert r.landmarks["mouth_parts_vertices"] == len(own)

@@ -205,7 +205,8 @@ def test_clamp():
 def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
     """Rocketbox's mouth interior is welded to the face: its triangles (no corner on the face stage's
     outer skin, opening onto the slit) are fold zones, nothing else is added, and a control's fold cap
-    can only widen (fewer triangles judged); some control was capped by the interior alone."""
+    can only widen (fewer triangles judged). (Its tongue, attached to the mouth's floor, once capped
+    the visemes there; as a named mouth part it now follows the jaw rigidly and folds nothing.)"""
     from facebones.kinematics import rest_offsets
 
     r = facebones.rig(corpus_file("rocketbox-female-adult-01/head.obj"), visemes=True)
@@ -236,4 +237,3 @@ def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
         scales[on] = L._fold_scales(r, rots, trs, rest)
     r.__dict__.pop("_fold_check", None)
     assert np.all(scales[True] >= scales[False])
-    assert np.any(scales[True] > scales[False])

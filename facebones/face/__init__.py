@@ -277,10 +277,12 @@ def locate_face(
     nose = to_f(given["nose_tip"]) if "nose_tip" in given else nose_tip(U[face_idx], width)
     y_bottom, y_top = float(U[face_idx, 1].min()), float(U[face_idx, 1].max())
     mouth_parts = np.flatnonzero(role == tp.MOUTH)
-    mouth_upper = np.zeros(len(U), bool)
+    mouth_upper = np.zeros(len(U), bool)  # a named tongue stays on the jaw's side
+    # the rows of teeth decide where the jaws meet; a named tongue follows the jaw wherever it is
+    toothed = mouth_parts if pa.tongue is None else mouth_parts[~pa.tongue[mouth_parts]]
     teeth_y = None  # where the teeth meet, when there are mouth parts
-    if len(mouth_parts) >= 2 and len(np.unique(U[mouth_parts, 1])) >= 2:
-        mouth_upper, y_mouth = _split_mouth_parts(U, pa.comp, mouth_parts)
+    if len(toothed) >= 2 and len(np.unique(U[toothed, 1])) >= 2:
+        mouth_upper, y_mouth = _split_mouth_parts(U, pa.comp, toothed)
         teeth_y = y_mouth
         info["mouth_from"] = "mouth parts"
     elif det_pts.get("mouth_L") is not None and det_pts.get("mouth_R") is not None:
