@@ -9,7 +9,7 @@ each AU alone at 1), then seeded uniform vectors (every AU in [0, 1]). Each vect
 :func:`facebones.expressions.pose` (limits applied) and, for comparison, by the raw composition
 (:func:`facebones.expressions.pose_arrays`, what the rig did before limits), skinned, and checked for:
 
-- ``lips``: the upper lip's mid-line crosses below the lower lip's: the 3 lowest mid-line upper-lip
+- ``lips`` (:func:`facebones.limits.lips_cross`): the upper lip's mid-line crosses below the lower lip's: the 3 lowest mid-line upper-lip
   skin vertices (following the head side) end up below the 3 highest lower-lip ones (the jaw side;
   split at the mid-point of the lip landmarks when no lip follows the jaw) by more than ``TOL`` · h,
   and further than at rest;
@@ -63,6 +63,8 @@ HEADS = {
     "robot": ("robot-expressive-head/robot_head_neutral.obj", "robot-expressive-head/blendshapes.npz"),
     "suzanne": ("suzanne/suzanne.obj", None),
     "suzanneHi": ("suzanne/suzanneHi.obj", None),
+    "rocketbox": ("rocketbox-female-adult-01/head.obj", "rocketbox-female-adult-01/arkit.npz"),
+    "rpm": ("rpm-template-xr/head.obj", "rpm-template-xr/arkit.npz"),
 }
 KINDS = ("lips", "teeth", "lid_in_eye", "limits", "flips")
 TOL = 0.002  # of h (≈ 0.4 mm)
@@ -112,39 +114,12 @@ class Checker:
         W = np.zeros((len(r.V), len(sk.names)))
         np.add.at(W, (np.repeat(np.arange(len(r.V)), r.joints.shape[1]), r.joints.ravel()), r.weights.ravel())
         self.W = W
-        below_jaw = np.zeros(len(sk.names), bool)
-        jaw = sk.names.index("jaw") if "jaw" in sk.names else -1
-        for j in range(len(sk.names)):
-            k = j
-            while k >= 0:
-                if k == jaw:
-                    below_jaw[j] = True
-                    break
-                k = sk.parents[k]
-        jaw_w = W[:, below_jaw].sum(1)
         pts = r.landmarks.get("points", {})
-        lu, ll = pts.get("lip_upper"), pts.get("lip_lower")
         ml, mr = pts.get("mouth_L"), pts.get("mouth_R")
-        self.lips = None
-        if lu is not None and ll is not None and ml is not None and mr is not None:
-            yu, yl = (r.frame.to_frame(np.asarray(p, float)[None])[0, 1] for p in (lu, ll))
-            d = max(yu - yl, 1e-3 * self.h)
+        lm = L.lip_midline(r)  # the library's own definition of the lips' mid-line edges
+        self.lips = None if lm is None else lm[:2]
+        if ml is not None and mr is not None:
             half = 0.5 * np.linalg.norm(np.asarray(ml) - np.asarray(mr))
-            band = (
-                skin
-                & (np.abs(self.P[:, 0]) < 0.12 * half)
-                & (self.P[:, 1] > yl - 0.5 * d)
-                & (self.P[:, 1] < yu + 0.5 * d)
-            )
-            up, lo = np.flatnonzero(band & (jaw_w < 0.5)), np.flatnonzero(band & (jaw_w >= 0.5))
-            if len(up) < 3 or len(lo) < 3:  # no lower lip on the jaw side (a sealed scan): split at the slit
-                mid = 0.5 * (yu + yl)
-                up, lo = (
-                    np.flatnonzero(band & (self.P[:, 1] > mid)),
-                    np.flatnonzero(band & (self.P[:, 1] <= mid)),
-                )
-            if len(up) >= 3 and len(lo) >= 3:
-                self.lips = (up[np.argsort(self.P[up, 1])[:3]], lo[np.argsort(self.P[lo, 1])[-3:]])
             self.mouth = (np.asarray(ml, float), np.asarray(mr, float), half)
         else:
             self.mouth = None
@@ -218,10 +193,7 @@ class Checker:
         P = r.frame.to_frame(V)
         out = dict.fromkeys(KINDS, False)
         if self.lips is not None:
-            up, lo = self.lips
-            gap0 = self.P[up, 1].mean() - self.P[lo, 1].mean()
-            gap = P[up, 1].mean() - P[lo, 1].mean()
-            out["lips"] = bool(gap < min(gap0, 0.0) - TOL * self.h)
+            out["lips"] = bool(L.lips_cross(r, V))
         if self.teeth is not None and len(self.teeth[0]):
             out["teeth"] = bool(self._teeth_front(P).any())
         for c, rad, lid in self.eyes:

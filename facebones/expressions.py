@@ -54,12 +54,16 @@ def pose(
        are not resolved by a priority: their fields add linearly, so equal intensities cancel along
        the directions they oppose and keep what they share (AU12 + AU15: the corner goes back and
        out, neither up nor down).
-    4. Limits last (:mod:`facebones.limits`): the composed pose is clamped per joint to the rig's
+    4. Each unit's total is capped at its reach (:func:`facebones.limits.unit_reach`: the share of
+       its motion that folds no skin outside the fold zones; 1 on most heads), before composing.
+    5. Limits last (:mod:`facebones.limits`): the composed pose is clamped per joint to the rig's
        limits (:func:`facebones.limits.clamp`: Euler angles and translation components clipped to
        their boxes). Antagonists are composed by rule 3 first, so AU12 + AU15 is clamped only where
        their sum leaves the box; two synergists (AU12 + AU20 on the corners) add, and the sum is
        clamped to the furthest single control's reach plus the margin; the blink plus AU7 stops at
-       the closed margin instead of turning the lids through each other.
+       the closed margin instead of turning the lids through each other. Then a pose that still
+       turns skin over outside the fold zones comes back toward rest until none turns
+       (:func:`facebones.limits.unfold`).
 
     Parameters
     ----------
@@ -98,12 +102,15 @@ def pose(
             total[au] = total.get(au, 0.0) + w * float(i)
     # in AUS order, whatever order the controls came in: the sums of the AU fields do not depend on it
     total = {k: min(max(total[k], 0.0), MAX_INTENSITY) for k in AUS if total.get(k, 0.0) > 0}
+    from .limits import clamp, rig_limits, unfold, unit_reach
+
+    reach = unit_reach(rig) if total else {}
+    total = {k: min(v, reach.get(k, MAX_INTENSITY)) for k, v in total.items()}
     rot, tr = pose_arrays(rig, total)
     # --- limits (facebones.limits, issue 13): every pose, whatever the mix, is clamped to the rig's
     # joint limits (jaw 0-30° about the hinge, lids never past the closed margin, facial bones inside
     # the boxes of the single controls' extents), after rules 1-3 have composed it.
     from .arkit import ARKIT_NAMES
-    from .limits import clamp, rig_limits
     from .visemes import VISEMES
 
     mixes = (
@@ -127,7 +134,8 @@ def pose(
         tr = tr + np.einsum("k,kbc->bc", w, poses.offset)
     if rv is not None:
         rot = Rotation.from_rotvec(rv).as_quat()
-    return clamp(rot, tr, rig_limits(rig))
+    lim = rig_limits(rig)
+    return unfold(rig, *clamp(rot, tr, lim), lim)
 
 
 def _unit(w, what: str) -> float:

@@ -176,9 +176,14 @@ def derive(rig) -> dict[str, dict]:
     ``rig.arkit`` and ``rig.visemes`` (their poses widen the boxes); computes the pose of every single
     control once.
     """
+    return _derive(rig)[0]
+
+
+def _derive(rig) -> tuple[dict[str, dict], dict[str, float]]:
+    """:func:`derive`'s limits and each action unit's reach (:func:`unit_reach`)."""
     from .face.eyes import EYE_LOOK_DEG
     from .kinematics import rest_offsets
-    from .units import aperture_travel, face_anchors
+    from .units import AUS, aperture_travel, face_anchors
 
     sk = rig.skeleton
     names = list(sk.names)
@@ -273,7 +278,7 @@ def derive(rig) -> dict[str, dict]:
 
         k = len(AUS) + len(EMOTIONS)  # the single controls the shipped clips are made of
         _shrink_for_folds(rig, out, names, rest, raw_rots[:k], raw_trs[:k])
-    return out
+    return out, {au: float(sc) for au, sc in zip(AUS, scale[: len(AUS)], strict=True)}
 
 
 def _fold_check(rig):
@@ -342,6 +347,152 @@ def _shrink_for_folds(rig, out: dict, names: list, rest: np.ndarray, rots, trs) 
                 out[names[j]]["translation"] = box
             return
         folded = now
+
+
+#: The lips cross when the upper lip's mid-line comes below the lower lip's by more than this share
+#: of the face height h (≈ 0.4 mm on an adult; a mesh's lips meet to about that at rest).
+LIP_CROSS_TOL = 0.002
+LIP_MIDLINE = 0.12  # the lips' mid-line: |x| under this share of the half mouth width
+LIP_ROWS = 3  # vertices per lip that stand for its mid-line edge
+
+
+def lip_midline(rig) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The lips' mid-line edges: ``(upper rows (3,), lower rows (3,), h)`` or None (no lips found).
+
+    Face-mask vertices within ``LIP_MIDLINE`` of the half mouth width of the mid-plane and between
+    the lip landmarks (half their gap beyond each), split by the side that moves them (the jaw's
+    share of their weight under or over 0.5; at the landmarks' mid-height when no lip follows the
+    jaw, a sealed scan): the ``LIP_ROWS`` lowest of the upper lip and the highest of the lower lip.
+    h is the AU fields' face height (:func:`facebones.units.face_anchors`).
+
+    Examples
+    --------
+    >>> import facebones
+    >>> from facebones.limits import lip_midline
+    >>> r = facebones.rig("head.obj")  # doctest: +SKIP
+    >>> up, lo, h = lip_midline(r)  # doctest: +SKIP
+    """
+    from .units import face_anchors
+
+    cached = rig.__dict__.get("_lip_midline", False)
+    if cached is not False:
+        return cached
+    out = None
+    pts = rig.landmarks.get("points") or {}
+    lu, ll, ml, mr = (pts.get(k) for k in ("lip_upper", "lip_lower", "mouth_L", "mouth_R"))
+    if all(p is not None for p in (lu, ll, ml, mr)) and "jaw" in rig.skeleton.names:
+        h = float(face_anchors(rig)[1])
+        P = rig.frame.to_frame(np.asarray(rig.V, float))
+        yu, yl = (float(rig.frame.to_frame(np.asarray(p, float)[None])[0, 1]) for p in (lu, ll))
+        d = max(yu - yl, 1e-3 * h)
+        half = 0.5 * float(np.linalg.norm(np.asarray(ml, float) - np.asarray(mr, float)))
+        band = (
+            (np.asarray(rig.facial_group) >= 0)
+            & (np.abs(P[:, 0]) < LIP_MIDLINE * half)
+            & (P[:, 1] > yl - 0.5 * d)
+            & (P[:, 1] < yu + 0.5 * d)
+        )
+        below = _below_jaw(rig.skeleton)
+        jaw_w = (below[np.asarray(rig.joints)] * np.asarray(rig.weights)).sum(1)
+        up, lo = np.flatnonzero(band & (jaw_w < 0.5)), np.flatnonzero(band & (jaw_w >= 0.5))
+        if len(up) < LIP_ROWS or len(lo) < LIP_ROWS:
+            mid = 0.5 * (yu + yl)
+            up, lo = np.flatnonzero(band & (P[:, 1] > mid)), np.flatnonzero(band & (P[:, 1] <= mid))
+        if len(up) >= LIP_ROWS and len(lo) >= LIP_ROWS:
+            up = up[np.argsort(P[up, 1])[:LIP_ROWS]]
+            lo = lo[np.argsort(P[lo, 1])[-LIP_ROWS:]]
+            out = (up, lo, h)
+    rig.__dict__["_lip_midline"] = out
+    return out
+
+
+def lips_cross(rig, V: np.ndarray) -> bool:
+    """Do the lips cross in the posed vertices ``V`` (n, 3) (:func:`lip_midline`): the upper lip's
+    mid-line below the lower lip's by more than ``LIP_CROSS_TOL`` · h beyond where it was at rest?"""
+    lm = lip_midline(rig)
+    if lm is None:
+        return False
+    up, lo, h = lm
+    y = np.asarray(rig.frame.R, float)[1]
+    V0 = np.asarray(rig.V, float)
+    gap0 = float((V0[up] @ y).mean() - (V0[lo] @ y).mean())
+    gap = float((V[up] @ y).mean() - (V[lo] @ y).mean())
+    return gap < min(gap0, 0.0) - LIP_CROSS_TOL * h
+
+
+def _below_jaw(sk) -> np.ndarray:
+    """(b,) bool: the jaw and the joints under it."""
+    out = np.zeros(len(sk.names), bool)
+    if "jaw" not in sk.names:
+        return out
+    jaw = sk.names.index("jaw")
+    for j in range(len(sk.names)):
+        k = j
+        while k >= 0 and k != jaw:
+            k = sk.parents[k]
+        out[j] = k == jaw
+    return out
+
+
+def unfold(rig, rot: np.ndarray, tr: np.ndarray, limits=None) -> tuple[np.ndarray, np.ndarray]:
+    """A pose (local rotations (b, 4) xyzw, translations (b, 3)) brought back toward rest, by the
+    largest share s in [0, 1] of its motion (bisection, ``FOLD_STEPS``) that turns no face-mask
+    triangle outside the fold zones over (:func:`fold_zone`) and does not cross the lips
+    (:func:`lips_cross`); the pose itself, bit for bit, when it does neither. With ``limits``
+    (:func:`clamp`'s), every share tried is clamped to them (a shortened rotation vector can leave
+    an Euler box by a hair).
+
+    The fold cap holds each single control (:func:`unit_reach`); a mix of controls that are each
+    fold-free can still turn skin between the bones they move (a smile with the jaw dropped on a
+    coarse lip), which no joint box can see. Python's poses (:func:`facebones.expressions.pose`:
+    clips, ``Rig.pose``) pass through here; engines clamp to the boxes only.
+
+    Examples
+    --------
+    >>> import facebones
+    >>> from facebones.limits import unfold
+    >>> r = facebones.rig("head.obj")  # doctest: +SKIP
+    >>> rot, tr = unfold(r, *r.pose(aus={"12": 1.0, "26": 1.0}))  # doctest: +SKIP
+    """
+    from .kinematics import rest_offsets
+    from .units import pose_displacement
+
+    src = rig.__dict__.get("_solved_on", rig)
+    if not FOLD_CAP or not hasattr(src, "parts"):
+        return rot, tr
+    rows, Fi, V0, n0 = _fold_check(src)
+    lm = lip_midline(src)
+    lip = np.zeros(0, np.int64) if lm is None else np.concatenate(lm[:2])
+    if not len(Fi) and not len(lip):
+        return rot, tr
+    every = np.union1d(rows, lip)
+    at_rows, at_lip = np.searchsorted(every, rows), np.searchsorted(every, lip)
+    Vfull = np.asarray(src.V, float).copy()
+
+    def folds(q, t) -> bool:
+        D = pose_displacement(src, q, t, every)
+        V = V0 + D[at_rows]
+        n1 = np.cross(V[Fi[:, 1]] - V[Fi[:, 0]], V[Fi[:, 2]] - V[Fi[:, 0]])
+        if len(Fi) and (np.einsum("ij,ij->i", n0, n1) < 0).any():
+            return True
+        if len(lip):
+            Vfull[lip] = np.asarray(src.V, float)[lip] + D[at_lip]
+            return lips_cross(src, Vfull)
+        return False
+
+    if not folds(rot, tr):
+        return rot, tr
+    rest = rest_offsets(src.joint_positions, src.skeleton.parents)
+
+    def at(sc: float) -> tuple[np.ndarray, np.ndarray]:
+        q, t = (x[0] for x in _scaled(rot[None], tr[None], rest, np.array([sc])))
+        return (q, t) if limits is None else clamp(q, t, limits)
+
+    a, b = 0.0, 1.0
+    for _ in range(FOLD_STEPS):
+        m = 0.5 * (a + b)
+        a, b = (m, b) if not folds(*at(m)) else (a, m)
+    return tuple(at(a))
 
 
 def _scaled(rots, trs, rest, scale):
@@ -472,18 +623,40 @@ def rig_limits(rig) -> dict[str, dict]:
     """:func:`derive` once per rig (cached on it; derived again when ``rig.arkit`` or ``rig.visemes`` is
     replaced); a rig
     solved on a proxy (:mod:`facebones.proxy`) is derived on the proxy's own rig (same joints)."""
+    return _cached(rig)[0]
+
+
+def unit_reach(rig) -> dict[str, float]:
+    """Per action unit (``"26"``, ...), the share of its motion at intensity 1 that folds no skin
+    outside the fold zones (the fold cap, :func:`_fold_scales`): 1 where nothing folds. The joint
+    boxes alone cannot hold a unit there when other controls widened them (the jaw's box is the
+    mandible's anatomical range), so :func:`facebones.expressions.pose` caps each unit's intensity
+    at its reach. Cached with :func:`rig_limits`.
+
+    Examples
+    --------
+    >>> import facebones
+    >>> from facebones.limits import unit_reach
+    >>> r = facebones.rig("head.obj")  # doctest: +SKIP
+    >>> unit_reach(r)["26"]  # 1.0 unless the jaw drop folds skin before its full opening  # doctest: +SKIP
+    1.0
+    """
+    return _cached(rig)[1]
+
+
+def _cached(rig) -> tuple[dict, dict]:
     key = (id(getattr(rig, "arkit", None)), id(getattr(rig, "visemes", None)))
     cached = rig.__dict__.get("_limits")
     if cached is not None and cached[0] == key:
-        return cached[1]
+        return cached[1], cached[2]
     # a scan rigged on a proxy: the same joints, the limits derived on the proxy's surface
     src = rig.__dict__.get("_solved_on", rig)
     if src is not rig:
         src.arkit = getattr(rig, "arkit", None)
         src.visemes = getattr(rig, "visemes", None)
-    lim = derive(src)
-    rig.__dict__["_limits"] = (key, lim)
-    return lim
+    lim, reach = _derive(src)
+    rig.__dict__["_limits"] = (key, lim, reach)
+    return lim, reach
 
 
 def limits_list(limits, names: Sequence[str] | None = None) -> list:

@@ -248,7 +248,8 @@ class Parts:
         ``{"L": (inner end (3,), outer end (3,)), ...}`` of separate brow parts (cards or bars floating
         above the eyes, as on game and cartoon heads), found only on heads with eyeballs.
     tongue : (u,) bool or None
-        Mouth-part vertices of a part named as a tongue (they follow the jaw).
+        Vertices of a part named as a tongue that only the name parts from the skin: mouth parts
+        that follow the jaw.
     """
 
     rep: np.ndarray
@@ -291,7 +292,8 @@ def classify_parts(
         Weld tolerance (absolute).
     tongue : (n,) bool, optional
         Input vertices of a part named as a tongue (:func:`named_tongue`): mouth parts whatever
-        their connectivity, when every copy of a welded vertex is one and it is not an eye.
+        their connectivity, when every copy of a welded vertex is one and the geometry put it on
+        the skin or with the skin's accessories (not an eye, not a mouth part already).
     """
     rep, U = weld(P, tol)
     Fw = welded_faces(F, rep)
@@ -372,7 +374,9 @@ def classify_parts(
     if tongue is not None and np.any(tongue):
         named[:] = True
         np.logical_and.at(named, rep, np.asarray(tongue, bool))
-        named &= (role == SKIN) | (role == OTHER) | (role == MOUTH)
+        # what the geometry already parts from the skin keeps its role (ICT's "GumsTongue": gums and
+        # tongue in one mesh, split between the jaws by the face stage)
+        named &= (role == SKIN) | (role == OTHER)
         role[named] = MOUTH
     brows = _brow_parts(U, comp, role, eyes, radii, centre, members)
     return Parts(rep, U, Fw, comp, role, eyes, radii, brows=brows, tongue=named)

@@ -711,3 +711,19 @@ def test_rocketbox_tongue_follows_the_jaw():
     np.testing.assert_array_equal(r.joints[own, 0], jaw)
     np.testing.assert_allclose(r.weights[own, 0], 1.0)
     assert r.landmarks["mouth_parts_vertices"] == len(own)
+
+
+def test_a_tongue_the_geometry_finds_keeps_its_split():
+    """ICT's "M_GumsTongue" (gums and tongue in one separate mesh) is a mouth part by geometry: the
+    name hint leaves it alone, so its upper gums stay on the head."""
+    from facebones import topology as tp
+    from facebones.constants import WELD_TOL
+
+    m = load_mesh(corpus_file("ict-facekit/generic_neutral_mesh.obj"))
+    F = np.concatenate([f for _, f in m.parts])
+    size = float(np.linalg.norm(np.ptp(m.V, axis=0)))
+    named = tp.named_tongue(m.parts, len(m.V))
+    assert named.any()  # the name matches ...
+    pa = tp.classify_parts(m.V - m.V.mean(0), F, size, WELD_TOL * size, tongue=named)
+    assert not pa.tongue.any()  # ... but the geometry already made it a mouth part
+    assert (pa.role[pa.rep[named]] == tp.MOUTH).all()

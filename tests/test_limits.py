@@ -237,3 +237,64 @@ def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
         scales[on] = L._fold_scales(r, rots, trs, rest)
     r.__dict__.pop("_fold_check", None)
     assert np.all(scales[True] >= scales[False])
+
+
+def _judged_flips(r, rot, tr) -> int:
+    """Face-mask triangles outside the fold zones turned over by a pose (the fold cap's own test)."""
+    from facebones.units import pose_displacement
+
+    rows, Fi, V0, n0 = L._fold_check(r)
+    V = V0 + pose_displacement(r, rot, tr, rows)
+    n1 = np.cross(V[Fi[:, 1]] - V[Fi[:, 0]], V[Fi[:, 2]] - V[Fi[:, 0]])
+    return int((np.einsum("ij,ij->i", n0, n1) < 0).sum())
+
+
+@pytest.fixture(scope="module")
+def rpm():
+    return facebones.rig(corpus_file("rpm-template-xr/head.obj"))
+
+
+def test_unit_reach_caps_a_single_unit_where_it_would_fold(rpm):
+    """RPM's lip stretcher (AU20) folds lip skin before intensity 1: its reach is under 1, the posed
+    unit at 1 is the unit at its reach (the joint boxes alone let it fold), and folds nothing."""
+    from facebones.units import pose_displacement
+
+    reach = L.unit_reach(rpm)
+    assert set(reach) == set(AUS) and all(0.0 <= v <= 1.0 for v in reach.values())
+    assert reach["20"] < 1.0
+    raw = pose_arrays(rpm, {"20": 1.0})
+    assert _judged_flips(rpm, *raw) > 0
+    rot, tr = pose(rpm, aus={"20": 1.0})
+    assert _judged_flips(rpm, rot, tr) == 0
+    at_reach = pose_arrays(rpm, {"20": reach["20"]})
+    d = pose_displacement(rpm, rot, tr) - pose_displacement(rpm, *at_reach)
+    assert np.abs(d).max() < 1e-9 * rpm.frame.size
+
+
+def test_a_mix_of_fold_free_units_is_unfolded(rpm):
+    """A smile with the jaw dropped (AU12 + AU26, each fold-free at its reach) turns lip skin on RPM
+    when only clamped to the boxes; the pose comes back toward rest until none turns, and stays
+    inside the limits."""
+    mix = {"12": 1.0, "26": 1.0}
+    reach = L.unit_reach(rpm)
+    capped = {k: min(v, reach[k]) for k, v in mix.items()}
+    lim = L.rig_limits(rpm)
+    boxed = L.clamp(*pose_arrays(rpm, capped), lim)
+    assert _judged_flips(rpm, *boxed) > 0
+    rot, tr = pose(rpm, aus=mix)
+    assert _judged_flips(rpm, rot, tr) == 0
+    assert L.violations(rot, tr, lim, tol_rad=1e-9, tol=1e-9) == []
+    assert not np.allclose(tr, pose_arrays(rpm, {})[1])  # brought back, not to rest
+
+
+def test_lips_do_not_cross_in_a_pressed_mouth(rpm):
+    """The lip presser (AU24) at 1 pushes RPM's lower lip through the upper one when only clamped
+    to the boxes; posed, the lips meet and do not cross."""
+    from facebones.units import pose_displacement
+
+    assert L.lip_midline(rpm) is not None
+    lim = L.rig_limits(rpm)
+    boxed = L.clamp(*pose_arrays(rpm, {"24": L.unit_reach(rpm)["24"]}), lim)
+    assert L.lips_cross(rpm, rpm.V + pose_displacement(rpm, *boxed))
+    rot, tr = pose(rpm, aus={"24": 1.0})
+    assert not L.lips_cross(rpm, rpm.V + pose_displacement(rpm, rot, tr))
