@@ -226,6 +226,112 @@ BASE_FIGURES = {
 }
 
 
+#: What each artist's head is a development head for (the faults found by looking at it, below).
+HEAD_NOTES = {
+    "rocketbox": "It is a development head for the two fixes of 2026-12-21 (the mouth slit kept to the "
+    'measured corners, the brow taper over the lids only; "Faults found" below): both were found '
+    "by looking at this head's emotions against these references.",
+    "rpm": 'The two fixes of 2026-12-21 ("Faults found" below) were found on Rocketbox and only '
+    "checked here.",
+}
+
+#: Held-out mean own cosine and per-clip own cosines before the fixes of 2026-12-21, measured with
+#: this bench's held-out scoring (``held_out_scores``) on the code before them.
+BEFORE_FAULTS = {
+    "ict": (0.734, (0.75, 0.65, 0.66, 0.87, 0.54, 0.93)),
+    "rocketbox": (0.455, (0.24, 0.37, 0.45, 0.68, 0.35, 0.65)),
+    "rpm": (0.682, (0.84, 0.46, 0.65, 0.70, 0.60, 0.85)),
+    "mediapipe face mask": (0.721, (0.68, 0.63, 0.75, 0.84, 0.54, 0.88)),
+}
+
+
+def faults_section() -> str:
+    """The faults found on Rocketbox's held-out emotions (2026-12-21): before (``BEFORE_FAULTS``) and
+    now (the held-out rows of this run), with the diagnosis."""
+    lines = [
+        "\n## Faults found (2026-12-21)\n",
+        "Diagnosed on Rocketbox (happiness, anger, disgust, sadness) and RPM (anger) by breaking the "
+        "displacement of ours, of our AU field and of the reference down by face region (MediaPipe "
+        "landmarks of the face stage: brows, lids, cheeks, nose, lips, corners, chin, the rest), and by "
+        "comparing our jaw-side weights with the share of the chin's motion each vertex takes in the "
+        "artist's own `jawOpen`. Two faults, each fixed by a rule of geometry or anatomy that holds on "
+        "every head, each with a test (`tests/test_units.py`):\n",
+        "1. *The mouth slit drifted off the lips toward the corners* (`face/landmarks.py::"
+        "mouth_slit_curve`). The walk from the mid-line out took, strip by strip, the profile dip "
+        "nearest the previous strip's; on Rocketbox's coarse lips it slid down the groove under the "
+        "lower lip, ending 0.09 h (16 mm) below the commissure the detector measured (0.005 h). The lip "
+        "seal then counted the lower lip's outer half as upper lip: vertices the artist's jaw carries "
+        "with 86-105 % of the chin's motion (its 99th percentile) had no weight on our jaw's side, and a "
+        "head bone placed 0.15 h behind the lips (face_10_M) led them. Now, where the detector measured the "
+        "corners, the walk "
+        "keeps to a band about the chord from the mid-line's slit to the corners, as wide as its search "
+        "window at the mid-line and two bins at the corner. ICT's and RPM's curves are unchanged (their "
+        "walks stayed in the band); on Rocketbox every visible lower-lip vertex within 0.8 of the "
+        "mouth's half width that the artist's jaw carries with ≥ 80 % of the chin's motion now has most "
+        "of its weight on our jaw's side.",
+        "2. *The brow units' taper to the eye line reached the nasal root* (`units.au_field`). The taper "
+        "holds the lid margin (the levator holds it while the brow moves), but it was applied across "
+        "the whole width, so between the eyes, where there is no lid, AU1 lifted the skin of the nasal "
+        "root a sixth to a half of its field and AU4 lowered it as little (in sadness Rocketbox's nasal "
+        "root rises 53-60 ×10⁻³ h, ours rose 18-23). The taper now acts lateral of the inner canthus (|x| = "
+        "0.52 of half "
+        "the eye spacing: Farkas' intercanthal over interpupillary width), by a smoothstep from the "
+        "mid-line.\n",
+        "Held-out mean own cosine (the units' gains of the other artists, as in the summary):\n",
+        "| head | before | now | per clip before (" + ", ".join(EMOTIONS) + ") | per clip now |",
+        "|---|---|---|---|---|",
+    ]
+    for head, _, M, _, _ in HELD_OUT:
+        if head not in BEFORE_FAULTS:
+            continue
+        mean0, per0 = BEFORE_FAULTS[head]
+        d = np.diag(M)
+        lines.append(
+            f"| {head} | {mean0:.3f} | {d.mean():.3f} | "
+            + ", ".join(f"{v:.2f}" for v in per0)
+            + " | "
+            + ", ".join(f"{v:.2f}" for v in d)
+            + " |"
+        )
+    lines += [
+        "\nBy fix (same scoring; held-out means ICT / Rocketbox / RPM / mask): the slit alone 0.734 / "
+        "0.485 / 0.682 / 0.721, the brow taper alone 0.734 / 0.465 / 0.690 / 0.722. The fold cap "
+        "(`limits.py`, pose with limits) on Rocketbox: AU26 0.42 → 0.40 of its reach (the two flipping "
+        "triangles above the mouth corners remain), fear no longer capped (0.91-0.95 before), and its "
+        "mouth interior no longer folds under any control (viseme_FF needed the interior exemption "
+        "before); ICT and RPM unchanged. Stress bench: unchanged with limits (RESULTS_stress.md).\n",
+        "Reading. Rocketbox stays far from the target (≥ 0.70) because most of the gap is not in a fault "
+        "this bench can see but in the artist's convention and in our bone layout on this head. Per "
+        "region, our AU field itself (before any bone fit; before the fixes) matches Rocketbox's "
+        "references at cosine 0.33 (happiness), 0.48 (anger), 0.34 (disgust), 0.49 (sadness), while the "
+        "bones reproduce the "
+        "field at 0.80-0.90: in happiness Rocketbox's smile lifts the corners (6.6, 12.5, −0.4 ×10⁻³ h, "
+        "lateral, up, forward) and the cheeks and leaves the lips still (upper 2.4, lower −1.6 up), "
+        "where ICT's and RPM's lift the lips with the corners at about 0.4-0.55 of them and draw them back "
+        "as "
+        "far as up (ICT: corners 36, 42, −44); our AU12 (corner Gaussian, σ = 0.55 of half the eye "
+        "spacing, reaching the mid-lips at 0.4 of the corner's lift, and the held-out direction "
+        "(0.6, 1, −0.7) the other two artists chose) follows ICT and RPM, and the head's whole-head "
+        "rigid fit then tilts the upper face to absorb our mouth's backward motion (brows and lids "
+        "+5-8 forward in ours). Its disgust lifts the nose by 2 (ours 26: AU9's alar term at the "
+        "other artists' gain) and its anger raises the corners (mouthPress 0.6 in the AU23 mapping: "
+        "11, up) where FACS's AU23 does not; RPM's anger does the same (corners 18 up, lower lip 12 "
+        "up), and that is RPM's weakest clip (0.48). The amplitude ratios (Rocketbox 0.9-3.0) are the "
+        "artists' too: Rocketbox's jaw opens a third of the other two's (AU26 gain 0.33 against 1.08 "
+        "and 1.26), its smile 0.42 of ours. In the bones: Rocketbox's 20 facial bones leave the brow "
+        "line (0.455 h in the head frame) between a bone row at the eyes (0.35 h) and one at the "
+        "glabella and temples (0.54-0.59 h), so its brows reach half their field (anger: 13 against "
+        "28 ×10⁻³ h rms); RPM's brow bones also lead the forehead above them (anger moves RPM's "
+        "forehead 30 down where the artist's moves 4); the bone layout is placement.py's. Two "
+        "triangles above Rocketbox's mouth corners still flip under the jaw: upper-lip vertices "
+        "0.045 h above the corners keep 0.2-0.7 of their weight on a corner bone under the jaw, where "
+        "the lip seal fades with |x| toward the corners whatever the height (weights.py). Tried and not "
+        "kept: that fade confined to a lip height of the slit frees Rocketbox's jaw (no cap) and RPM's "
+        "AU20, but caps ICT's AU12 at 0.70 and costs the mask 0.722 → 0.713.\n",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def head_scores(r, ref) -> tuple:
     """Cosine matrix, amplitude ratios and own count of the six clips on a rig against a reference npz."""
     names = [str(n) for n in ref["names"]]
@@ -295,7 +401,7 @@ def artists_section(bones: int) -> str:
             "References: its own ARKit shapes through emfacs.json "
             f"(`{Path(obj).parent}/emotions_reference.npz`). "
             "Held out: the units' amplitudes from the other two artists only (`units.unit_gains`, "
-            "leave-one-artist-out); no AU shape was revised on this head.\n",
+            "leave-one-artist-out); no AU shape was revised on this head. " + HEAD_NOTES.get(head, "") + "\n",
             *table(list(EMOTIONS), list(EMOTIONS), Mh, amph, top),
             f"\nHeld out: {summary(Mh, amph, ownh)}. Ceiling mean {top.mean():.3f}.\n",
             f"With the FACS base amplitudes (before the cross-artist gains): {BASE_FIGURES[head]}.\n",
@@ -428,6 +534,7 @@ def main():
         + artists_section(bones)
         + mask_section(bones)
         + summary_table()
+        + faults_section()
         + robot_section(bones)
         + robustness_section(bones)
     )

@@ -9,9 +9,10 @@ each AU alone at 1), then seeded uniform vectors (every AU in [0, 1]). Each vect
 :func:`facebones.expressions.pose` (limits applied) and, for comparison, by the raw composition
 (:func:`facebones.expressions.pose_arrays`, what the rig did before limits), skinned, and checked for:
 
-- ``lips`` (:func:`facebones.limits.lips_cross`): the upper lip's mid-line crosses below the lower lip's: the 3 lowest mid-line upper-lip
-  skin vertices (following the head side) end up below the 3 highest lower-lip ones (the jaw side;
-  split at the mid-point of the lip landmarks when no lip follows the jaw) by more than ``TOL`` · h,
+- ``lips`` (:func:`facebones.limits.lips_cross`, :func:`~facebones.limits.lip_midline`): the upper
+  lip's mid-line crosses below the lower lip's: the 3 lowest mid-line upper-lip skin vertices
+  (following the head side) end up below the 3 highest lower-lip ones (the jaw side; split at the
+  mid-point of the lip landmarks when no lip follows the jaw) by more than ``LIP_CROSS_TOL`` · h,
   and further than at rest;
 - ``teeth``: a teeth vertex (a part named teeth/tooth) pokes through the lip: every teeth vertex
   that the skin covers at rest (seen from the front: the frontmost forward-facing skin triangle over

@@ -323,6 +323,10 @@ BROW_ANCHORS = ("brow_inner", "brow_outer")
 #: The brow's height above the eye centre on an adult, as a share of h (about 20 mm of 20 cm); used
 #: where a head's brow anchor does not sit above its eyes.
 BROW_SPAN_PER_H = 0.1
+#: |x| of the inner canthus over half the eye spacing: the intercanthal width (en–en, 31-33 mm) over
+#: the interpupillary distance (60-63 mm) in adults (Farkas, Anthropometry of the Head and Face).
+#: The brow units' taper to the eye line (the lid margin held by the levator) acts lateral of it.
+INNER_CANTHUS_PER_EX = 0.52
 #: Anchors on the skin the orbicularis oculi moves: the lids (its palpebral part) and the cheek
 #: below the eye (its orbital part, AU6). Bare eyeballs (no lid skin: no orbicularis ring around
 #: them; the eye itself narrows) skip them, so a robot's smile squints its eyes and leaves its
@@ -374,7 +378,9 @@ def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
     same sign), so the field is symmetric when the AUs are. On the skin, the brow anchors' terms
     fade by a smoothstep from the brow down to the eye line: the levator holds the upper lid's
     margin, so a brow unit stretches the skin between brow and lid and leaves the margin, the lashes
-    and the eye socket in place. A term of one lip's muscle (``"own_lip"``: AU10's levator in the
+    and the eye socket in place; the fade holds over the lids only, lateral of the inner canthus
+    (``INNER_CANTHUS_PER_EX``, by a smoothstep from the mid-line), so the skin of the nasal root,
+    where there is no lid, moves in full. A term of one lip's muscle (``"own_lip"``: AU10's levator in the
     upper lip, AU16's depressor and AU17's mentalis in the lower) fades to nothing across the mouth
     slit (midway between the lip anchors), so it leaves the other lip, which the closed lips'
     Gaussians would otherwise drag along (AU10 lifted ICT's lower lip nine tenths as far as its upper,
@@ -384,6 +390,7 @@ def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
     floating brow parts (``skin=False``: the field at the brow parts themselves).
     """
     anchors, h, sigma = face_anchors(rig)
+    ex = sigma / SIGMA
     y_eye = float(rig.landmarks["eye_height"])
     out = np.zeros((len(P), 3))
     lids = rig.landmarks.get("lids") or {}
@@ -420,7 +427,10 @@ def au_field(rig, aus: dict, P: np.ndarray, skin: bool = True) -> np.ndarray:
                     g = g * (np.sign(P[:, 0]) == sgn)
                 if skin and anchor in BROW_ANCHORS:  # the lids' margins stay: taper to the eye line
                     t = np.clip((P[:, 1] - y_eye) / (ay - y_eye), 0.0, 1.0) if ay > y_eye else 1.0
-                    g = g * t * t * (3 - 2 * t)
+                    # ... over the lids only: medial to the inner canthus (the nasal root) there is
+                    # no lid margin to hold, and the brow units move the skin in full
+                    m = np.clip(np.abs(P[:, 0]) / (INNER_CANTHUS_PER_EX * ex), 0.0, 1.0)
+                    g = g * (1.0 - m * m * (3 - 2 * m) * (1.0 - t * t * (3 - 2 * t)))
                 if slit is not None and "own_lip" in where:  # one lip's muscle: not across the slit
                     g = g * _lip_side(P[:, 1], slit, LIP_SIDE[anchor], where["own_lip"] * h)
                 out += float(w) * amp * span * g[:, None] * (d * np.array([sgn if sgn else 1.0, 1.0, 1.0]))

@@ -205,8 +205,8 @@ def test_clamp():
 def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
     """Rocketbox's mouth interior is welded to the face: its triangles (no corner on the face stage's
     outer skin, opening onto the slit) are fold zones, nothing else is added, and a control's fold cap
-    can only widen (fewer triangles judged). (Its tongue, attached to the mouth's floor, once capped
-    the visemes there; as a named mouth part it now follows the jaw rigidly and folds nothing.)"""
+    can only widen (fewer triangles judged); some control (on Rocketbox or Lee Perry-Smith) was
+    capped by the interior alone."""
     from facebones.kinematics import rest_offsets
 
     r = facebones.rig(corpus_file("rocketbox-female-adult-01/head.obj"), visemes=True)
@@ -228,15 +228,21 @@ def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
     assert np.all(np.abs(c[:, :2]) < [w, 0.5 * w])  # behind the mouth, not the nostrils or eye sockets
     assert np.all(c[:, 2] < 0.5 * w)  # not in front of the lips
 
-    rots, trs = L._control_poses(r)
-    rest = rest_offsets(r.joint_positions, r.skeleton.parents)
-    scales = {}
-    for on in (False, True):
-        monkeypatch.setattr(L, "VISIBLE_ONLY", on)
-        r.__dict__.pop("_fold_check", None)
-        scales[on] = L._fold_scales(r, rots, trs, rest)
-    r.__dict__.pop("_fold_check", None)
-    assert np.all(scales[True] >= scales[False])
+    # Rocketbox's lips, sealed along its slit out to the corners, and its tongue, a mouth part on
+    # the jaw, no longer fold its interior under any control; Lee Perry-Smith's viseme_U still does
+    capped = []
+    for head in (r, facebones.rig(corpus_file("lee-perry-smith/LeePerrySmith.obj"), visemes=True)):
+        rots, trs = L._control_poses(head)
+        rest = rest_offsets(head.joint_positions, head.skeleton.parents)
+        scales = {}
+        for on in (False, True):
+            monkeypatch.setattr(L, "VISIBLE_ONLY", on)
+            head.__dict__.pop("_fold_check", None)
+            scales[on] = L._fold_scales(head, rots, trs, rest)
+        head.__dict__.pop("_fold_check", None)
+        assert np.all(scales[True] >= scales[False])
+        capped.append(bool(np.any(scales[True] > scales[False])))
+    assert any(capped)
 
 
 def _judged_flips(r, rot, tr) -> int:

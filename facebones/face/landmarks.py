@@ -315,10 +315,15 @@ def mouth_slit_curve(X: np.ndarray, feats, F: np.ndarray | None = None) -> tuple
     empty bins interpolated) is searched for dips within a window around the height found one strip
     further in (the mid-line starts at ``feats.y_mouth``), the same idea as
     :func:`mouth_slit`; of the dips at least half as deep as the deepest,
-    the nearest to that height wins. A strip with no dip keeps its neighbour's height. Good to a
-    bin (2% of nose to chin): :func:`facebones.weights.lip_sides` only needs it to tell the lips'
-    bulk apart. With ``F`` (triangles of ``X``) the profiles are the surface's
-    (:func:`profile_points`), else the vertices'.
+    the nearest to that height wins. A strip with no dip keeps its neighbour's height. Where the
+    detector measured the mouth corners (the commissures, ``feats.anchors["corner"]``), the slit ends
+    there: the walk keeps to a band about the chord from the mid-line's slit to the corner, as wide
+    as the search window at the mid-line and narrowing to two bins at the corner, so it cannot drift
+    down the groove under the lower lip (on Rocketbox's head it ended 16 mm below the commissure it
+    had to reach, and the lower lip's outer half took the upper lip's bones). Good to a bin (2% of
+    nose to chin): :func:`facebones.weights.lip_sides` only needs it to tell the lips' bulk apart.
+    With ``F`` (triangles of ``X``) the profiles are the surface's (:func:`profile_points`), else the
+    vertices'.
     """
     corner = mouth_corner(feats)
     D = max(float(feats.nose[1] - feats.y_chin), 1e-9)
@@ -327,7 +332,12 @@ def mouth_slit_curve(X: np.ndarray, feats, F: np.ndarray | None = None) -> tuple
     half = 0.75 * (xs[1] - xs[0]) if len(xs) > 1 else 0.1 * corner
     ys = np.zeros(len(xs))
     y_prev = float(feats.y_mouth)
+    y_end = _measured_corner_height(feats)
     for i, xi in enumerate(xs):
+        chord, band = y_prev, np.inf  # no measured corner: no band
+        if y_end is not None:
+            chord = float(feats.y_mouth) + (y_end - float(feats.y_mouth)) * xi / corner
+            band = max(SLIT_WINDOW * D * (1.0 - xi / corner), 2 * SLIT_BIN * D)
         lo, hi = y_prev - SLIT_WINDOW * D, y_prev + SLIT_WINDOW * D
         nb = max(int(round((hi - lo) / (SLIT_BIN * D))), 5)
         if F is not None:
@@ -345,11 +355,24 @@ def mouth_slit_curve(X: np.ndarray, feats, F: np.ndarray | None = None) -> tuple
                 if depth.size and depth.max() >= 0.005 * D:
                     cand = np.flatnonzero(depth >= 0.5 * depth.max()) + 1
                     yc = lo + (cand + 0.5) * (hi - lo) / nb
-                    y_prev = float(yc[np.argmin(np.abs(yc - y_prev))])
+                    yc = yc[np.abs(yc - chord) <= band]
+                    if len(yc):
+                        y_prev = float(yc[np.argmin(np.abs(yc - y_prev))])
+        y_prev = float(np.clip(y_prev, chord - band, chord + band))
         ys[i] = y_prev
     if len(ys) >= 3:  # a 1-2-1 running mean takes out the bin jitter
         ys = np.convolve(np.r_[ys[1], ys, ys[-2]], [0.25, 0.5, 0.25], "valid")
     return xs, ys
+
+
+def _measured_corner_height(feats) -> float | None:
+    """Height of the mouth corners where the detector measured them (``info["anchors_from"]``
+    says ``"detector"``), else None."""
+    a = getattr(feats, "anchors", None) or {}
+    src = ((getattr(feats, "info", None) or {}).get("anchors_from") or {}).get("corner")
+    if src != "detector" or "corner" not in a or not np.isfinite(a["corner"][1]):
+        return None
+    return float(a["corner"][1])
 
 
 def mouth_corner(feats) -> float:
