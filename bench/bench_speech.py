@@ -39,6 +39,8 @@ from facebones.speech.chunks import CHUNK_MAX_S, cut_times  # noqa: E402
 from facebones.speech.phones import _align_words, align, recognise, words_of  # noqa: E402
 from facebones.speech.timeline import (  # noqa: E402
     OPEN_VOWELS,
+    PHONE_JAW,
+    PHONE_VISEMES,
     blend,
     blink_curve,
     frame_times,
@@ -104,6 +106,47 @@ def fmt(wc: tuple[float, float]) -> str:
     return f"{wc[0]:.2f} | {wc[1]:.2f}"
 
 
+#: The small rig `facebones speak` is timed on: MediaPipe's canonical face (468 vertices), rigged with
+#: its visemes (``facebones rig ... --visemes``).
+SMALL_HEAD = ("mediapipe-canonical", "canonical_face_model.obj")
+
+#: Where a fresh ``facebones speak`` spends its time, phase by phase in one process (CPU seconds of
+#: each, printed as JSON): the CLI's own start-up, then what the speak path imports, then the work.
+PHASES = """
+import json, time, sys
+c0 = time.process_time(); out = {}
+def mark(name):
+    global c0
+    c = time.process_time(); out[name] = c - c0; c0 = c
+import numpy; mark("numpy")
+import facebones.cli; mark("facebones.cli")
+import facebones.lipsync; mark("lipsync: arkit, export (pygltflib), kinematics (scipy.spatial)")
+import facebones.speech, facebones.speech.chunks, soundfile, pocketsphinx
+mark("speech: soundfile, pocketsphinx")
+from facebones.speech.phones import _dictionary; _dictionary(); mark("dictionary index")
+import facebones.limits, facebones.replay; mark("replay, limits")
+from facebones.speech import speech_curves
+speech_curves(sys.argv[2], text=sys.argv[3]); mark("align the 2.8 s recording (decoders, 2 passes)")
+from facebones.lipsync import speak
+speak(sys.argv[1], sys.argv[2], sys.argv[3], out=sys.argv[4], force=True); mark("speak() after all that")
+print(json.dumps(out))
+"""
+
+
+def small_rig(tmp: Path) -> Path | None:
+    """``facebones rig`` of :data:`SMALL_HEAD` with its visemes, or None when the corpus is missing."""
+    corpus = Path(os.environ.get("FACEBONES_CORPUS", REPO.parent / "shared" / "corpus"))
+    head = corpus.joinpath(*SMALL_HEAD)
+    if not head.is_file():
+        return None
+    rig = tmp / "small_rig.glb"
+    fb = str(Path(PY).parent / "facebones")
+    subprocess.run(
+        [fb, "rig", str(head), "-o", str(rig), "--visemes", "--quiet"], check=True, capture_output=True
+    )
+    return rig
+
+
 def long_recording() -> tuple[np.ndarray, str]:
     """The recordings one after another, repeated, whole ones only, padded with silence to 60 s."""
     parts, words, n = [], [], 0
@@ -119,6 +162,34 @@ def long_recording() -> tuple[np.ndarray, str]:
         i += 1
     parts.append(np.zeros(int(LONG_S * 16000) - n, dtype=np.float32))
     return np.concatenate(parts), " ".join(words)
+
+
+def serial_parts(audio, words, entries, cuts) -> dict[str, float]:
+    """CPU seconds of what a chunked alignment does before or after its workers can share the work:
+    finding the cuts, the word passes that share the words out (one after another, as
+    ``phones._align_chunked`` runs them), and the last chunk's alignment."""
+    from facebones.speech.audio import RATE
+    from facebones.speech.phones import (
+        MAX_WORDS_PER_S,
+        PREFIX_DOWNSAMPLE,
+        _decoder_with,
+        _entry_lines,
+        _prefix_words,
+    )
+
+    out = {"cuts": timed(cut_times, audio)[1]}
+    x = audio.samples
+    edges = [0, *(int(round(c * RATE)) for c in cuts), len(x)]
+    c0 = time.process_time()
+    decoder = _decoder_with(_entry_lines(words, entries), lm=None, ds=PREFIX_DOWNSAMPLE)
+    i = 0
+    for s, e in zip(edges[:-2], edges[1:-1], strict=True):
+        look = int(np.ceil((e - s) / RATE * MAX_WORDS_PER_S)) + 2
+        i += _prefix_words(decoder, x[s:e], words[i : i + look], entries) or 0
+    out["passes"] = time.process_time() - c0
+    rest = words[i:]
+    out["last"] = timed(_align_words, x[edges[-2] :], rest, {w: entries[w] for w in rest})[1]
+    return out
 
 
 def boundaries(phones) -> np.ndarray:
@@ -163,12 +234,18 @@ def main() -> None:
     lines.append("")
 
     # ---- start-up
+    import json
+    import tempfile
+
     base = median_wall("import facebones")
     cli = median_wall("import facebones.cli")
     imp = median_wall("import facebones.speech")
     go = f"speech_curves({str(DATA / 'goforward.wav')!r}, text='go forward ten meters')"
     first = median_wall(f"from facebones.speech import speech_curves; {go}")
     both = median_wall(f"import facebones.cli; from facebones.speech import speech_curves; {go}")
+    tmpdir = Path(tempfile.mkdtemp(prefix="bench-speech-"))
+    rig = small_rig(tmpdir)
+    fb = str(Path(PY).parent / "facebones")
     lines += [
         "### Start-up (median of 5 fresh processes)",
         "",
@@ -179,9 +256,49 @@ def main() -> None:
         f"| `import facebones.speech` | {fmt(imp)} |",
         f"| that + aligning goforward.wav (2.8 s: pocketsphinx, model, words, decoding) | {fmt(first)} |",
         f"| `import facebones.cli` + the same | {fmt(both)} |",
+    ]
+    if rig is not None:
+        spoken = str(tmpdir / "spoken.glb")
+        help_runs = [wall([fb, "speak", "--help"]) for _ in range(REPEATS)]
+        cmd = [fb, "speak", str(rig), str(DATA / "goforward.wav"), "--text", "go forward ten meters"]
+        cmd += ["-o", spoken, "--force"]
+        speak_runs = [wall(cmd) for _ in range(REPEATS)]
+        bytecode = (
+            "compiled at every start here: PYTHONDONTWRITEBYTECODE is set"
+            if os.environ.get("PYTHONDONTWRITEBYTECODE")
+            else "cached"
+        )
+        med = lambda runs, k: statistics.median(r[k] for r in runs)  # noqa: E731
+        h, sp = (med(help_runs, 0), med(help_runs, 1)), (med(speak_runs, 0), med(speak_runs, 1))
+        phase_runs = []
+        for _ in range(REPEATS):
+            out = subprocess.run(
+                [PY, "-c", PHASES, str(rig), str(DATA / "goforward.wav"), "go forward ten meters", spoken],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            phase_runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        lines += [
+            "| `facebones speak --help` (the CLI's start-up: interpreter, argparse, facebones.cli) "
+            f"| {fmt(h)} |",
+            f'| `facebones speak RIG.glb goforward.wav --text "go forward ten meters" -o OUT.glb` (RIG: '
+            f"`facebones rig {'/'.join(SMALL_HEAD)} --visemes`) | {fmt(sp)} |",
+            "",
+            f"What the whole `speak` command adds to the CLI's start-up, the 2.8 s recording decoded and the "
+            f"clip written: **{sp[0] - h[0]:.2f} s** wall, **{sp[1] - h[1]:.2f} s** CPU (target ≤ 0.5 s). "
+            f"Where a fresh `speak` spends its CPU, phase by phase in one process (median of {REPEATS}; "
+            f"the python interpreter itself, about 0.03 s, before these; the bytecode of facebones is "
+            f"{bytecode}):",
+            "",
+            "| phase | CPU s |",
+            "|---|---|",
+            *(f"| {k} | {statistics.median(r[k] for r in phase_runs):.3f} |" for k in phase_runs[0]),
+        ]
+    lines += [
         "",
-        f"What `speak` adds to the CLI's start-up, decoding a 2.8 s recording included: "
-        f"**{both[0] - cli[0]:.2f} s** wall, {both[1] - cli[1]:.2f} s CPU (target ≤ 0.5 s): numpy, "
+        f"What `speech_curves` adds to the CLI's start-up, decoding a 2.8 s recording included: "
+        f"**{both[0] - cli[0]:.2f} s** wall, {both[1] - cli[1]:.2f} s CPU: numpy, "
         "PocketSphinx's import, its acoustic model, and the dictionary lines of the transcript's words "
         "(the 134 860-word dictionary is searched in its file, not loaded: loading it costs 0.12 s CPU).",
         "",
@@ -201,6 +318,7 @@ def main() -> None:
     entries = {w: _dictionary().lines(w) for w in ws}
     t_whole = best_timed(_align_words, audio.samples, ws, entries)
     whole = _align_words(audio.samples, ws, entries)
+    serial = serial_parts(audio, ws, entries, cuts)
 
     def curves_only():
         times = frame_times(audio.duration, 30)
@@ -242,6 +360,22 @@ def main() -> None:
         cold_a = statistics.median(w for w, _ in runs_a), statistics.median(c for _, c in runs_a)
         best_a = min(w for w, _ in runs_a)
         cold_r = median_wall(call + ")", 3)
+        load_60 = os.getloadavg()[0]
+        speak_60 = None
+        if rig is not None:
+            cmd = [
+                fb,
+                "speak",
+                str(rig),
+                str(tmp),
+                "--text",
+                text,
+                "-o",
+                str(tmpdir / "spoken60.glb"),
+                "--force",
+            ]
+            runs_s = [wall(cmd) for _ in range(3)]
+            speak_60 = statistics.median(w for w, _ in runs_s), statistics.median(c for _, c in runs_s)
         mem1 = peak_mb(call + f", text={text!r})")
         # three times as long: how the alignment's cost grows
         sf.write(tmp, np.concatenate([x] * 3), 16000)
@@ -273,6 +407,15 @@ def main() -> None:
         f"| **fresh process: read the WAV, align, curves** (median of {REPEATS}; CPU with the workers'; "
         f"the fastest run: {best_a:.2f} s wall) | **{cold_a[0]:.2f}** | {cold_a[1]:.2f} |",
         f"| fresh process: read the WAV, recognise, curves (median of 3) | {fmt(cold_r)} |",
+        *(
+            [
+                "| **`facebones speak RIG.glb` the 60 s recording `--text ... -o OUT.glb`** (whole command, "
+                f"clip written; median of 3; load average {load_60:.1f} before) | **{speak_60[0]:.2f}** "
+                f"| {speak_60[1]:.2f} |"
+            ]
+            if speak_60
+            else []
+        ),
         "",
         "Length and memory (fresh process; CPU and peak resident memory include the worker processes):",
         "",
@@ -290,7 +433,10 @@ def main() -> None:
         "then each chunk is aligned as a recording of its own; so the CPU is about "
         f"{t_align1[1] / max(t_whole[1], 1e-9):.2f}× that of one utterance, spread over the cores. The "
         "word passes run one after another in the main process while the workers align the chunks already "
-        "placed; what cannot overlap is the reading, those word passes and the last chunk's alignment. On "
+        "placed; what cannot overlap is the reading, those word passes and the last chunk's alignment "
+        f"(CPU, in this process: the cuts {serial['cuts']:.2f} s, the {len(cuts)} word passes "
+        f"{serial['passes']:.2f} s one after another, the last chunk's alignment {serial['last']:.2f} s; "
+        "a fresh process first imports facebones.speech and reads the file). On "
         "this shared machine (the load averages above, with 2 cores) each process gets well under a core, "
         "so the walls are above CPU / 2 and the parallel run is no faster than the serial one when the "
         "other jobs hold the cores; the CPU columns are the figures that do not depend on the load.",
@@ -310,7 +456,8 @@ def main() -> None:
     rows = []
     closure_a = [0, 0]
     closure_r = [0, 0]
-    J_a, J_r, O = [], [], []
+    J_a, J_r, O, L_a, H_a = [], [], [], [], []
+    reach_short, reach_long = [], []
     agree, shifts_rate, shifts_noise, rec_dist, word_onset = [], [], [], [], []
     text_ratio = []
     rng = np.random.default_rng(0)
@@ -330,6 +477,22 @@ def main() -> None:
             if p.phone in OPEN_VOWELS:
                 o[int(round(p.start * 100)) : int(round(p.end * 100))] = 1
         O.append(o)
+        # the jaw table held over each aligned phone, unblended, times the level: what blending changes
+        held = np.zeros(len(c_a.times))
+        for p in ref:
+            held[int(round(p.start * 100)) : int(round(p.end * 100))] = np.mean(
+                PHONE_JAW.get(p.phone) or (0.0,)
+            )
+        level = energy_envelope(a, c_a.times)
+        L_a.append(level)
+        H_a.append(held * level)
+        # how far each aligned vowel reaches its own viseme (its weight's peak within the vowel)
+        for p in ref:
+            vis = PHONE_VISEMES.get(p.phone, ())
+            if p.phone in PHONE_JAW and len(vis) == 1 and vis[0] in ("aa", "E", "I", "O", "U"):
+                inside = (c_a.times >= p.start - 1e-9) & (c_a.times <= p.end + 1e-9)
+                peak = float(c_a.column(vis[0])[inside].max())
+                (reach_short if p.end - p.start < 0.1 else reach_long).append(peak)
         J_a.append(c_a.jaw)
         J_r.append(c_r.jaw)
         speaking = c_a.visemes.argmax(axis=1) != 0
@@ -367,6 +530,8 @@ def main() -> None:
     O_all = np.concatenate(O)
     r_a = float(np.corrcoef(O_all, np.concatenate(J_a))[0, 1])
     r_r = float(np.corrcoef(O_all, np.concatenate(J_r))[0, 1])
+    r_level = float(np.corrcoef(O_all, np.concatenate(L_a))[0, 1])
+    r_held = float(np.corrcoef(O_all, np.concatenate(H_a))[0, 1])
     ms = lambda v: 1000 * float(np.median(v))  # noqa: E731
 
     lines += [
@@ -380,7 +545,8 @@ def main() -> None:
         "phone's centre, 100 fps; the p b m are PocketSphinx's alignment, not a person's |",
         f"| mouth opening vs open vowels | r ≥ 0.6 | r = {r_a:.2f} with the transcript, {r_r:.2f} without "
         "| Pearson r between the jaw curve and the indicator of the aligned AA AE AH AO AW AY, 100 fps, "
-        "the 6 recordings pooled |",
+        f"the 6 recordings pooled; for reading it: the speech level alone gives r = {r_level:.2f}, and the "
+        f"jaw table (`PHONE_JAW`) held over each aligned phone, unblended, times the level {r_held:.2f} |",
         "| phone timing error with the transcript | median ≤ 30 ms | not measurable here (no human "
         f"alignment) | proxies: boundaries after resampling to 44.1 kHz move by a median "
         f"{ms(shifts_rate):.0f} ms (mean {1000 * float(np.mean(shifts_rate)):.1f}); under white noise at "
@@ -393,6 +559,11 @@ def main() -> None:
         "the speaker's | Klatt durations over the aligned speech span, per recording (these speakers read "
         "isolated card names slowly) |",
         "",
+        "Vowels reaching their viseme (the peak weight of a vowel's own viseme within its aligned interval, "
+        f"100 fps, with the transcript): median {np.median(reach_short):.2f} over the {len(reach_short)} "
+        f"vowels shorter than 100 ms, {np.median(reach_long):.2f} over the {len(reach_long)} of 100 ms or "
+        "more.",
+        "",
         "Recognised phones (allphone, no transcript) against the aligned ones; agreement = share of speaking "
         "frames (100 fps) where both give the same strongest viseme:",
         "",
@@ -403,8 +574,12 @@ def main() -> None:
         "What the figures show and do not: with a transcript the lips close at every aligned p b m by "
         "construction (JALI's closure rule on the aligned intervals), so that row checks the model, not the "
         "aligner; its real error is the aligner's timing, which needs human alignments to measure. The "
-        "open-vowel correlation is low on these recordings partly because their open vowels are mostly the "
-        "reduced AH of 'of' and 'clubs', shorter and weaker than the mid vowels of 'ten', 'seven', 'eight'. "
+        "jaw curve is each phone's opening (`PHONE_JAW`: vowels by their IPA height, consonants by their "
+        "speaking positions, on the visemes' jaw_mm scale) blended with the lips' dominances, times the "
+        f"level; held per aligned phone without blending the same table gives r = {r_held:.2f}, blended "
+        f"{r_a:.2f}: the open vowels here are mostly short AH ('of', 'clubs', 30-60 ms) next to f v, b and "
+        "l, whose dominance and the bilabials' closure take most of such a vowel, and the mid vowels of "
+        "'ten', 'seven', 'eight' (EH, open-mid like AH) open as wide but are not in the indicator. "
         "Without a transcript, allphone recognition misses the word-final bilabials here (clubs → K OW D S), "
         f"hence {closure_r[0]} of {closure_r[1]} closures: give the transcript when there is one. Each "
         "recording is recognised by a new decoder (a reused one carries its noise estimate from one "

@@ -82,7 +82,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from .face.eyes import EYE_LOOK_DEG  # noqa: E402  (the eye-look range; limits reads it there too)
+from .constants import EYE_LOOK_DEG  # noqa: E402  (the eye-look range; limits reads it there too)
 
 TEMPLATE = Path(__file__).parent / "data" / "arkit_template.npz"
 TRANSFER_K = 4  # template vertices averaged per head vertex

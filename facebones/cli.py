@@ -663,7 +663,7 @@ def _cmd_retarget(args) -> int:
 
 
 def _cmd_speak(args) -> int:
-    from .io import check_writable, refuse_overwrite, write_text
+    from .files import check_writable, refuse_overwrite, write_text
     from .lipsync import speak
     from .speech.phones import read_text
 
@@ -799,7 +799,7 @@ def _main(argv) -> int:
 
 def _dispatch(args) -> int:
     """Run the command: 0 done, 2 the user's input or system (one line), 1 our bug, 130 interrupted."""
-    from .io import os_fault
+    from .files import os_fault
 
     try:
         if args.command == "rig":

@@ -14,6 +14,13 @@ KMEANS_MAX_POINTS = 20000  # larger face masks: runs on a subsample, the best re
 KMEANS_TOL = 1e-4  # Lloyd stops when at most this share of the vertices changed group
 MOBILITY_GAIN = 4.0  # extra k-means weight near lips, lids and brows (0 = the paper's k-means)
 
+# --- eyes ---
+#: Eye rotation at full weight of an eye-look shape (degrees): the span of everyday gaze shifts
+#: before the head joins in (about ±25-30°; the oculomotor range is ±45-50°). The ARKit eye-look
+#: poses (facebones.arkit) and the eye bones' limits (facebones.limits) read it here; facebones.face.eyes
+#: re-exports it.
+EYE_LOOK_DEG = {"Up": 25.0, "Down": 30.0, "In": 30.0, "Out": 30.0}
+
 # --- visemes ---
 DEFAULT_VISEMES = False  # rig(..., visemes=), rig --visemes: off unless asked (the ARKit transfer: ~1 s)
 

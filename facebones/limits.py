@@ -45,7 +45,7 @@ of :func:`facebones.expressions.face_anchors`, taken as 200 mm for the anatomica
   eyeball's lids (kind ``bare eyeball``: the eye itself narrows) do not turn: they slide along the
   head's y axis from the most open control to the closed line (``APERTURE_CLOSED`` of the eye's
   height left), never past it.
-- **eyes**: the eye-look range of :data:`facebones.face.eyes.EYE_LOOK_DEG` (25° up, 30° down, in and
+- **eyes**: the eye-look range of :data:`facebones.constants.EYE_LOOK_DEG` (25° up, 30° down, in and
   out) as a box, and a cone of hypot(30°, 30°) ≈ 42° (a diagonal look at full weight; the
   oculomotor range is ±45-50°).
 - **neck / head**: half each of the adult cervical range of motion (flexion 50°, extension 60°,
@@ -181,7 +181,7 @@ def derive(rig) -> dict[str, dict]:
 
 def _derive(rig) -> tuple[dict[str, dict], dict[str, float]]:
     """:func:`derive`'s limits and each action unit's reach (:func:`unit_reach`)."""
-    from .face.eyes import EYE_LOOK_DEG
+    from .constants import EYE_LOOK_DEG
     from .kinematics import rest_offsets
     from .units import AUS, aperture_travel, face_anchors
 

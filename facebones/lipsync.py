@@ -97,10 +97,9 @@ def speak(
     ('speech', 'text', True)
     """
     from .export import append_clips
-    from .io import check_writable, refuse_overwrite, write_bytes
+    from .files import check_writable, refuse_overwrite, write_bytes
     from .replay import _skin_joints, capture_clip, free_clip_name, read_posed_rig
     from .speech import speech_curves
-    from .speech.livelink import write_weights
 
     rig_path = Path(rig)
     if not rig_path.is_file():
@@ -146,6 +145,8 @@ def speak(
     if out is not None:
         write_bytes(out, with_phones(append_clips(data, [c], replace=force), name, curves))
     if weights_out is not None:
+        from .speech.livelink import write_weights
+
         write_weights(curves, weights_out)
     report = {
         "clip": name,

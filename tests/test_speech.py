@@ -117,6 +117,49 @@ def test_jaw_opens_wider_on_open_vowels(aligned):
     assert np.median(open_jaw) > 1.5 * np.median(close_jaw)
 
 
+def test_jaw_table_is_on_the_visemes_scale():
+    """The jaw curve's per-phone openings and the rig's viseme poses open on one scale (jaw_mm of
+    data/visemes.json), and vowels open with their height on the IPA chart."""
+    import json
+
+    import facebones
+    from facebones.speech import timeline as tl
+
+    recipes = json.loads((Path(facebones.__file__).parent / "data" / "visemes.json").read_text())["visemes"]
+    mm = {v: r["jaw_mm"] for v, r in recipes.items()}
+    assert tl.CLOSE_VOWEL_JAW_MM == mm["viseme_I"] == mm["viseme_U"]
+    assert tl.OPEN_VOWEL_JAW_MM == mm["viseme_aa"]
+    for phone, opening in tl.CONSONANT_JAW_MM.items():
+        if phone not in ("P", "B", "M"):  # sealed lips: no opening shows
+            assert opening == mm["viseme_" + tl.PHONE_VISEMES[phone][0]], phone
+    j = {p: v[0] for p, v in tl.PHONE_JAW.items() if v}
+    assert j["AA"] == 1.0 and j["P"] == j["B"] == j["M"] == 0.0
+    assert (
+        j["AA"] > j["AE"] > j["EH"] == j["AH"] == j["AO"] > j["ER"] > j["OW"] > j["IH"] > j["IY"] == j["UW"]
+    )
+    # the sibilants' jaw is the highest of all speaking positions but the sealed bilabials'
+    assert j["S"] == min(v for p, v in j.items() if p not in ("P", "B", "M", "SIL"))
+
+
+def test_jaw_shut_at_bilabials_not_at_labiodentals():
+    """JALI's closure holds the lips at p b m and f v, but only a bilabial seals the mouth: around an f
+    the jaw keeps its blended targets, the vowels' included."""
+    from facebones.speech.phones import Phone
+    from facebones.speech.timeline import PHONE_JAW, VISEMES, blend
+
+    def at_centre(c):
+        spans = [("SIL", 0, 0.2), ("AA", 0.2, 0.4), (c, 0.4, 0.48), ("AA", 0.48, 0.7), ("SIL", 0.7, 1.0)]
+        ph = [Phone(*s) for s in spans]
+        W, J = blend(ph, np.array([0.44]))
+        return W[0], J[0]
+
+    w_m, j_m = at_centre("M")
+    w_f, j_f = at_centre("F")
+    assert w_m[VISEMES.index("viseme_PP")] == 1.0 and j_m == 0.0
+    assert w_f[VISEMES.index("viseme_FF")] == 1.0
+    assert PHONE_JAW["F"][0] < j_f < PHONE_JAW["AA"][0]
+
+
 def test_recognition_without_transcript(speech, aligned):
     c = speech.speech_curves(DATA / "goforward.wav", fps=100)
     assert c.source == "recognised" and all(p.word is None for p in c.phones)

@@ -21,9 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Eye rotation at full weight of an eye-look shape (degrees): the span of everyday gaze shifts
-#: before the head joins in (about ±25-30°; the oculomotor range is ±45-50°).
-EYE_LOOK_DEG = {"Up": 25.0, "Down": 30.0, "In": 30.0, "Out": 30.0}
+from ..constants import EYE_LOOK_DEG  # noqa: F401  (the eye-look range, re-exported)
+
 LID_INNER = 1.25  # full lid weight within this many eyeball radii of the centre
 LID_OUTER = 1.75  # no lid weight beyond this many radii
 MID_LINE = 0.4  # |x − c_x| < MID_LINE · r: the skin used to find the opening

@@ -27,7 +27,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future
 from contextlib import contextmanager
 
 import numpy as np
@@ -200,6 +200,7 @@ def chunk_pool(n_chunks: int, workers: int | None = None):
     inherit a held lock).
     """
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor  # its import (multiprocessing's queues) only here
 
     if workers is None:
         # a worker process of some pool (facebones batch's jobs): its parent spreads the work already

@@ -30,11 +30,13 @@ p b m (f v) interval the weight of PP (FF) is 1, eased in and out with a raised 
 :data:`CLOSURE_RAMP_S`, the duration of a lip-closing movement.
 
 **Jaw.** JALI's separation of jaw and lips: the jaw opens with loudness. ``jaw(t) = e(t) ·
-Σ_s D_s(t) j_s / Σ_s D_s(t)`` (closures imposed as for the visemes) with ``e`` the speech level
+Σ_s D_s(t) j_s / Σ_s D_s(t)`` (the bilabial closures imposed as for the visemes,
+:data:`JAW_CLOSURE_VISEMES`) with ``e`` the speech level
 (:func:`~facebones.speech.audio.energy_envelope`, low-passed at :data:`JAW_LOWPASS_HZ`) and ``j_s``
-the jaw opening of each phone (:data:`PHONE_JAW`: open vowels 1, close vowels and most consonants
-low, bilabials 0) — per phone, not per viseme, since one viseme (aa) covers vowels of different
-heights.
+the jaw opening of each phone (:data:`PHONE_JAW`: vowels by their height on the IPA chart, open 1,
+close a third; consonants by their speaking positions, the sibilants' the highest; bilabials 0) —
+per phone, not per viseme, since one viseme (aa) covers vowels of different heights. The dominances
+are the lips' (:data:`DOMINANCE`); Cohen & Massaro give each articulator its own.
 
 **Idle** (``idle=True``): spontaneous blinks (a renewal process at :data:`BLINK_RATE_PER_MIN`, each a
 fast closing and slower opening, Evinger et al. 1991) and small head rotations (band-limited noise
@@ -87,21 +89,48 @@ PHONE_VISEMES: dict[str, tuple[str, ...]] = {
 #: The open vowels (the mouth-opening figure is measured on them).
 OPEN_VOWELS = frozenset({"AA", "AE", "AH", "AO", "AW", "AY"})
 
-#: Jaw opening of each phone at full loudness, 0..1 (1: /ɑ/), one value per viseme target of
-#: :data:`PHONE_VISEMES`. The order is articulatory phonetics' vowel height and the jaw positions
-#: measured for English segments (Keating, Lindblom, Lubker & Kreiman 1994: jaw lowest for /ɑ æ/,
-#: then /ɔ ʌ/, /ɛ o/, highest for /i u/; among consonants highest for /s z/ and the sibilants, low
-#: for velars); bilabials 0 (the lips close), values spaced evenly along that order.
+#: Incisal jaw opening (mm from occlusion, adult face) of a close and of an open vowel: the viseme
+#: recipes' I / U and aa (``jaw_mm`` of facebones/data/visemes.json, from Burnett 1999,
+#: Vatikiotis-Bateson & Ostry 1995, Lindblom & Sundberg 1971), so the jaw curve and the rig's
+#: viseme poses open on one scale.
+CLOSE_VOWEL_JAW_MM, OPEN_VOWEL_JAW_MM = 5.0, 15.0
+#: Height of each vowel target on the IPA chart's seven steps (0 close, 1 near-close, 2 close-mid,
+#: 3 mid, 4 open-mid, 5 near-open, 6 open), General American as Ladefoged & Johnson (*A Course in
+#: Phonetics*, ch. 4) place it: /i u/ 0, /ɪ ʊ/ 1, /e o/ 2, /ɝ/ 3, /ɛ ʌ ɔ/ 4, /æ/ 5, /ɑ a/ 6;
+#: a diphthong's targets are its nucleus and its offglide (/aɪ aʊ/: /a/ then /ɪ ʊ/; /eɪ/, /ɔɪ/;
+#: /oʊ/ is one target, its nucleus). The open-close dimension of vowels is the jaw's (Lindblom &
+#: Sundberg 1971), and jaw height follows vowel height in English (Keating, Lindblom, Lubker &
+#: Kreiman 1994: lowest for /ɑ æ/, highest for /i u/); the opening is taken linear in the steps
+#: between the two values above.
+VOWEL_HEIGHT: dict[str, tuple[int, ...]] = {
+    "IY": (0,), "UW": (0,), "IH": (1,), "UH": (1,), "OW": (2,), "EY": (2, 1), "ER": (3,),
+    "EH": (4,), "AH": (4,), "AO": (4,), "OY": (4, 1), "AE": (5,), "AA": (6,), "AY": (6, 1), "AW": (6, 1),
+}  # fmt: skip
+#: Incisal opening of the consonants, mm: the jaw_mm of their viseme (facebones/data/visemes.json:
+#: Burnett 1999's speaking positions, sibilants the highest at 2.5 mm); the bilabials 0, their lips
+#: sealed (JALI's closure: no opening shows, whatever the incisors do); W and Y their vowels' (U, I).
+CONSONANT_JAW_MM: dict[str, float] = {
+    "P": 0.0, "B": 0.0, "M": 0.0, "F": 3.0, "V": 3.0, "TH": 5.0, "DH": 5.0, "T": 4.0, "D": 4.0,
+    "K": 6.0, "G": 6.0, "NG": 6.0, "CH": 3.0, "JH": 3.0, "SH": 3.0, "ZH": 3.0, "S": 2.5, "Z": 2.5,
+    "N": 4.0, "L": 4.0, "R": 5.0, "W": 5.0, "Y": 5.0,
+}  # fmt: skip
+
+
+def _vowel_jaw_mm(step: int) -> float:
+    return CLOSE_VOWEL_JAW_MM + (OPEN_VOWEL_JAW_MM - CLOSE_VOWEL_JAW_MM) * step / 6.0
+
+
+#: Jaw opening of each phone at full loudness, 0..1 (1: an open vowel, :data:`OPEN_VOWEL_JAW_MM`),
+#: one value per viseme target of :data:`PHONE_VISEMES`: vowels by :data:`VOWEL_HEIGHT`, consonants
+#: by :data:`CONSONANT_JAW_MM`, both over :data:`OPEN_VOWEL_JAW_MM`; silence 0, HH none (it takes
+#: its neighbours').
 PHONE_JAW: dict[str, tuple[float, ...]] = {
     "SIL": (0.0,),
-    "P": (0.0,), "B": (0.0,), "M": (0.0,), "F": (0.1,), "V": (0.1,), "TH": (0.2,), "DH": (0.2,),
-    "T": (0.15,), "D": (0.15,), "K": (0.3,), "G": (0.3,), "NG": (0.3,),
-    "CH": (0.1,), "JH": (0.1,), "SH": (0.1,), "ZH": (0.1,), "S": (0.05,), "Z": (0.05,),
-    "N": (0.2,), "L": (0.2,), "R": (0.25,), "ER": (0.35,), "W": (0.2,), "Y": (0.15,), "HH": (),
-    "AA": (1.0,), "AE": (0.85,), "AH": (0.65,), "AO": (0.8,), "EH": (0.55,), "IH": (0.3,),
-    "IY": (0.15,), "OW": (0.5,), "UH": (0.3,), "UW": (0.2,),
-    "AY": (1.0, 0.3), "AW": (1.0, 0.3), "EY": (0.55, 0.3), "OY": (0.65, 0.3),
-}  # fmt: skip
+    "HH": (),
+    **{p: tuple(_vowel_jaw_mm(h) / OPEN_VOWEL_JAW_MM for h in hs) for p, hs in VOWEL_HEIGHT.items()},
+    **{p: (mm / OPEN_VOWEL_JAW_MM,) for p, mm in CONSONANT_JAW_MM.items()},
+}
+assert PHONE_JAW.keys() == PHONE_VISEMES.keys()
 assert all(len(PHONE_JAW[k]) == len(v) for k, v in PHONE_VISEMES.items())
 
 #: Dominance magnitude α per viseme: the lip-articulated segments 1, the tongue consonants low
@@ -128,6 +157,10 @@ DOMINANCE_POWER = 2.0
 CLOSURE_RAMP_S = 0.08
 #: The visemes that must reach their target (JALI: bilabials and labiodentals always close).
 CLOSURE_VISEMES = ("PP", "FF")
+#: The closures imposed on the jaw curve too (the mouth's opening): a bilabial seals the lips, so
+#: nothing opens whatever the incisors do; a labiodental does not (the upper teeth rest on the lower
+#: lip, the lips apart), so around f v the jaw keeps its blended targets (f v's own is 3 mm).
+JAW_CLOSURE_VISEMES = ("PP",)
 #: Shortest time a closure is held: a flap-length p (the acoustic stop closure of a fast /p/ is
 #: rarely under 40 ms); a shorter aligned interval is widened to it around its centre.
 MIN_CLOSURE_S = 0.04
@@ -252,7 +285,8 @@ def blend(phones, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 g = _closure(t[lo:hi], p.start, p.end)[:, None]
                 W[lo:hi] *= 1.0 - g
                 W[lo:hi, _V[v]] += g[:, 0]
-                J[lo:hi] = g[:, 0] * PHONE_JAW[p.phone][0] + (1.0 - g[:, 0]) * J[lo:hi]
+                if v in JAW_CLOSURE_VISEMES:
+                    J[lo:hi] = g[:, 0] * PHONE_JAW[p.phone][0] + (1.0 - g[:, 0]) * J[lo:hi]
     return W, J
 
 
