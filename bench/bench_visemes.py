@@ -99,7 +99,36 @@ HISTORY = [
     "O 0.77 → 0.79, U 0.33 → 0.38) on the tree of 2026-12-21 21:00. On this head the exported "
     "file holds O and U at −10 % of the rest width, not −20 % and −25 %: the limits' fold cap "
     "(facebones/limits.py) scales these visemes to 0.2 and 0.24 of their reach (PP 0.36, aa 0.30) "
-    "for a triangle folding about 14 mm behind the lips' front, inside the mouth.",
+    "for a triangle folding about 14 mm behind the lips' front, inside the mouth. On the tree of "
+    "2026-12-21 22:57 (commit dbe1480: the lip-profile fix and the fold cap's new zones, which no "
+    "longer cut O and U) the same code gave 0.473;",
+    "7. the ARKit bone fit turns the facial bones as well as translating them "
+    "(`arkit.bone_fit`, linearised LBS; before, translations only): on this head the chin is skinned "
+    "half to the lower-lip bone (0.40-0.65 on the mid-line from the lip to the chin; the chin's own "
+    "bone sits submental, at most 0.18 there), so a translation-only fit pushed the chin forward "
+    "with the puckered lip (mouthPucker: chin 4.9 mm, of which 4.8 forward; ICT-FaceKit's own "
+    "pucker moves its chin 1.0 mm; the template's jaw does not move in any lip shape, and the "
+    "transferred field at the chin is 1.2 mm): with the turn, 2.2 mm (0.5 forward, 2.2 up). On the "
+    "other heads the chin's travel grows (ICT 1.2 → 2.0, RPM 0.9 → 2.1, MediaPipe 1.3 → 1.6 mm: the "
+    "turn lifts the chin 1-1.5 mm); its distance from the transferred field there falls on three "
+    "of the four (ICT 2.0 → 1.6, Rocketbox 3.8 → 1.7, MediaPipe 1.8 → 0.6 mm) and rises on RPM "
+    "(1.0 → 1.2 mm); table below. ICT's ARKit "
+    "morphs (bench_arkit's figure, not blind): mean cosine 0.807 → 0.855, every mouth shape up "
+    "(pucker 0.902 → 0.926, funnel 0.802 → 0.883, rollLower 0.469 → 0.613). Here: 0.473 → 0.478. "
+    "Holding the chin instead (the fit's displacement at the chin landmark equal to the field's, a "
+    "hard constraint) gave 0.464: the lower lip then protrudes less;",
+    "8. the rounded vowels' opening is rounded, from phonetics, not from this artist's shapes "
+    "(recipe `aperture`, the opening's width over its height: U 1.0, O 1.5; "
+    "`visemes._aperture`: the lips sealed off the mid-line toward an ellipse of the pose's "
+    "mid-line gap, the nearest the lip bones can make). Before, O and U parted the lips across the "
+    "whole mouth like a small aa (the jaw's opening parts them everywhere) and did not read as "
+    "rounded on the speech sheets; now, on renders of the morphs (front and side) and on a speech "
+    "sheet of ICT (\"who goes home to you\"), ICT's O and U are small rounded openings at the middle "
+    "with both lips forward; on Rocketbox (few lip vertices and bones) O is a lens and U a short "
+    "slit with the lips pushed forward: rounder than before, not round. This artist's O "
+    "is an open, wide mouth (its lower lip 14 mm down) and its U nearly shut, so the cosine drops: "
+    "O 0.721 → 0.628, U 0.371 → 0.333, mean 0.478 → 0.469. Kept for the look (the lead may take "
+    "`aperture` out of data/visemes.json to get 0.478 back).",
     "",
     "Tried and left out: opening the jaw from its rest rather than from occlusion (the recipes' "
     "jaw_mm less a 3 mm interocclusal rest space): 0.489 → 0.506 with the new lip line but 0.400 → "
@@ -111,6 +140,9 @@ HISTORY = [
     "of three artists' gains, Rocketbox's FACS shapes among them; with step 4 the visemes no longer "
     "use them.",
 ]
+#: Where U's lips should meet: 0.6 of the half mouth width off the mid-line (an opening as high as
+#: wide, 5-10 mm, with the corners at three quarters of a 50 mm mouth, is closed by 6 mm off it).
+SIDE_AT = 0.6
 HEADS = {
     "ICT-FaceKit": "ict-facekit/generic_neutral_mesh.obj",
     "Rocketbox head.obj": "rocketbox-female-adult-01/head.obj",
@@ -231,7 +263,33 @@ def closure_rows() -> list:
     return out
 
 
-def section(scores, mean, seconds, n_rows, closure, by_region, same) -> str:
+def rounding_rows() -> list:
+    """Per head with lips: mouthPucker's travel at the chin and at the lower lip (mm: h = 200 mm),
+    and viseme_U's lip gap (mm) at the mid-line and at ``SIDE_AT`` of the half mouth width."""
+    from facebones.units import face_anchors
+
+    out = []
+    for label, rel in HEADS.items():
+        r = facebones.rig(CORPUS / rel, clips=False, visemes=True)
+        line = lip_midline(r)
+        if not r.landmarks.get("mouth_found", True) or not len(line.upper) or not len(line.lower):
+            continue
+        mm = 200.0 / face_anchors(r)[1]
+        pucker = dict(arkit_morphs(r, arkit_poses(r)))["mouthPucker"]
+
+        def travel(key, D=pucker, r=r, mm=mm):
+            near = np.argsort(np.linalg.norm(r.V - r.face.points[key].point, axis=1))[:5]
+            return float(np.linalg.norm(D[near].mean(0))) * mm
+
+        u = dict(r.viseme_morphs())["viseme_U"]
+        side = lip_midline(r, SIDE_AT)
+        w = line.width * mm
+        gaps = (lip_gap(r, u, line) * w, lip_gap(r, u, side) * w)
+        out.append((label, travel("chin"), travel("lip_lower"), *gaps))
+    return out
+
+
+def section(scores, mean, seconds, n_rows, closure, by_region, same, rounding=()) -> str:
     lines = [
         "## Visemes",
         "",
@@ -318,6 +376,21 @@ def section(scores, mean, seconds, n_rows, closure, by_region, same) -> str:
             "their PP closure holds, but trivially. That is a fault of the face stage, not of the "
             "viseme poses.",
         ]
+    if rounding:
+        lines += [
+            "",
+            "### Lip shapes and rounding, every public head with lips",
+            "",
+            "mouthPucker's travel (mm, h = 200 mm; mean of the 5 vertices nearest each landmark) at the "
+            "chin and at the lower lip (ICT-FaceKit's own pucker: chin 1.0 mm, lower lip 6.0 mm), and "
+            f"viseme_U's lip gap (mm) at the mid-line and {SIDE_AT:g} of the half mouth width off it "
+            "(a round opening: about 0 there; below 0 the lips overlap).",
+            "",
+            "| head | pucker: chin | pucker: lower lip | U gap, mid-line | U gap, off the mid-line |",
+            "|---|---|---|---|---|",
+        ]
+        for label, chin, lip, mid, side in rounding:
+            lines.append(f"| {label} | {chin:.1f} | {lip:.1f} | {mid:.1f} | {side:.1f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -340,7 +413,7 @@ def write(text: str) -> None:
 def main():
     scores, mean, seconds, n_rows, by_region, same = artist_check()
     closure = closure_rows()
-    text = section(scores, mean, seconds, n_rows, closure, by_region, same)
+    text = section(scores, mean, seconds, n_rows, closure, by_region, same, rounding_rows())
     write(text)
     print(text)
 

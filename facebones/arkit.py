@@ -63,15 +63,25 @@ _LOWER = {n.lower(): n for n in ARKIT_NAMES}
 #    vertices on the same side of the mouth (following the jaw or not, on both rigs), so an upper
 #    lip never takes the lower lip's motion; the displacement is turned and scaled by the
 #    similarity (template units are half eye spacings).
-# 3. Fit: the bones' motion that best carries the head's skin along the transferred field,
+# 3. Fit: the jaw takes the template's mandible motion (its rotation ω about the hinge h and
+#    translation τ, fitted to ICT's lower teeth: zero in every shape but the jaw shapes), the parts
+#    that are not skin motion are set by anatomy (eye-look shapes turn the eye bones and the lids
+#    follow the gaze; blink / wide / squint turn the lid bones as the AUs 45 / 5 / 7 do), and the
+#    facial bones then carry the skin along what is left of the transferred field d, each by a
+#    translation t_j and a turn ω_j about its joint c_j — linear blend skinning, linearised for
+#    small turns (R_j p ≈ p + ω_j × p):
 #
-#        min Σ_v ‖Σ_j w_vj t_j + s_v (ω × (p_v − h) + τ) − d(v)‖² + λ‖x‖²,
+#        min Σ_v ‖Σ_j w_vj (t_j + ω_j × (p_v − c_j)) − d(v)‖² + λ Σ_j (‖t_j‖² + ‖ω_j ℓ‖²),
 #
-#    over facial-bone translations t_j, the jaw's rotation ω about its hinge h and translation τ
-#    (s_v: the vertex's weight on the jaw and its children), after the parts that are not skin
-#    motion are set by anatomy: eye-look shapes turn the eye bones (and the lids follow the gaze),
-#    blink / wide / squint turn the lid bones as the AUs 45 / 5 / 7 do. Only bones the field
-#    reaches move (``expressions.ACTIVE_SHARE``).
+#    ℓ = the half eye spacing (``TURN_LENGTH``: a turn is weighed as the motion it gives at that
+#    distance). The turn is what lets a lip bone carry its lip while the skin it shares further
+#    away stays: on a coarse head whose chin is skinned half to the lower-lip bone (Rocketbox), a
+#    translation-only fit pushes the chin forward with a puckered lip (4.8 mm, ICT's pucker moves
+#    it 1 mm), a turn about the lip holds it (bench/RESULTS_speech.md, Visemes). The turns found
+#    are not all small (lip bones 25-30° in the lip rolls and the funnel; up to 75° on a bone with
+#    one vertex of its own, on the MediaPipe mask), where the linearisation is rough; the poses and
+#    the baked morphs use the exact turn. Only bones the field reaches move
+#    (``expressions.ACTIVE_SHARE``).
 #
 # A pose is stored per bone in its parent's space as a rotation vector and a translation offset,
 # so weighted shapes compose on the sphere: R_j = exp(Σ_k w_k ω_kj), t_j = rest_j + Σ_k w_k δ_kj.
@@ -86,6 +96,10 @@ from .constants import EYE_LOOK_DEG  # noqa: E402  (the eye-look range; limits r
 
 TEMPLATE = Path(__file__).parent / "data" / "arkit_template.npz"
 TRANSFER_K = 4  # template vertices averaged per head vertex
+#: ℓ of the bone fit, in half eye spacings: a facial bone's turn is weighed as the motion it gives
+#: at this distance from the joint (about the reach of one facial bone's skin: 20 facial bones
+#: share a face some 6 half eye spacings across).
+TURN_LENGTH = 1.0
 TPS_SMOOTHING = 1e-2  # thin-plate smoothing (template units²): landmarks are good to ~0.03 eye spacings
 #: Lid–globe synergy: the upper lid follows vertical gaze nearly one to one, the lower lid about
 #: 0.4 of it in down-gaze (Becker & Fuchs' lid-saccade measurements).
@@ -371,8 +385,11 @@ def arkit_poses(rig) -> ArkitPoses:
         raise FacebonesError("ARKit shapes need a face mask: the head has no face vertices")
     W = _dense_weights(rig, rows)
     fac = np.flatnonzero(sk.facial)
-    A = W[:, fac]  # translations t: the fitted displacement is A t, per coordinate
-    G = A.T @ A
+    A = W[:, fac]  # the weights of the face vertices on the facial bones
+    P = rig.frame.to_frame(np.asarray(rig.V, float)[rows])
+    C = rig.frame.to_frame(rig.joint_positions[fac])
+    turn = TURN_LENGTH * float(feats.ex)
+    M, MtM = _fit_system(A, P, C, turn)
     rest_local = rest_offsets(rig.joint_positions, sk.parents)
     rotvec, offset, noop = np.zeros((len(ARKIT_NAMES), b, 3)), np.zeros((len(ARKIT_NAMES), b, 3)), []
     j_jaw = sk.index("jaw") if "jaw" in sk.names else None
@@ -400,10 +417,79 @@ def arkit_poses(rig) -> ArkitPoses:
         if not reach.any():
             continue
         on = reach > ACTIVE_SHARE * reach.max()
-        Gs = G[np.ix_(on, on)].copy()
-        Gs[np.diag_indices_from(Gs)] += FIT_RIDGE * np.trace(Gs) / on.sum()
-        offset[k, fac[on]] = np.linalg.solve(Gs, A[:, on].T @ target) @ Rf
+        t, w = _fit_solve(M, MtM, A, np.flatnonzero(on), target, turn, FIT_RIDGE)
+        offset[k, fac[on]], rotvec[k, fac[on]] = t @ Rf, w @ Rf
     return ArkitPoses(ARKIT_NAMES, rotvec, offset, tuple(noop))
+
+
+def bone_fit(
+    A: np.ndarray, P: np.ndarray, C: np.ndarray, D: np.ndarray, length: float, ridge: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bone translations and turns that best carry skin along a displacement field (ridge least squares).
+
+    Linear blend skinning linearised for small turns: vertex v moves by Σ_j A_vj (t_j + ω_j × (p_v − c_j)),
+
+        min_{t, ω} Σ_v ‖Σ_j A_vj (t_j + ω_j × (p_v − c_j)) − D_v‖² + λ Σ_j (‖t_j‖² + ‖ℓ ω_j‖²),
+
+    λ = ``ridge`` · the mean of diag(AᵀA), ℓ = ``length`` (a turn is weighed as the motion it gives
+    at that distance). ω × r = −[r]× ω, so the system is linear in (t, ℓω): 6 unknowns per bone.
+
+    Parameters
+    ----------
+    A : (f, m) float
+        Skin weights of f vertices on m bones.
+    P : (f, 3) float
+        The vertices' rest positions.
+    C : (m, 3) float
+        The bones' joint positions (the centres of their turns).
+    D : (f, 3) float
+        The displacement to carry (same frame and units as P).
+    length, ridge : float
+        ℓ (units of P) and the relative ridge.
+
+    Returns
+    -------
+    t : (m, 3) float
+        Translations.
+    omega : (m, 3) float
+        Rotation vectors (radians) about each joint.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.array([[0.0, 1, 0], [0, -1, 0], [1, 0, 0]])
+    >>> D = np.cross([0.0, 0, 0.1], P)  # a small turn about z through the origin
+    >>> t, w = bone_fit(np.ones((3, 1)), P, np.zeros((1, 3)), D, 1.0, 1e-9)
+    >>> np.round(w, 3).tolist(), np.round(t, 3).tolist()
+    ([[0.0, 0.0, 0.1]], [[0.0, 0.0, 0.0]])
+    """
+    M, G = _fit_system(A, P, C, length)
+    return _fit_solve(M, G, A, np.arange(A.shape[1]), D, length, ridge)
+
+
+def _fit_system(A: np.ndarray, P: np.ndarray, C: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linearised skinning matrix M (3f, 6m) of :func:`bone_fit` (per bone: t, then ℓω) and MᵀM."""
+    f, m = A.shape
+    M = np.zeros((f, 3, m, 6))
+    M[:, :, :, :3] = A[:, None, :, None] * np.eye(3)[None, :, None, :]
+    r = (P[:, None, :] - C[None, :, :]) / length  # (f, m, 3)
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    zero = np.zeros_like(x)
+    cross = np.stack(  # −[r]×, the matrix of ω ↦ ω × r
+        [np.stack([zero, z, -y], -1), np.stack([-z, zero, x], -1), np.stack([y, -x, zero], -1)], 1
+    )  # (f, 3, m, 3)
+    M[:, :, :, 3:] = A[:, None, :, None] * cross
+    M = M.reshape(3 * f, 6 * m)
+    return M, M.T @ M
+
+
+def _fit_solve(M, G, A, on: np.ndarray, D: np.ndarray, length: float, ridge: float):
+    """:func:`bone_fit` of the bones ``on`` (indices into A's columns) from the full system."""
+    cols = (6 * on[:, None] + np.arange(6)).ravel()
+    Gs = G[np.ix_(cols, cols)].copy()
+    Gs[np.diag_indices_from(Gs)] += ridge * float((A[:, on] ** 2).sum()) / len(on)
+    sol = np.linalg.solve(Gs, M[:, cols].T @ D.reshape(-1)).reshape(len(on), 6)
+    return sol[:, :3], sol[:, 3:] / length
 
 
 def _quats(rv: np.ndarray) -> np.ndarray:

@@ -39,7 +39,10 @@ as in JALI (Edwards, Landreth, Fiume & Singh, *JALI: an animator-centric viseme 
   lips forward but draw the corners in by a sixth at most, ICT-FaceKit's own shapes: 18 % and 12 %);
   after the recipe, a corner-drawing field fitted to the facial bones (:func:`_rounding`) brings the
   corner-to-corner width (:func:`mouth_width`) to the recipe's share of the rest width, solved as
-  the closure is.
+  the closure is. The opening itself is rounded too (``aperture``: its width over its height): the
+  sphincter brings the lateral parts of the lips together, so the lips part at the middle only
+  (:func:`_aperture`: the lips closed off the mid-line toward an ellipse of the pose's mid-line
+  gap, the nearest the rig's lip bones can make).
 
 Each pose is then averaged with its mirror image (:func:`_symmetric`): the ARKit parts carry the
 template artist's small asymmetries. The poses are stored like the ARKit poses
@@ -133,16 +136,17 @@ class LipLine:
     split: str = "seal"
 
 
-def lip_midline(rig) -> LipLine:
+def lip_midline(rig, at: float = 0.0) -> LipLine:
     """The mid-line vertices of the upper and the lower lip, and the mouth width.
 
     Face-mask vertices (``rig.facial_group >= 0``) within ``MIDLINE_SHARE`` of the half mouth
-    width of the mid-plane, between the vermilion edges (the ``lip_lower`` and ``lip_upper``
-    landmarks, with 5 % of the width to spare), and less than ``LIP_DEPTH_SHARE`` of the mouth
-    width behind the lips' front. The rig's own lip line splits them: a vertex mostly skinned to
-    the jaw and its children (the lip seal, :func:`facebones.weights.seal_lips`) is on the lower
-    lip, any other on the upper lip; where that puts them all on one side, the mouth corners'
-    height does (``LipLine.split``).
+    width of the mid-plane (with ``at`` > 0: of the planes ``|x| = at`` · the half mouth width, both
+    sides: the lips off the mid-line, where a rounded vowel's lips meet), between the vermilion
+    edges (the ``lip_lower`` and ``lip_upper`` landmarks, with 5 % of the width to spare), and
+    less than ``LIP_DEPTH_SHARE`` of the mouth width behind the lips' front. The rig's own lip line
+    splits them: a vertex mostly skinned to the jaw and its children (the lip seal,
+    :func:`facebones.weights.seal_lips`) is on the lower lip, any other on the upper lip; where
+    that puts them all on one side, the mouth corners' height does (``LipLine.split``).
     """
     from .weights import dense_from_top, lower_bones
 
@@ -158,7 +162,7 @@ def lip_midline(rig) -> LipLine:
     y_lo, y_hi = float(P["lip_lower"][1]), float(P["lip_upper"][1])
     band = (
         (np.asarray(rig.facial_group) >= 0)
-        & (np.abs(U[:, 0]) < MIDLINE_SHARE * 0.5 * width)
+        & (np.abs(np.abs(U[:, 0]) - at * 0.5 * width) < MIDLINE_SHARE * 0.5 * width)
         & (U[:, 1] > y_lo - 0.05 * width)
         & (U[:, 1] < y_hi + 0.05 * width)
     )
@@ -349,6 +353,8 @@ def viseme_poses(rig, arkit: ArkitPoses | None = None) -> ArkitPoses:
         rv, off = _symmetric(rig, rv, off)
         if rec.get("width") is not None:
             off = off + _rounding(rig, rv, rest + off, float(rec["width"]))
+        if rec.get("aperture") is not None:
+            off = off + _aperture(rig, rv, rest + off, mid, float(rec["aperture"]))
         if rec.get("closed"):
             off = off + _closure(rig, rv, rest + off, mid)
         elif rec.get("labiodental"):
@@ -401,29 +407,24 @@ def _symmetric(rig, rv: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.nda
     return 0.5 * (rv_h + rv_m) @ R, 0.5 * (off_h + off_m) @ R
 
 
-def _closure(
-    rig, rv: np.ndarray, tr: np.ndarray, mid, upper_share: float = UPPER_LIP_SHARE, target: float = 0.0
-) -> np.ndarray:
-    """Facial-bone offsets (b, 3), input coordinates, that bring the lips of a pose together (to a
-    mid-line gap of ``target``, a share of the mouth width: 0, the lips meet).
+def _closing_field(rig, upper_share: float = UPPER_LIP_SHARE, amount=None) -> np.ndarray | None:
+    """Facial-bone offsets (b, 3), input coordinates, of the unit lip-closing field (:func:`_closure`),
+    or None on a rig without an AU system.
 
-    The closing field on the face vertices is ``−upper_share · ŷ`` on the upper lip and
-    ``(1 − upper_share) · ŷ`` on the lower (each vertex by its weight on the jaw side of the
-    lip seal; ``upper_share`` is ``UPPER_LIP_SHARE`` for a bilabial closure, 0 for a labiodental
-    contact, where the lower lip alone rises to the upper incisors' edge), each fading as the AU fields do
-    (a Gaussian of the AU falloff σ about the lip anchors), fitted to the facial bones through the
-    rig's weights (the AU fit's least squares, :func:`facebones.units.au_offsets`); its scale s is
-    found by the secant method on the mid-line gap g(s) = 0 (:func:`lip_gap`).
+    The field on the face vertices is ``−upper_share · ŷ`` on the upper lip and ``(1 − upper_share) ·
+    ŷ`` on the lower (each vertex by its weight on the jaw side of the lip seal), fading as the AU
+    fields do (a Gaussian of the AU falloff σ about the lip anchors); with ``amount`` (a function of
+    the head-frame distance |x| from the mid-plane, input units) it fades in height only and closes
+    the lips by ``amount(|x|)`` across (the lateral seal of a rounded vowel, :func:`_aperture`).
+    Fitted to the facial bones through the rig's weights (the AU fit's least squares,
+    :func:`facebones.units.au_offsets`).
     """
-    from scipy.spatial.transform import Rotation
-
-    from .units import _au_system, face_anchors, pose_displacement
+    from .units import _au_system, face_anchors
     from .weights import dense_from_top, lower_bones
 
-    zero = np.zeros_like(tr)
     system = _au_system(rig)
-    if system is None or not len(mid.upper) or not len(mid.lower):
-        return zero
+    if system is None:
+        return None
     face, P, A, G = system
     anchors, _, sigma = face_anchors(rig)
     W = dense_from_top(rig.joints[face], rig.weights[face], len(rig.skeleton.names))
@@ -436,11 +437,35 @@ def _closure(
         if share == 0.0:
             continue
         ax, ay = anchors[anchor]
-        g = np.exp(-((P[:, 0] - ax) ** 2 + (P[:, 1] - ay) ** 2) / (2 * sigma**2))
+        if amount is None:
+            g = np.exp(-((P[:, 0] - ax) ** 2 + (P[:, 1] - ay) ** 2) / (2 * sigma**2))
+        else:
+            g = np.exp(-((P[:, 1] - ay) ** 2) / (2 * sigma**2)) * amount(np.abs(P[:, 0]))
         T[:, 1] += share * g * side
     fac = np.flatnonzero(rig.skeleton.facial)
-    unit = np.zeros_like(tr)
+    unit = np.zeros((len(rig.skeleton.names), 3))
     unit[fac] = np.linalg.solve(G, A.T @ T) @ rig.frame.R  # head frame → input coordinates
+    return unit
+
+
+def _closure(
+    rig, rv: np.ndarray, tr: np.ndarray, mid, upper_share: float = UPPER_LIP_SHARE, target: float = 0.0
+) -> np.ndarray:
+    """Facial-bone offsets (b, 3), input coordinates, that bring the lips of a pose together (to a
+    mid-line gap of ``target``, a share of the mouth width: 0, the lips meet).
+
+    The closing field (:func:`_closing_field`; ``upper_share`` is ``UPPER_LIP_SHARE`` for a bilabial
+    closure, 0 for a labiodental contact, where the lower lip alone rises to the upper incisors'
+    edge) at the scale s found by the secant method on the mid-line gap g(s) = 0 (:func:`lip_gap`).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from .units import pose_displacement
+
+    zero = np.zeros_like(tr)
+    unit = _closing_field(rig, upper_share)
+    if unit is None or not len(mid.upper) or not len(mid.lower):
+        return zero
     q = Rotation.from_rotvec(rv).as_quat()
     rows = np.concatenate([mid.upper, mid.lower])
 
@@ -553,6 +578,97 @@ def _rounding(rig, rv: np.ndarray, tr: np.ndarray, width: float) -> np.ndarray:
         s0, e0, s1 = s1, e1, s1 - e1 * (s1 - s0) / (e1 - e0)
         e1 = excess(s1)
     return s1 * unit
+
+
+def _aperture(rig, rv: np.ndarray, tr: np.ndarray, mid: LipLine, aspect: float) -> np.ndarray:
+    """Facial-bone offsets (b, 3), input coordinates, that seal the lips of a pose off the mid-line,
+    leaving a round opening ``aspect`` times as wide as it is high (the rounded vowels).
+
+    Lip rounding narrows the opening itself, not only the corner-to-corner width: the sphincter
+    (orbicularis oris) brings the lateral parts of the lips together and the rounded vowels show a
+    small round opening at the middle (Ladefoged & Johnson, *A Course in Phonetics*: lip rounding;
+    FACS AU18 / AU22). The opening keeps the pose's mid-line gap h (:func:`lip_gap`: the jaw's
+    opening and the lip units) and becomes an ellipse of half width a = ``aspect`` · h / 2: at each
+    distance x from the mid-plane the lips close by what their gap g(x) exceeds the ellipse's
+    height there, ``max(g(x) − h √(1 − x²/a²), 0)`` (g measured on the lip lines of
+    :func:`lip_midline` ``at``, at rest positions: a is divided by the share of the rest width the
+    pose's corners keep). Two fields (:func:`_closing_field`), that seal and the mid-line closure,
+    at the scales that make the gap 0 at x = a and h at the mid-line (Newton steps, the 2 × 2
+    Jacobian by differences). A pose whose opening is already that narrow, or without lips, is left
+    as it is.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from .units import face_anchors, pose_displacement
+
+    zero = np.zeros_like(tr)
+    corners = _corner_rows(rig)
+    if not len(mid.upper) or not len(mid.lower) or mid.width <= 0 or corners is None:
+        return zero
+    q = Rotation.from_rotvec(rv).as_quat()
+
+    def gap_at(line: LipLine, t: np.ndarray) -> float:
+        rows = np.concatenate([line.upper, line.lower])
+        return lip_gap(rig, pose_displacement(rig, q, t, rows), line) if len(rows) else float("nan")
+
+    h = gap_at(mid, tr)
+    narrow = mouth_width(rig, pose_displacement(rig, q, tr, corners)) / mouth_width(rig)
+    if not h > CLOSE_TOL or not narrow > 0:
+        return zero
+    half = 0.5 * mid.width
+    a = 0.5 * aspect * h * mid.width / narrow  # rest distance of the opening's edge from the mid-plane
+    if a / half + MIDLINE_SHARE >= 1.0:  # the opening would reach the corners: nothing to seal
+        return zero
+    ats = np.arange(0.0, 1.0, MIDLINE_SHARE)
+    lines = [lip_midline(rig, at) for at in ats]
+    g = np.array([gap_at(line, tr) for line in lines])
+    ok = np.isfinite(g)
+    if ok.sum() < 2:
+        return zero
+    x_g, g = ats[ok] * half, g[ok]
+    excess = np.maximum(g - h * np.sqrt(np.clip(1.0 - (x_g / a) ** 2, 0.0, None)), 0.0)
+    if not excess.max() > CLOSE_TOL:
+        return zero
+    excess = excess / excess.max()
+    side = lip_midline(rig, a / half)
+    if not len(side.upper) or not len(side.lower):
+        return zero
+    sigma = face_anchors(rig)[2]
+
+    def amount(x: np.ndarray) -> np.ndarray:  # beyond the corners it fades as the AU fields do
+        return np.interp(x, x_g, excess) * np.exp(-(np.maximum(x - half, 0.0) ** 2) / (2 * sigma**2))
+
+    seal = _closing_field(rig, amount=amount)
+    close = _closing_field(rig)
+    want = h * np.sqrt(np.clip(1.0 - (x_g / a) ** 2, 0.0, None))
+    used = [line for line, k in zip(lines, ok, strict=True) if k]
+
+    rows = np.unique(np.concatenate([np.concatenate([line.upper, line.lower]) for line in used]))
+
+    def err(s: np.ndarray) -> np.ndarray:
+        D = np.zeros((len(rig.V), 3))
+        D[rows] = pose_displacement(rig, q, tr + s[0] * seal + s[1] * close, rows)
+        return np.array([lip_gap(rig, D, line) for line in used]) - want
+
+    def fine(e: np.ndarray) -> bool:  # an opening is left at the mid-line, the lips pass no deeper than h
+        return bool(e[0] + want[0] > CLOSE_TOL and (e + want).min() > -h)
+
+    s, e = np.zeros(2), err(np.zeros(2))
+    step = h * mid.width  # about the scale that closes a gap of h
+    for _ in range(CLOSE_ITERS):
+        J = np.stack([(err(s + step * np.eye(2)[i]) - e) / step for i in range(2)], 1)
+        ds = np.linalg.lstsq(J, -e, rcond=None)[0]
+        for _ in range(CLOSE_ITERS):  # backtracking: the step must lower the misfit and keep the opening
+            e_new = err(s + ds)
+            if fine(e_new) and e_new @ e_new < e @ e:
+                break
+            ds = 0.5 * ds
+        else:
+            break
+        s, e = s + ds, e_new
+        if np.abs(ds).max() <= CLOSE_TOL * step:
+            break
+    return s[0] * seal + s[1] * close
 
 
 def viseme_morphs(rig, poses: ArkitPoses, limits=None) -> list[tuple[str, np.ndarray]]:

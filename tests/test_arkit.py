@@ -329,3 +329,25 @@ def test_retarget_stays_inside_the_rigs_limits(ict_glb, tmp_path):
         tr = rest.copy()
         rot[c.joints], tr[c.joints] = c.rotations[i], c.translations[i]
         assert violations(rot, tr, [lim.get(n) for n in rf.joint_names], tol_rad=1e-5, tol=1e-5) == []
+
+
+#: mouthPucker is orbicularis oris: the lips go forward, the chin (over the mandible, which does not
+#: move) hardly follows; ICT-FaceKit's own pucker moves its chin by a sixth of its lower lip's
+#: travel (1.0 mm for 6.0 mm). Half leaves room for a coarse head's skin.
+CHIN_SHARE = 0.5
+
+
+def test_pucker_holds_the_chin():
+    """On Rocketbox, whose chin is skinned half to the lower-lip bone, the puckered lower lip does not
+    carry the chin along (a translation-only fit did: 0.7 of the lip's travel)."""
+    import facebones
+
+    r = facebones.rig(corpus_file("rocketbox-female-adult-01/head.obj"), clips=False)
+    D = dict(arkit_morphs(r, arkit_poses(r)))["mouthPucker"]
+    V = np.asarray(r.V, float)
+
+    def travel(key):
+        near = np.argsort(np.linalg.norm(V - r.face.points[key].point, axis=1))[:5]
+        return float(np.linalg.norm(D[near].mean(0)))
+
+    assert travel("chin") < CHIN_SHARE * travel("lip_lower")

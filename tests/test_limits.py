@@ -45,9 +45,14 @@ def test_schema(ict):
     assert jaw["max"][0] == pytest.approx(np.radians(30.0)) and jaw["min"][0] == pytest.approx(0, abs=0.01)
     assert lim["neck"]["translation"] is None and lim["neck"]["rotation"] is not None
     assert lim["eye_L"]["rotation"]["cone"] == pytest.approx(np.radians(np.hypot(30, 30)))
-    # facial bones translate only
+    # facial bones translate only in the rig's own controls; the ARKit poses turn them too
+    # (facebones.arkit.bone_fit), and the rest pose is inside those boxes
     fac = [n for n in ict.joint_names if n.startswith("face_")]
-    assert fac and all(lim[n]["rotation"]["min"] == lim[n]["rotation"]["max"] == [0, 0, 0] for n in fac)
+    box = {n: np.asarray([lim[n]["rotation"]["min"], lim[n]["rotation"]["max"]]) for n in fac}
+    assert fac and all((b[0] <= 0).all() and (b[1] >= 0).all() for b in box.values())
+    plain = facebones.rig(corpus_file("mediapipe-canonical/canonical_face_model.obj"), clips=False).limits
+    fac = [n for n in plain if n.startswith("face_")]
+    assert fac and all(plain[n]["rotation"]["min"] == plain[n]["rotation"]["max"] == [0, 0, 0] for n in fac)
     with pytest.raises(FacebonesError, match="min exceeds max"):
         L.validate({"jaw": {"rotation": {"min": [1, 0, 0], "max": [0, 0, 0]}}}, ict.joint_names)
     with pytest.raises(FacebonesError, match="unknown joint"):
@@ -205,8 +210,8 @@ def test_clamp():
 def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
     """Rocketbox's mouth interior is welded to the face: its triangles (no corner on the face stage's
     outer skin, opening onto the slit) are fold zones, nothing else is added, and a control's fold cap
-    can only widen (fewer triangles judged); some control (on Rocketbox or Lee Perry-Smith) was
-    capped by the interior alone."""
+    can only widen (fewer triangles judged); some control (on Rocketbox or RPM) was capped by the
+    interior alone."""
     from facebones.kinematics import rest_offsets
 
     r = facebones.rig(corpus_file("rocketbox-female-adult-01/head.obj"), visemes=True)
@@ -229,9 +234,10 @@ def test_fold_check_leaves_out_the_mouth_interior_only(monkeypatch):
     assert np.all(c[:, 2] < 0.5 * w)  # not in front of the lips
 
     # Rocketbox's lips, sealed along its slit out to the corners, and its tongue, a mouth part on
-    # the jaw, no longer fold its interior under any control; Lee Perry-Smith's viseme_U still does
+    # the jaw, no longer fold its interior under any control; RPM's jaw drop (0.30 of its reach with
+    # the interior judged) and lip units still do
     capped = []
-    for head in (r, facebones.rig(corpus_file("lee-perry-smith/LeePerrySmith.obj"), visemes=True)):
+    for head in (r, facebones.rig(corpus_file("rpm-template-xr/head.obj"), visemes=True)):
         rots, trs = L._control_poses(head)
         rest = rest_offsets(head.joint_positions, head.skeleton.parents)
         scales = {}

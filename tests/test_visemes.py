@@ -191,6 +191,24 @@ def test_rounded_vowels_round_the_lips(which, request):
     assert (_lips_forward(r, m["viseme_U"]) > 0).all()
 
 
+#: A rounded vowel's opening is round, not a slit across the mouth: U's lips (recipe ``aperture`` 1,
+#: corners at three quarters of the rest width) meet about a third of the way to the corners; at
+#: 0.6 of the half mouth width their gap is at most this share of the mid-line gap (room for a
+#: skin whose lip bones are some 15 mm apart).
+ROUND_SIDE_SHARE = 0.25
+
+
+@pytest.mark.parametrize("which", ["rocketbox", "mask"])
+def test_u_opens_at_the_middle_only(which, request):
+    """U as exported: the lips part at the mid-line and (nearly) meet half-way to the corners."""
+    r = request.getfixturevalue(which)
+    m = _morphs(r)
+    centre, side = lip_midline(r), lip_midline(r, 0.6)
+    g_centre, g_side = lip_gap(r, m["viseme_U"], centre), lip_gap(r, m["viseme_U"], side)
+    assert g_centre > facebones.visemes.CLOSE_TOL
+    assert g_side < ROUND_SIDE_SHARE * g_centre
+
+
 @pytest.mark.parametrize("which", ["ict_rig", "mask"])
 def test_ff_lower_lip_meets_the_upper(which, request):
     """FF: the lower lip rises to the upper incisors' edge (ICT, with teeth: INCISOR_SHOW_MM below
