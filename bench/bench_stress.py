@@ -9,10 +9,9 @@ each AU alone at 1), then seeded uniform vectors (every AU in [0, 1]). Each vect
 :func:`facebones.expressions.pose` (limits applied) and, for comparison, by the raw composition
 (:func:`facebones.expressions.pose_arrays`, what the rig did before limits), skinned, and checked for:
 
-- ``lips`` (:func:`facebones.limits.lips_cross`, :func:`~facebones.limits.lip_midline`): the upper
-  lip's mid-line crosses below the lower lip's: the 3 lowest mid-line upper-lip skin vertices
-  (following the head side) end up below the 3 highest lower-lip ones (the jaw side; split at the
-  mid-point of the lip landmarks when no lip follows the jaw) by more than ``LIP_CROSS_TOL`` · h,
+- ``lips`` (:func:`facebones.limits.lips_cross`): the upper lip's mid-line crosses below the lower
+  lip's (:func:`facebones.visemes.lip_midline`, :func:`~facebones.visemes.lip_gap`: the lowest
+  mid-line upper-lip vertex below the highest lower-lip one) by more than ``LIP_CROSS_TOL`` · h,
   and further than at rest;
 - ``teeth``: a teeth vertex (a part named teeth/tooth) pokes through the lip: every teeth vertex
   that the skin covers at rest (seen from the front: the frontmost forward-facing skin triangle over
@@ -55,6 +54,7 @@ sys.path.insert(0, str(HERE.parent))
 import facebones  # noqa: E402
 from facebones import limits as L  # noqa: E402
 from facebones.expressions import AUS, face_anchors, pose, pose_arrays, pose_displacement  # noqa: E402
+from facebones.visemes import lip_midline  # noqa: E402
 
 CORPUS = Path(os.environ.get("FACEBONES_CORPUS", HERE.parents[1] / "shared" / "corpus"))
 HEADS = {
@@ -117,8 +117,8 @@ class Checker:
         self.W = W
         pts = r.landmarks.get("points", {})
         ml, mr = pts.get("mouth_L"), pts.get("mouth_R")
-        lm = L.lip_midline(r)  # the library's own definition of the lips' mid-line edges
-        self.lips = None if lm is None else lm[:2]
+        line = lip_midline(r)  # the library's own lips (limits.lips_cross judges them)
+        self.lips = (line.upper, line.lower) if len(line.upper) and len(line.lower) else None
         if ml is not None and mr is not None:
             half = 0.5 * np.linalg.norm(np.asarray(ml) - np.asarray(mr))
             self.mouth = (np.asarray(ml, float), np.asarray(mr, float), half)

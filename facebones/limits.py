@@ -352,86 +352,32 @@ def _shrink_for_folds(rig, out: dict, names: list, rest: np.ndarray, rots, trs) 
 #: The lips cross when the upper lip's mid-line comes below the lower lip's by more than this share
 #: of the face height h (≈ 0.4 mm on an adult; a mesh's lips meet to about that at rest).
 LIP_CROSS_TOL = 0.002
-LIP_MIDLINE = 0.12  # the lips' mid-line: |x| under this share of the half mouth width
-LIP_ROWS = 3  # vertices per lip that stand for its mid-line edge
-
-
-def lip_midline(rig) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """The lips' mid-line edges: ``(upper rows (3,), lower rows (3,), h)`` or None (no lips found).
-
-    Face-mask vertices within ``LIP_MIDLINE`` of the half mouth width of the mid-plane and between
-    the lip landmarks (half their gap beyond each), split by the side that moves them (the jaw's
-    share of their weight under or over 0.5; at the landmarks' mid-height when no lip follows the
-    jaw, a sealed scan): the ``LIP_ROWS`` lowest of the upper lip and the highest of the lower lip.
-    h is the AU fields' face height (:func:`facebones.units.face_anchors`).
-
-    Examples
-    --------
-    >>> import facebones
-    >>> from facebones.limits import lip_midline
-    >>> r = facebones.rig("head.obj")  # doctest: +SKIP
-    >>> up, lo, h = lip_midline(r)  # doctest: +SKIP
-    """
-    from .units import face_anchors
-
-    cached = rig.__dict__.get("_lip_midline", False)
-    if cached is not False:
-        return cached
-    out = None
-    pts = rig.landmarks.get("points") or {}
-    lu, ll, ml, mr = (pts.get(k) for k in ("lip_upper", "lip_lower", "mouth_L", "mouth_R"))
-    if all(p is not None for p in (lu, ll, ml, mr)) and "jaw" in rig.skeleton.names:
-        h = float(face_anchors(rig)[1])
-        P = rig.frame.to_frame(np.asarray(rig.V, float))
-        yu, yl = (float(rig.frame.to_frame(np.asarray(p, float)[None])[0, 1]) for p in (lu, ll))
-        d = max(yu - yl, 1e-3 * h)
-        half = 0.5 * float(np.linalg.norm(np.asarray(ml, float) - np.asarray(mr, float)))
-        band = (
-            (np.asarray(rig.facial_group) >= 0)
-            & (np.abs(P[:, 0]) < LIP_MIDLINE * half)
-            & (P[:, 1] > yl - 0.5 * d)
-            & (P[:, 1] < yu + 0.5 * d)
-        )
-        below = _below_jaw(rig.skeleton)
-        jaw_w = (below[np.asarray(rig.joints)] * np.asarray(rig.weights)).sum(1)
-        up, lo = np.flatnonzero(band & (jaw_w < 0.5)), np.flatnonzero(band & (jaw_w >= 0.5))
-        if len(up) < LIP_ROWS or len(lo) < LIP_ROWS:
-            mid = 0.5 * (yu + yl)
-            up, lo = np.flatnonzero(band & (P[:, 1] > mid)), np.flatnonzero(band & (P[:, 1] <= mid))
-        if len(up) >= LIP_ROWS and len(lo) >= LIP_ROWS:
-            up = up[np.argsort(P[up, 1])[:LIP_ROWS]]
-            lo = lo[np.argsort(P[lo, 1])[-LIP_ROWS:]]
-            out = (up, lo, h)
-    rig.__dict__["_lip_midline"] = out
-    return out
 
 
 def lips_cross(rig, V: np.ndarray) -> bool:
-    """Do the lips cross in the posed vertices ``V`` (n, 3) (:func:`lip_midline`): the upper lip's
-    mid-line below the lower lip's by more than ``LIP_CROSS_TOL`` · h beyond where it was at rest?"""
-    lm = lip_midline(rig)
-    if lm is None:
+    """Do the lips cross in the posed vertices ``V`` (n, 3): the gap between them at the mid-line
+    (:func:`facebones.visemes.lip_gap`, on :func:`facebones.visemes.lip_midline`'s rows) below
+    what it was at rest, or below 0, by more than ``LIP_CROSS_TOL`` · h? False without lips."""
+    from .units import face_anchors
+    from .visemes import lip_gap
+
+    line = _lip_line(rig)
+    if not len(line.upper) or not len(line.lower) or line.width <= 0:
         return False
-    up, lo, h = lm
-    y = np.asarray(rig.frame.R, float)[1]
-    V0 = np.asarray(rig.V, float)
-    gap0 = float((V0[up] @ y).mean() - (V0[lo] @ y).mean())
-    gap = float((V[up] @ y).mean() - (V[lo] @ y).mean())
-    return gap < min(gap0, 0.0) - LIP_CROSS_TOL * h
+    h = float(face_anchors(rig)[1])
+    gap = lip_gap(rig, np.asarray(V, float) - np.asarray(rig.V, float), line)
+    rest = lip_gap(rig, None, line)
+    return bool(gap < min(rest, 0.0) - LIP_CROSS_TOL * h / line.width)
 
 
-def _below_jaw(sk) -> np.ndarray:
-    """(b,) bool: the jaw and the joints under it."""
-    out = np.zeros(len(sk.names), bool)
-    if "jaw" not in sk.names:
-        return out
-    jaw = sk.names.index("jaw")
-    for j in range(len(sk.names)):
-        k = j
-        while k >= 0 and k != jaw:
-            k = sk.parents[k]
-        out[j] = k == jaw
-    return out
+def _lip_line(rig):
+    """:func:`facebones.visemes.lip_midline` once per rig."""
+    from .visemes import lip_midline
+
+    line = rig.__dict__.get("_lip_line")
+    if line is None:
+        line = rig.__dict__["_lip_line"] = lip_midline(rig)
+    return line
 
 
 def unfold(rig, rot: np.ndarray, tr: np.ndarray, limits=None) -> tuple[np.ndarray, np.ndarray]:
@@ -461,8 +407,8 @@ def unfold(rig, rot: np.ndarray, tr: np.ndarray, limits=None) -> tuple[np.ndarra
     if not FOLD_CAP or not hasattr(src, "parts"):
         return rot, tr
     rows, Fi, V0, n0 = _fold_check(src)
-    lm = lip_midline(src)
-    lip = np.zeros(0, np.int64) if lm is None else np.concatenate(lm[:2])
+    line = _lip_line(src)
+    lip = np.concatenate([line.upper, line.lower]) if len(line.upper) and len(line.lower) else rows[:0]
     if not len(Fi) and not len(lip):
         return rot, tr
     every = np.union1d(rows, lip)

@@ -304,7 +304,7 @@ def test_lips_do_not_cross_in_a_pressed_mouth(rpm):
     to the boxes; posed, the lips meet and do not cross."""
     from facebones.units import pose_displacement
 
-    assert L.lip_midline(rpm) is not None
+    assert len(L._lip_line(rpm).upper) and len(L._lip_line(rpm).lower)
     lim = L.rig_limits(rpm)
     boxed = L.clamp(*pose_arrays(rpm, {"24": L.unit_reach(rpm)["24"]}), lim)
     assert L.lips_cross(rpm, rpm.V + pose_displacement(rpm, *boxed))
