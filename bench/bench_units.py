@@ -1,6 +1,7 @@
 """Action units across three artists: each AU's amplitude and shape, ours against theirs.
 
 Run: .venv/bin/python bench/bench_units.py  (writes bench/RESULTS_units.md; about 1 min)
+     .venv/bin/python bench/bench_units.py --caps  (its stress-cap section only; about 10 min)
 
 Three artists' versions of the same units, each on its own head (the npz are on head.obj's
 vertices, ``neutral`` = head.obj; checked below):
@@ -632,6 +633,49 @@ def arkit_section(A: dict) -> list:
     return lines
 
 
+CAPS_READING = """
+Reading (2026-12-22, after the poses began to guard themselves; ICT figures are development-set).
+
+- **Reach.** `limits.unit_reach` is 1 for every capped unit on every head, capped or not: none of
+  them folds skin alone, so the fold cap of single units never bounds them (the only reaches below 1
+  are Rocketbox's AU26 and RPM's AU20, which have no stress cap). What the caps prevent is what
+  `unfold` mends: lips that cross, and skin folded in mixes.
+- **AU17, AU23: keep.** At the artists' median (3.7, 3.6) each alone crosses the lips on ICT, Lee
+  Perry-Smith, Rocketbox and RPM, and `unfold` gives back 0.11-0.37 of the pose: the guard turns the
+  median into about the cap anyway, and in a mix it shrinks the whole expression to do so (AU17 at
+  its median: 16 more of Rocketbox's mixes unfolded; AU23: 19 more of RPM's, 5 of the mask's). At
+  the cap AU17 alone is still unfolded on Lee Perry-Smith, Rocketbox and RPM (s 0.41-0.51) and
+  AU23 on the same three (0.73, 0.98, 0.77): the FACS base is already at the edge there.
+- **AU12, AU24, AU16, AU10: keep.** None folds alone, but each at its median folds skin in more mixes
+  than at its cap, which `unfold` can only fix by shrinking the whole mix, and which engines (they
+  clamp to the joint boxes only) would show: AU12 (1.53) in 14 more of Lee Perry-Smith's mixes and
+  56 more of RPM's, AU24 (2.01) in 8 more of Rocketbox's, AU16 (1.58) in 17 more of RPM's, AU10
+  (1.03, 3 % above its cap) in one more of RPM's. ICT, the mask, the robot and both Suzannes show
+  none of these four at their median. AU24 alone at 1.5 already crosses the lips on three heads,
+  where the guard leaves it the same amplitude at either gain (Lee Perry-Smith: s 0.55 at 1.5,
+  0.41 at 2.01).
+- **RPM**'s mixes fold whatever the caps (232 of 500 with them, every AU at 1 back to 0.71): that is
+  the rig on that head, not the gains.
+- **What the caps cost the benches.** Held-out emotion cosine (bench_emotions.py, the other two
+  artists' gains) with the caps / with none: ICT 0.735 / 0.713, Rocketbox 0.516 / 0.501, RPM 0.687
+  / 0.682, mask 0.725 / 0.733. With AU10 and AU16 alone at their median (tried first, then dropped
+  for RPM's folds): 0.722, 0.518, 0.690, 0.720 (ICT's held-out disgust 0.54 → 0.46, its amplitude
+  ratio 0.36 → 0.40).
+- **Disgust and the tracker.** The caps are not why MediaPipe's tracker does not read our disgust:
+  with no caps at all its signature rise (noseSneer, mouthUpperUp) is +0.02 on ICT (+0.01 with
+  them), +0.04 on Rocketbox (+0.01), +0.25 on RPM (+0.19; RPM reads either way); of disgust's units
+  only AU10 and AU16 are capped. Its nose term is AU9's, at the artists' median gain 0.65 (ICT 1.50,
+  Rocketbox 0.64, RPM 0.65), below the FACS base: that is where ICT's disgust amplitude goes.
+- **Gains refreshed.** The brow taper over the lids only and the mouth slit kept to the corners
+  (2026-12-21) moved the measured gains (`units.ARTIST_GAINS` now this run's): AU1's median 1.89 →
+  1.54 (Rocketbox 1.89 → 1.54, RPM 3.29 → 3.17), AU4's 1.72 → 1.69 (Rocketbox 3.94 → 3.26), AU20's
+  1.01 → 1.00, AU9's 0.66 → 0.65; the capped units' medians rose (AU17 3.48 → 3.73, AU23 3.49 →
+  3.60, AU16 Rocketbox 1.22 → 1.35). With them, whatever the caps, the tracker no longer reads ICT's
+  sadness (+0.08 → +0.03; 5 → 4 of 6) nor RPM's anger (+0.07 → +0.05; 4 → 3), Rocketbox swaps
+  surprise for happiness (2 of 6), and the held-out emotion cosine moves ICT 0.734 → 0.735,
+  Rocketbox 0.517 → 0.516, RPM 0.690 → 0.687, mask 0.722 → 0.725.
+"""
+
 READING = """
 ### Reading
 
@@ -639,11 +683,10 @@ READING = """
   units: the base peak was below every artist's for AU1, AU2, AU4, AU5, AU6, AU17, AU23 and AU24, by
   1.5–7.6× (peak table; RPM's AU5 left out). The units now take the median of the three artists'
   gains (`units.AU_GAIN`, each value's provenance in `units.ARTIST_GAINS`), except where geometry or
-  the stress bench bounds them: AU7 and AU45 (the lower lid already reaches the blink's meeting
-  line), AU17 and AU23 (at 1.5× the lips cross on ICT), AU12 at 1.25, AU10 at 1, AU24 at 1.5 (flips
-  in random mixes on ICT and Lee Perry-Smith at the median; AU10 alone above 1 on RPM), AU16 at 1
-  (its lower-lip-only field at the median flipped ICT's lower lip in mixes of every unit). The lid
-  bones take AU5's gain only.
+  the poses' guard bounds them: AU7 and AU45 (the lower lid already reaches the blink's meeting
+  line), AU17, AU23, AU10 and AU16 at 1, AU12 at 1.25, AU24 at 1.5 (`units.STRESS_CAP`; "Stress
+  caps" below says why each stays now that the poses guard themselves). The lid bones take AU5's
+  gain only.
 - **The artists disagree.** One artist's unit against the convention of the other two lands within
   0.8–1.25 for about a third of the units (table above): Rocketbox's own FACS shapes are 2.5–4×
   fainter than ICT's and RPM's in the lower face (AU10 0.17, AU12 0.40 of our base, against 1.4–1.8)
@@ -718,7 +761,143 @@ READING = """
 """
 
 
-def main():
+#: The section ``--caps`` writes and a plain run keeps (its measurement takes the stress bench's time).
+CAPS_HEADER = "## Stress caps: each capped unit with and without its cap"
+
+
+def _pose_clamped(r, aus: dict):
+    """``expressions.pose`` up to the clamp (each unit capped at its reach), before ``limits.unfold``:
+    (rotations, translations, limits)."""
+    from facebones import limits as L
+    from facebones.expressions import MAX_INTENSITY
+
+    reach = L.unit_reach(r)
+    total = {k: min(float(aus[k]), MAX_INTENSITY, reach.get(k, 1.0)) for k in U.AUS if aus.get(k, 0) > 0}
+    lim = L.rig_limits(r)
+    return (*L.clamp(*U.pose_arrays(r, total), lim), lim)
+
+
+def caps_measure(task) -> dict:
+    """One variant of ``units.STRESS_CAP`` (``task`` = (label, caps, heads, poses, seed)) on the
+    stress bench's heads and mixes (bench_stress.py): each unit's reach (``limits.unit_reach``) and,
+    over the mixes, the poses ``limits.unfold`` changes (clamped pose in, pose out), the share s it
+    returns (the last share it scaled the pose by), how many of them crossed the lips
+    (``limits.lips_cross`` on the clamped pose; the rest only folded skin), and the share s of each
+    unit posed alone at 1."""
+    import bench_stress as S
+
+    import facebones
+    from facebones import limits as L
+
+    label, caps, heads, n, seed = task
+    old_cap, old_gain = dict(U.STRESS_CAP), dict(U.AU_GAIN)
+    U.STRESS_CAP.clear()
+    U.STRESS_CAP.update(caps)
+    U.AU_GAIN.clear()
+    U.AU_GAIN.update(U.unit_gains()[0])
+    shares = []
+    scaled = L._scaled
+
+    def spy(rots, trs, rest, scale):
+        shares.append(float(scale[0]))
+        return scaled(rots, trs, rest, scale)
+
+    out = {"label": label, "gains": {au: U.AU_GAIN[au] for au in old_cap}, "heads": {}}
+    L._scaled = spy
+    try:
+        for key in heads:
+            r = facebones.rig(S.CORPUS / S.HEADS[key][0])
+            if not r.clips:
+                continue
+            steps, lips, alone = [], 0, {}
+            for aus in S.controls(n, seed):
+                q, t, lim = _pose_clamped(r, aus)
+                shares.clear()
+                q2, t2 = L.unfold(r, q, t, lim)
+                if np.array_equal(q2, q) and np.array_equal(t2, t):
+                    continue
+                steps.append(shares[-1])
+                lips += bool(L.lips_cross(r, r.V + U.pose_displacement(r, q, t)))
+                if len(aus) == 1:
+                    alone[next(iter(aus))] = shares[-1]
+            out["heads"][key] = {
+                "reach": {au: v for au, v in L.unit_reach(r).items() if v < 1},
+                "unfolded": len(steps),
+                "lips": lips,
+                "s_mean": float(np.mean(steps)) if steps else 1.0,
+                "s_min": float(min(steps, default=1.0)),
+                "alone": alone,
+                "n": n,
+            }
+            print(label, key, out["heads"][key], flush=True)
+    finally:
+        L._scaled = scaled
+        U.STRESS_CAP.clear()
+        U.STRESS_CAP.update(old_cap)
+        U.AU_GAIN.clear()
+        U.AU_GAIN.update(old_gain)
+    return out
+
+
+def caps_section(runs: list) -> list:
+    """The markdown of :func:`caps_measure`'s variants."""
+    lines = [
+        f"\n{CAPS_HEADER}\n",
+        "`.venv/bin/python bench/bench_units.py --caps` (writes this section; a plain run keeps it). "
+        "Each variant of `units.STRESS_CAP` is posed on every stress-bench head over its mixes "
+        "(`bench/bench_stress.py`: every AU at 1, all but one, each alone, then seeded uniform "
+        "mixes; `expressions.pose` up to the clamp), and `limits.unfold` is asked to guard it: "
+        "*unfolded* = poses it changes (of which *lips* crossed the lips, the rest folded skin), "
+        "*s* = the share of the pose it returns (mean over the poses it changes / the least); "
+        "*alone* = s of each unit posed alone at 1 where it is below 1. Units whose reach "
+        "(`limits.unit_reach`) is below 1 are listed per head. ICT is the development head.\n",
+    ]
+    for run in runs:
+        g = ", ".join(f"AU{au} {v:g}" for au, v in run["gains"].items())
+        lines += [f"\n**{run['label']}** ({g}):\n"]
+        lines.append("| head | unfolded | lips | s mean | s min | alone | reach < 1 |")
+        lines.append("|---|---|---|---|---|---|---|")
+        for key, x in run["heads"].items():
+            alone = ", ".join(f"AU{au} {v:.2f}" for au, v in x["alone"].items()) or "–"
+            reach = ", ".join(f"AU{au} {v:.2f}" for au, v in x["reach"].items()) or "–"
+            lines.append(
+                f"| {key}{' (development)' if key == 'ict' else ''} | {x['unfolded']} of {x['n']} | "
+                f"{x['lips']} | {x['s_mean']:.3f} | {x['s_min']:.3f} | {alone} | {reach} |"
+            )
+    return lines + [CAPS_READING]
+
+
+def caps_study(poses: int = 500, seed: int = 13) -> list:
+    """:func:`caps_measure` for the caps in force, none (the artists' median), and each cap in
+    force lifted alone, on all stress-bench heads (two processes)."""
+    from multiprocessing import Pool
+
+    import bench_stress as S
+
+    heads = list(S.HEADS)
+    tasks = [("caps in force", dict(U.STRESS_CAP), heads, poses, seed), ("no caps", {}, heads, poses, seed)]
+    for au in U.STRESS_CAP:
+        caps = {k: v for k, v in U.STRESS_CAP.items() if k != au}
+        tasks.append((f"AU{au} at the artists' median, the other caps in force", caps, heads, poses, seed))
+    with Pool(2) as pool:
+        return pool.map(caps_measure, tasks)
+
+
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--caps", action="store_true", help="measure the stress caps (RESULTS_units.md section)")
+    a = ap.parse_args(argv)
+    path = HERE / "RESULTS_units.md"
+    old = path.read_text() if path.exists() else ""
+    kept = old[old.index(CAPS_HEADER) :] if CAPS_HEADER in old else ""
+    if "\nReading (" in kept:  # the measured tables stay, the reading is this file's
+        kept = kept[: kept.index("\nReading (")] + CAPS_READING
+    if a.caps:
+        body = old[: old.index(CAPS_HEADER)].rstrip("\n") if kept else old.rstrip("\n")
+        path.write_text(body + "\n" + "\n".join(caps_section(caps_study())) + "\n")
+        return
     res = measure()
     G = gain_table(res)
     lines = [
@@ -849,7 +1028,9 @@ def main():
     lines.append("```\n" + json.dumps(out) + "\n```\n")
     lines += arkit_section(arkit_measure())
     text = "\n".join(lines) + "\n"
-    (HERE / "RESULTS_units.md").write_text(text)
+    if kept:
+        text += "\n" + kept
+    path.write_text(text)
     print(text)
 
 

@@ -356,8 +356,9 @@ LIP_CROSS_TOL = 0.002
 
 def lips_cross(rig, V: np.ndarray) -> bool:
     """Do the lips cross in the posed vertices ``V`` (n, 3): the gap between them at the mid-line
-    (:func:`facebones.visemes.lip_gap`, on :func:`facebones.visemes.lip_midline`'s rows) below
-    what it was at rest, or below 0, by more than ``LIP_CROSS_TOL`` · h? False without lips."""
+    (:func:`facebones.visemes.lip_gap`'s measure on :func:`facebones.visemes.lip_midline`'s rows)
+    below 0, or below what it was at rest when that is less, by more than ``LIP_CROSS_TOL`` · h?
+    False without lips."""
     from .units import face_anchors
     from .visemes import lip_gap
 
@@ -365,8 +366,12 @@ def lips_cross(rig, V: np.ndarray) -> bool:
     if not len(line.upper) or not len(line.lower) or line.width <= 0:
         return False
     h = float(face_anchors(rig)[1])
-    gap = lip_gap(rig, np.asarray(V, float) - np.asarray(rig.V, float), line)
-    rest = lip_gap(rig, None, line)
+    # the gap itself, not less the rest gap as lip_gap gives it on bridged lips (one surface): a
+    # bridged mouth whose mid-line rows stand apart at rest (SuzanneHi's, 18 % of the width) closes
+    # without crossing
+    rest = float(line.rest) if line.bridged else lip_gap(rig, None, line)
+    D = np.asarray(V, float) - np.asarray(rig.V, float)
+    gap = lip_gap(rig, D, line) + (rest if line.bridged else 0.0)
     return bool(gap < min(rest, 0.0) - LIP_CROSS_TOL * h / line.width)
 
 

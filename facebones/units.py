@@ -141,28 +141,29 @@ AUS = tuple(AU_FIELDS)
 #: None: our rig cannot show the unit on that head (RPM's lid bones barely move its lid skin: the
 #: AU5 and AU45 peaks there are a quarter of ICT's and Rocketbox's), so it gives no gain.
 ARTIST_GAINS: dict[str, tuple] = {
-    "1": (1.5738, 1.8912, 3.2862), "2": (2.106, 2.242, 1.8499), "4": (1.7218, 3.9419, 1.5209),
-    "5": (2.3476, 1.6129, None), "6": (1.917, 2.2921, 1.6839), "7": (1.2394, 1.5999, 1.3133),
-    "9": (1.5099, 0.6408, 0.6579), "10": (1.2299, 0.139, 1.0154), "12": (1.5315, 0.4222, 1.714),
-    "15": (1.1908, 0.9338, 1.4664), "16": (1.5759, 1.2193, 2.1284), "17": (5.1115, 3.4823, 2.376),
-    "20": (1.0721, 0.8208, 1.0142), "23": (2.2627, 4.7208, 3.4914), "24": (2.0107, 1.0078, 3.9773),
-    "25": (0.8085, 0.297, 0.9396), "26": (1.0838, 0.3331, 1.2586), "45": (1.6106, 1.2813, None),
+    "1": (1.5103, 1.5357, 3.1674), "2": (2.1059, 2.2274, 1.9202), "4": (1.6906, 3.2572, 1.525),
+    "5": (2.3476, 1.6129, None), "6": (1.917, 2.2881, 1.6975), "7": (1.2394, 1.5998, 1.3164),
+    "9": (1.5047, 0.6371, 0.6472), "10": (1.2299, 0.1412, 1.0319), "12": (1.5315, 0.4387, 1.7075),
+    "15": (1.1908, 0.9615, 1.4567), "16": (1.5759, 1.3466, 2.1944), "17": (5.1115, 3.7345, 2.4585),
+    "20": (1.0721, 0.8856, 1.0002), "23": (2.2627, 4.9289, 3.5972), "24": (2.0107, 1.0866, 4.0378),
+    "25": (0.8085, 0.2967, 0.9319), "26": (1.0838, 0.3326, 1.2481), "45": (1.6106, 1.2813, None),
 }  # fmt: skip
 #: Units whose amplitude geometry fixes, not the artists: AU45 closes the eye (the margins meet at
 #: ``BLINK_MEET``) and AU7 already lifts the lower lid to that meeting line (``LID_TIGHTEN``): more
 #: would pass it. The artists' larger norms there are the skin around the lids and the lashes.
 GEOMETRIC_AUS = ("7", "45")
-#: The most gain a unit may take before the stress bench (bench/bench_stress.py: 500 extreme and
-#: random AU mixes on every public head, limits applied) shows an artefact; a safety bound, not a
-#: fit to any shape. AU17 pushes the lower lip up into the upper, AU23 draws the two together: the
-#: artists' lips interpenetrate there (they raise the lower lip 0.016-0.023 h and the upper 0.002-
-#: 0.006 h in AU17, RESULTS_units.md), ours must stay sealed, and at 1.5 times the FACS base the
-#: lower lip's mid-line passes the upper's on ICT, so they keep the base until the lips press each
-#: other. At the artists' median, AU12 (1.53) flips skin triangles in mixes on ICT and Lee Perry-
-#: Smith (alone from 2.0), AU10 (1.39) with AU24 (2.01) one on Lee Perry-Smith, and AU10 alone at
-#: 1.2 flips 18 of RPM's (none at 1); 1.25, 1 and 1.5 leave all 500 clean on those heads. AU16,
-#: kept to the lower lip, flips two triangles of ICT's lower lip beside the corners in mixes of every
-#: unit at the artists' median (1.53); at 1 those mixes are clean.
+#: The most gain a unit may take: above it, at the artists' median, the unit crosses the lips or
+#: folds skin in mixes where at the cap it does not, which the poses' own guard
+#: (:func:`facebones.limits.unfold`) can only mend by bringing the whole mix back toward rest, and
+#: which engines, clamping to the joint boxes only, would show; a safety bound, not a fit to any
+#: shape. Measured with and without each cap on the stress bench's heads and mixes
+#: (bench/bench_units.py --caps: RESULTS_units.md, "Stress caps"). AU17 pushes the lower lip up into
+#: the upper and AU23 draws the two together: the artists' lips interpenetrate there, ours must stay
+#: sealed; at the median (3.7, 3.6) each alone crosses the lips of ICT, Lee Perry-Smith, Rocketbox
+#: and RPM (the guard keeps 0.11-0.37 of it), so they keep the FACS base. At the median AU12 (1.53)
+#: folds skin in 14 more of Lee Perry-Smith's 500 mixes and 56 more of RPM's than at 1.25, AU24
+#: (2.01) in 8 more of Rocketbox's than at 1.5, AU16 (1.58) in 17 more of RPM's and AU10 (1.03) in
+#: one more of RPM's than at 1.
 STRESS_CAP = {"17": 1.0, "23": 1.0, "12": 1.25, "10": 1.0, "24": 1.5, "16": 1.0}
 #: The units whose lid-bone share takes their gain: AU5's raise (the levator has room above the
 #: margin). The lower lid's shares stop at the blink's meeting line (AU7 reaches it, AU6 two thirds of
@@ -205,7 +206,7 @@ def unit_gains(artists=ARTISTS) -> tuple[dict, float, float]:
     --------
     >>> g, jaw, lips = unit_gains(("ict", "rpm"))
     >>> g["45"], round(g["4"], 2), g["12"], round(jaw, 1)
-    (1.0, 1.62, 1.25, 11.7)
+    (1.0, 1.61, 1.25, 11.6)
     """
     cols = [ARTISTS.index(a) for a in artists]
 
@@ -221,7 +222,7 @@ def unit_gains(artists=ARTISTS) -> tuple[dict, float, float]:
 
 #: The weight of each unit's intensity (:func:`unit_gains` of all three artists; AU5 of ICT and
 #: Rocketbox, 1.95), and AU26 and AU25 at intensity 1: the FACS angles by the median gain (ICT
-#: 1.08, Rocketbox 0.33, RPM 1.26 → 10.8°; 0.81, 0.30, 0.94 → 3.2°).
+#: 1.08, Rocketbox 0.33, RPM 1.25 → 10.8°; 0.81, 0.30, 0.93 → 3.2°).
 AU_GAIN, JAW_DROP_DEG, LIPS_PART_DEG = unit_gains()
 #: AU6's lift of the lower lid as a share of AU7's: their lower-lid amplitudes in AU_FIELDS.
 CHEEK_LID = next(t[2] for t in AU_FIELDS["6"] if t[0] == "lid_lower") / next(

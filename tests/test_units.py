@@ -126,3 +126,33 @@ def test_the_lower_lip_follows_the_jaw_out_to_the_corners():
     jaw_side = W[:, lower_bones(r.skeleton)].sum(1)
     assert lip.sum() >= 20
     assert jaw_side[lip].min() > 0.5, np.round(P[lip][jaw_side[lip] <= 0.5] / h, 3)
+
+
+def test_each_stress_cap_binds_and_the_rest_take_the_artists_median():
+    """A cap sits below its unit's artists' median (else it costs nothing and says nothing), the
+    gain in force is the cap there, and every other skin unit takes the median."""
+    free = set(U.AUS) - set(U.STRESS_CAP) - set(U.GEOMETRIC_AUS) - set(U.JAW_AUS)
+    for au, cap in U.STRESS_CAP.items():
+        assert cap < U.artist_gain(U.ARTIST_GAINS[au]), au
+        assert U.AU_GAIN[au] == cap, au
+    for au in free:
+        assert U.AU_GAIN[au] == round(U.artist_gain(U.ARTIST_GAINS[au]), 3), au
+
+
+def test_the_lip_caps_keep_the_lips_apart(ict_rig):
+    """AU17 and AU23 alone at the artists' median cross ICT's lips (``limits.lips_cross``); at their
+    cap they do not: the reason for the caps (RESULTS_units.md, "Stress caps")."""
+    from facebones.limits import lips_cross
+
+    r = ict_rig
+    for au in ("17", "23"):
+        crossed = {}
+        for gain in (U.STRESS_CAP[au], U.artist_gain(U.ARTIST_GAINS[au])):
+            old = U.AU_GAIN[au]
+            try:
+                U.AU_GAIN[au] = gain
+                rot, tr = U.pose_arrays(r, {au: 1.0})
+            finally:
+                U.AU_GAIN[au] = old
+            crossed[gain] = lips_cross(r, r.V + U.pose_displacement(r, rot, tr))
+        assert list(crossed.values()) == [False, True], (au, crossed)
