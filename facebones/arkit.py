@@ -468,18 +468,15 @@ def bone_fit(
 
 
 def _fit_system(A: np.ndarray, P: np.ndarray, C: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
-    """The linearised skinning matrix M (3f, 6m) of :func:`bone_fit` (per bone: t, then ℓω) and MᵀM."""
-    f, m = A.shape
-    M = np.zeros((f, 3, m, 6))
-    M[:, :, :, :3] = A[:, None, :, None] * np.eye(3)[None, :, None, :]
-    r = (P[:, None, :] - C[None, :, :]) / length  # (f, m, 3)
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    zero = np.zeros_like(x)
-    cross = np.stack(  # −[r]×, the matrix of ω ↦ ω × r
-        [np.stack([zero, z, -y], -1), np.stack([-z, zero, x], -1), np.stack([y, -x, zero], -1)], 1
-    )  # (f, 3, m, 3)
-    M[:, :, :, 3:] = A[:, None, :, None] * cross
-    M = M.reshape(3 * f, 6 * m)
+    """The linearised skinning matrix M (3f, 6m) of :func:`bone_fit` (per bone: t, then ℓω) and MᵀM:
+    :func:`facebones.quality.design_matrix`'s rigid columns (ω, t) per bone, reordered, ω's divided
+    by ℓ (ω × (p − c) = ℓω × (p − c)/ℓ)."""
+    from .quality import design_matrix
+
+    m = A.shape[1]
+    M = design_matrix(P, A, C, "rigid").toarray().reshape(-1, m, 6)[:, :, [3, 4, 5, 0, 1, 2]]
+    M[:, :, 3:] /= length
+    M = M.reshape(-1, 6 * m)
     return M, M.T @ M
 
 
