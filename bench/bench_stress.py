@@ -10,7 +10,7 @@ each AU alone at 1), then seeded uniform vectors (every AU in [0, 1]). Each vect
 (:func:`facebones.expressions.pose_arrays`, what the rig did before limits), skinned, and checked for:
 
 - ``lips`` (:func:`facebones.limits.lips_cross`): the upper lip's mid-line crosses below the lower
-  lip's (:func:`facebones.visemes.lip_midline`, :func:`~facebones.visemes.lip_gap`: the lowest
+  lip's (:func:`facebones.lips.lip_midline`, :func:`~facebones.lips.lip_gap`: the lowest
   mid-line upper-lip vertex below the highest lower-lip one) by more than ``LIP_CROSS_TOL`` · h,
   and further than at rest;
 - ``teeth``: a teeth vertex (a part named teeth/tooth) pokes through the lip: every teeth vertex
@@ -54,7 +54,7 @@ sys.path.insert(0, str(HERE.parent))
 import facebones  # noqa: E402
 from facebones import limits as L  # noqa: E402
 from facebones.expressions import AUS, face_anchors, pose, pose_arrays, pose_displacement  # noqa: E402
-from facebones.visemes import lip_midline  # noqa: E402
+from facebones.lips import lip_midline  # noqa: E402
 
 CORPUS = Path(os.environ.get("FACEBONES_CORPUS", HERE.parents[1] / "shared" / "corpus"))
 HEADS = {

@@ -356,11 +356,11 @@ LIP_CROSS_TOL = 0.002
 
 def lips_cross(rig, V: np.ndarray) -> bool:
     """Do the lips cross in the posed vertices ``V`` (n, 3): the gap between them at the mid-line
-    (:func:`facebones.visemes.lip_gap`'s measure on :func:`facebones.visemes.lip_midline`'s rows)
+    (:func:`facebones.lips.lip_gap`'s measure on :func:`facebones.lips.lip_midline`'s rows)
     below 0, or below what it was at rest when that is less, by more than ``LIP_CROSS_TOL`` · h?
     False without lips."""
+    from .lips import lip_gap
     from .units import face_anchors
-    from .visemes import lip_gap
 
     line = _lip_line(rig)
     if not len(line.upper) or not len(line.lower) or line.width <= 0:
@@ -376,8 +376,8 @@ def lips_cross(rig, V: np.ndarray) -> bool:
 
 
 def _lip_line(rig):
-    """:func:`facebones.visemes.lip_midline` once per rig."""
-    from .visemes import lip_midline
+    """:func:`facebones.lips.lip_midline` once per rig."""
+    from .lips import lip_midline
 
     line = rig.__dict__.get("_lip_line")
     if line is None:
