@@ -359,18 +359,23 @@ def lips_cross(rig, V: np.ndarray) -> bool:
     (:func:`facebones.lips.lip_gap`'s measure on :func:`facebones.lips.lip_midline`'s rows)
     below 0, or below what it was at rest when that is less, by more than ``LIP_CROSS_TOL`` · h?
     False without lips."""
-    from .lips import lip_gap
-    from .units import face_anchors
-
     line = _lip_line(rig)
     if not len(line.upper) or not len(line.lower) or line.width <= 0:
         return False
+    rows = np.concatenate([line.upper, line.lower])
+    return _lips_cross_at(rig, line, np.asarray(V, float)[rows] - np.asarray(rig.V, float)[rows])
+
+
+def _lips_cross_at(rig, line, D: np.ndarray) -> bool:
+    """:func:`lips_cross` from the displacement D (r, 3) of the line's upper then lower rows."""
+    from .lips import lip_gap
+    from .units import face_anchors
+
     h = float(face_anchors(rig)[1])
-    # the gap itself, not less the rest gap as lip_gap gives it on bridged lips (one surface): a
-    # bridged mouth whose mid-line rows stand apart at rest (SuzanneHi's, 18 % of the width) closes
-    # without crossing
-    rest = float(line.rest) if line.bridged else lip_gap(rig, None, line)
-    D = np.asarray(V, float) - np.asarray(rig.V, float)
+    # the gap itself (the rest gap is the line's), not less the rest gap as lip_gap gives it on
+    # bridged lips (one surface): a bridged mouth whose mid-line rows stand apart at rest
+    # (SuzanneHi's, 18 % of the width) closes without crossing
+    rest = float(line.rest)
     gap = lip_gap(rig, D, line) + (rest if line.bridged else 0.0)
     return bool(gap < min(rest, 0.0) - LIP_CROSS_TOL * h / line.width)
 
@@ -413,12 +418,12 @@ def unfold(rig, rot: np.ndarray, tr: np.ndarray, limits=None) -> tuple[np.ndarra
         return rot, tr
     rows, Fi, V0, n0 = _fold_check(src)
     line = _lip_line(src)
-    lip = np.concatenate([line.upper, line.lower]) if len(line.upper) and len(line.lower) else rows[:0]
+    lips = len(line.upper) and len(line.lower) and line.width > 0
+    lip = np.concatenate([line.upper, line.lower]) if lips else rows[:0]
     if not len(Fi) and not len(lip):
         return rot, tr
     every = np.union1d(rows, lip)
     at_rows, at_lip = np.searchsorted(every, rows), np.searchsorted(every, lip)
-    Vfull = np.asarray(src.V, float).copy()
 
     def folds(q, t) -> bool:
         D = pose_displacement(src, q, t, every)
@@ -426,10 +431,7 @@ def unfold(rig, rot: np.ndarray, tr: np.ndarray, limits=None) -> tuple[np.ndarra
         n1 = np.cross(V[Fi[:, 1]] - V[Fi[:, 0]], V[Fi[:, 2]] - V[Fi[:, 0]])
         if len(Fi) and (np.einsum("ij,ij->i", n0, n1) < 0).any():
             return True
-        if len(lip):
-            Vfull[lip] = np.asarray(src.V, float)[lip] + D[at_lip]
-            return lips_cross(src, Vfull)
-        return False
+        return bool(len(lip)) and _lips_cross_at(src, line, D[at_lip])
 
     if not folds(rot, tr):
         return rot, tr
